@@ -1,0 +1,106 @@
+"""The ``sb3-hacl`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+from collections.abc import Sequence
+from typing import Optional
+
+import sb3_hacl
+from sb3_hacl.delta import choose_delta
+
+_SQRT = re.compile(r"^sqrt\((.+)\)$")
+
+
+def parse_delta(text: str) -> float:
+    """A delta on the command line: a number, or ``sqrt(X)`` (the mazes use ``sqrt(2)``)."""
+    match = _SQRT.match(text.strip())
+    try:
+        value = math.sqrt(float(match.group(1))) if match else float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"delta must be a number >= 0 or sqrt(X), got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"delta must be a finite number >= 0, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {value}")
+    return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sb3-hacl", description="Hierarchical Automatic Curriculum Learning for SB3")
+    parser.add_argument("--version", action="version", version=f"sb3-hacl {sb3_hacl.__version__}")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    delta = commands.add_parser(
+        "delta",
+        help="build state graphs from random walks for several deltas and draw them (Section 5.2)",
+        description="Run random-walk episodes on a task, build the state graph for each delta, write one PNG "
+        "per delta with its target set, and print macro-state counts and false transitions.",
+    )
+    delta.add_argument("--env", default="HACL/Maze15-v0", help="gymnasium id (default: HACL/Maze15-v0)")
+    delta.add_argument(
+        "--deltas",
+        nargs="+",
+        type=parse_delta,
+        default=[0.0, 1.0, math.sqrt(2), 2.0, 3.0],
+        help="thresholds; sqrt(X) accepted (default: 0 1 sqrt(2) 2 3)",
+    )
+    delta.add_argument("--episodes", type=_positive_int, default=200, help="random-walk episodes (default: 200)")
+    delta.add_argument("--seed", type=int, default=0, help="random-walk seed (default: 0)")
+    delta.add_argument("--clip", type=_non_negative_int, default=0, help="clip length l (default: 0)")
+    delta.add_argument("--m1", type=_positive_int, default=6, help="initial target-set size (default: 6)")
+    delta.add_argument("--K", type=_positive_int, default=3, help="targets added per expansion (default: 3)")
+    delta.add_argument("--max-macros", type=_positive_int, default=5000, help="graph capacity (default: 5000)")
+    delta.add_argument("--out", default="delta_out", help="output folder (default: delta_out)")
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "delta":
+        reports, frames = choose_delta(
+            args.env,
+            args.deltas,
+            args.out,
+            n_episodes=args.episodes,
+            seed=args.seed,
+            clip_length=args.clip,
+            initial_size=args.m1,
+            expand_count=args.K,
+            max_macros=args.max_macros,
+        )
+        print(f"{args.env}: {args.episodes} random-walk episodes, {frames} frames, seed {args.seed}")
+        print(f"{'delta':>8} {'macros':>7} {'edges':>6} {'targets':>8} {'stages':>7} {'false':>6} {'strict':>6}  image")
+        for report in reports:
+            false = "n/a" if report.false_transitions is None else str(report.false_transitions)
+            strict = "n/a" if report.false_transitions_strict is None else str(report.false_transitions_strict)
+            print(
+                f"{report.delta:8.4g} {report.n_macros:7d} {report.n_edges:6d} {report.n_targets:8d} "
+                f"{report.n_stages:7d} {false:>6} {strict:>6}  {report.image}"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,58 @@
+"""
+The paper's tasks, registered with gymnasium under the ``HACL`` namespace on ``import sb3_hacl``:
+
+- ``HACL/StochasticChain-v0``: the 17-state stochastic chain, step limit 500
+  (``n_states`` and ``max_episode_steps`` are kwargs of ``gym.make``)
+- ``HACL/Maze15-v0``: the shipped 15x15 maze (73-step shortest path), step limit 500
+- ``HACL/Maze20-v0``: the shipped 20x20 maze (97-step shortest path), step limit 800
+
+A custom maze is ``gym.make("HACL/Maze15-v0", layout=ascii_text)``.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from sb3_hacl.envs.chain import StochasticChainEnv
+from sb3_hacl.envs.maze import GridMazeEnv
+from sb3_hacl.envs.maze_layout import MazeLayout, generate_maze, load_shipped_layout, parse_layout
+from sb3_hacl.envs.optimality import (
+    OptimalityResult,
+    chain_canonical_policy_return,
+    chain_optimal_return,
+    chain_optimal_return_infinite_horizon,
+    is_optimal_chain_policy,
+    is_optimal_maze_policy,
+)
+
+#: gymnasium id -> (entry point, default kwargs)
+TASKS = {
+    "HACL/StochasticChain-v0": ("sb3_hacl.envs.chain:StochasticChainEnv", {"n_states": 17, "max_episode_steps": 500}),
+    "HACL/Maze15-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze15", "max_episode_steps": 500}),
+    "HACL/Maze20-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze20", "max_episode_steps": 800}),
+}
+
+
+def register_envs() -> None:
+    """Register the tasks with gymnasium (idempotent)."""
+    for env_id, (entry_point, kwargs) in TASKS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point=entry_point, kwargs=dict(kwargs))
+
+
+register_envs()
+
+__all__ = [
+    "TASKS",
+    "GridMazeEnv",
+    "MazeLayout",
+    "OptimalityResult",
+    "StochasticChainEnv",
+    "chain_canonical_policy_return",
+    "chain_optimal_return",
+    "chain_optimal_return_infinite_horizon",
+    "generate_maze",
+    "is_optimal_chain_policy",
+    "is_optimal_maze_policy",
+    "load_shipped_layout",
+    "parse_layout",
+    "register_envs",
+]

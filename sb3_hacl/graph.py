@@ -1,0 +1,307 @@
+"""The state graph of macro-states (Section 3.4.1, Algorithm 1)."""
+
+from __future__ import annotations
+
+import os
+import warnings
+import zipfile
+from typing import Any, Optional
+
+import numpy as np
+
+from sb3_hacl.io_utils import PathLike, atomic_write
+from sb3_hacl.validation import check_float, check_int
+
+#: Upper bound on ``points x macros`` distances held in memory at once by :meth:`StateGraph.nearest`.
+_CHUNK_ELEMENTS = 1 << 20
+
+
+class StateGraph:
+    """
+    Macro-states (points in agent-position space) and the symmetric transitions between them.
+
+    :meth:`update` is Algorithm 1 of the paper: a first pass adds a macro-state at every
+    trajectory position farther than ``delta`` from all existing ones (in trajectory order, so
+    indices are in discovery order), a second pass links the nearest macro-states of consecutive
+    positions. The last ``clip_length`` positions of a trajectory are ignored by both passes
+    (the paper's clip, for the dead transitions before a death).
+
+    Distances are Euclidean. A position exactly ``delta`` away from a macro-state belongs to it
+    (the paper adds a macro-state only when the distance is ``> delta``): for the mazes' diagonal
+    neighbours pass ``delta=math.sqrt(2)``, not a rounded ``1.4142``. ``delta=0`` makes every
+    distinct position its own macro-state. Ties in the nearest lookup go to the lower index.
+    Self-transitions are not stored (the paper's edges have ``i != j``).
+
+    :param delta: distance threshold for adding a macro-state (>= 0)
+    :param clip_length: default number of trailing positions ignored by :meth:`update` (>= 0)
+    :param max_macros: capacity (the paper's M); once reached, positions that would have made a
+        new macro-state are assigned to the nearest existing one, with one warning
+    """
+
+    FORMAT = "sb3-hacl/state-graph"
+    FORMAT_VERSION = 1
+
+    def __init__(self, delta: float, clip_length: int = 0, max_macros: int = 1000) -> None:
+        self.delta = check_float("delta", delta, minimum=0.0)
+        self.clip_length = check_int("clip_length", clip_length, minimum=0)
+        self.max_macros = check_int("max_macros", max_macros, minimum=1)
+        self._dim: Optional[int] = None
+        self._n = 0
+        self._positions = np.empty((0, 0))
+        self._adjacency = np.zeros((0, 0), dtype=bool)
+        self._capacity_warned = False
+
+    # --- read access ---------------------------------------------------------------------------
+    @property
+    def n_macros(self) -> int:
+        """Number of macro-states."""
+        return self._n
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def position_dim(self) -> Optional[int]:
+        """Dimension of positions (``None`` until the first update)."""
+        return self._dim
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Read-only ``(n_macros, dim)`` array of macro-state positions, in discovery order."""
+        view = self._positions[: self._n]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def adjacency(self) -> np.ndarray:
+        """Read-only symmetric boolean ``(n_macros, n_macros)`` adjacency matrix."""
+        view = self._adjacency[: self._n, : self._n]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def capacity_reached(self) -> bool:
+        """Whether the graph holds ``max_macros`` macro-states."""
+        return self._n >= self.max_macros
+
+    def edges(self) -> np.ndarray:
+        """``(n_edges, 2)`` array of index pairs ``i < j``, sorted."""
+        i, j = np.nonzero(np.triu(self.adjacency, k=1))
+        return np.stack([i, j], axis=1).astype(np.int64)
+
+    @property
+    def n_edges(self) -> int:
+        return int(np.count_nonzero(np.triu(self.adjacency, k=1)))
+
+    def neighbours(self, index: int) -> np.ndarray:
+        """Indices of the macro-states linked to ``index``."""
+        if not 0 <= index < self._n:
+            raise IndexError(f"macro-state index {index} out of range 0..{self._n - 1}")
+        return np.flatnonzero(self._adjacency[index, : self._n])
+
+    def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Vectorised nearest macro-state lookup.
+
+        :param points: ``(m, dim)`` positions (or one ``(dim,)`` position)
+        :return: ``(indices, distances)``, each of shape ``(m,)`` (or scalars for one position)
+        """
+        if self._n == 0:
+            raise ValueError("the state graph has no macro-states yet; update it with a trajectory first")
+        array = np.asarray(points, dtype=float)
+        single = array.ndim == 1
+        array = self._check_points(array[None] if single else array, "points")
+        indices, distances = self._nearest(array, self._positions[: self._n])
+        if single:
+            return indices[0], distances[0]
+        return indices, distances
+
+    # --- Algorithm 1 ---------------------------------------------------------------------------
+    def update(self, trajectory: np.ndarray, clip_length: Optional[int] = None) -> int:
+        """
+        Algorithm 1 (UpdateG) with the trajectory ``s_0 .. s_n``.
+
+        :param trajectory: ``(n + 1, dim)`` positions in visiting order
+        :param clip_length: trailing positions to ignore; defaults to ``self.clip_length``
+        :return: the number of macro-states added
+        """
+        clip = self.clip_length if clip_length is None else clip_length
+        check_int("clip_length", clip, minimum=0)
+        points = self._check_points(np.asarray(trajectory, dtype=float), "trajectory")
+        used = points[: max(len(points) - clip, 0)]
+        if len(used) == 0:
+            return 0
+        added = self._add_macros(used)
+        if len(used) > 1:
+            indices, _ = self._nearest(used, self._positions[: self._n])
+            src, dst = indices[:-1], indices[1:]
+            moved = src != dst
+            self._adjacency[src[moved], dst[moved]] = True
+            self._adjacency[dst[moved], src[moved]] = True
+        return added
+
+    def _add_macros(self, points: np.ndarray) -> int:
+        # A point within delta of an existing macro-state can never become one (adding macro-states
+        # only lowers its minimum distance), so only the others need the sequential pass.
+        if self._n:
+            _, dist = self._nearest(points, self._positions[: self._n])
+            candidates = points[dist > self.delta]
+        else:
+            candidates = points
+        start = self._n
+        for point in candidates:
+            if self._n > start:
+                fresh = self._positions[start : self._n]
+                if np.sqrt(np.min(np.sum((fresh - point) ** 2, axis=1))) <= self.delta:
+                    continue
+            if self._n >= self.max_macros:
+                if not self._capacity_warned:
+                    warnings.warn(
+                        f"StateGraph reached max_macros={self.max_macros}; further new positions are "
+                        "assigned to their nearest macro-state. Raise max_macros or delta.",
+                        RuntimeWarning,
+                        stacklevel=3,
+                    )
+                    self._capacity_warned = True
+                break
+            self._append(point)
+        return self._n - start
+
+    def _append(self, point: np.ndarray) -> None:
+        if self._n == len(self._positions):
+            capacity = min(max(2 * self._n, 16), self.max_macros)
+            positions = np.zeros((capacity, point.shape[0]))
+            positions[: self._n] = self._positions[: self._n]
+            adjacency = np.zeros((capacity, capacity), dtype=bool)
+            adjacency[: self._n, : self._n] = self._adjacency[: self._n, : self._n]
+            self._positions, self._adjacency = positions, adjacency
+        self._positions[self._n] = point
+        self._n += 1
+
+    @staticmethod
+    def _nearest(points: np.ndarray, macros: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # Differences, not the |a|^2 + |b|^2 - 2ab expansion: distances must be exact enough that
+        # a diagonal maze step compares equal to sqrt(2).
+        rows = max(1, _CHUNK_ELEMENTS // max(1, len(macros) * points.shape[1]))
+        indices = np.empty(len(points), dtype=np.int64)
+        distances = np.empty(len(points))
+        for lo in range(0, len(points), rows):
+            chunk = points[lo : lo + rows]
+            squared = np.sum((chunk[:, None, :] - macros[None, :, :]) ** 2, axis=2)
+            best = np.argmin(squared, axis=1)
+            indices[lo : lo + rows] = best
+            distances[lo : lo + rows] = np.sqrt(squared[np.arange(len(chunk)), best])
+        return indices, distances
+
+    def _check_points(self, points: np.ndarray, name: str) -> np.ndarray:
+        if points.ndim != 2 or points.shape[1] == 0:
+            raise ValueError(f"{name} must have shape (n, dim) with dim >= 1, got shape {points.shape}")
+        if not np.all(np.isfinite(points)):
+            raise ValueError(f"{name} contains NaN or infinite positions; positions must be finite")
+        if self._dim is None:
+            self._dim = points.shape[1]
+            self._positions = np.zeros((0, self._dim))
+        elif points.shape[1] != self._dim:
+            raise ValueError(f"{name} has positions of dimension {points.shape[1]}, the graph has {self._dim}")
+        return points
+
+    # --- state, save and load --------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to rebuild the graph, as plain values and arrays (copies)."""
+        return {
+            "format": self.FORMAT,
+            "format_version": self.FORMAT_VERSION,
+            "delta": self.delta,
+            "clip_length": self.clip_length,
+            "max_macros": self.max_macros,
+            "position_dim": -1 if self._dim is None else self._dim,
+            "positions": self.positions.copy(),
+            "edges": self.edges(),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> StateGraph:
+        """Rebuild a graph from :meth:`state_dict`; validates everything."""
+        fmt = str(state.get("format", ""))
+        if fmt != cls.FORMAT:
+            raise ValueError(f"not an sb3-hacl state graph (format {fmt!r}, expected {cls.FORMAT!r})")
+        version = int(state.get("format_version", -1))
+        if version != cls.FORMAT_VERSION:
+            raise ValueError(f"state graph format version {version} is not supported (expected {cls.FORMAT_VERSION})")
+        graph = cls(float(state["delta"]), int(state["clip_length"]), int(state["max_macros"]))
+        positions = np.asarray(state["positions"], dtype=float)
+        edges = np.asarray(state["edges"], dtype=np.int64).reshape(-1, 2)
+        dim = int(state["position_dim"])
+        if dim == -1:
+            if len(positions) or len(edges):
+                raise ValueError("state graph without a position dimension must be empty")
+            return graph
+        if positions.ndim != 2 or positions.shape[1] != dim or len(positions) > graph.max_macros:
+            raise ValueError(f"state graph positions have shape {positions.shape}; expected (<= max_macros, {dim})")
+        if not np.all(np.isfinite(positions)):
+            raise ValueError("state graph positions contain NaN or infinite values")
+        n = len(positions)
+        if len(edges) and (edges.min() < 0 or edges.max() >= n or np.any(edges[:, 0] == edges[:, 1])):
+            raise ValueError("state graph edges refer to missing macro-states or are self-loops")
+        graph._dim = dim
+        graph._positions = np.zeros((max(n, 1), dim))
+        graph._positions[:n] = positions
+        graph._adjacency = np.zeros((max(n, 1), max(n, 1)), dtype=bool)
+        graph._adjacency[edges[:, 0], edges[:, 1]] = True
+        graph._adjacency[edges[:, 1], edges[:, 0]] = True
+        graph._n = n
+        return graph
+
+    def save(self, path: PathLike) -> None:
+        """Write the graph to ``path`` (``.npz``) atomically: a temporary file, then a rename."""
+        state = self.state_dict()
+        state["format"] = np.array(state["format"])
+        atomic_write(path, lambda stream: np.savez(stream, **state))
+
+    @classmethod
+    def load(cls, path: PathLike) -> StateGraph:
+        """Load a graph written by :meth:`save`.
+
+        :raises ValueError: if the file is truncated, corrupt, or not a state graph of this version
+        """
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                state = {key: data[key] for key in data.files}
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as error:
+            if isinstance(error, FileNotFoundError):
+                raise
+            raise ValueError(f"{os.fspath(path)} is not a readable sb3-hacl state graph: {error}") from error
+        missing = {
+            "format",
+            "format_version",
+            "delta",
+            "clip_length",
+            "max_macros",
+            "position_dim",
+            "positions",
+            "edges",
+        } - set(state)
+        if missing:
+            raise ValueError(f"{os.fspath(path)} is not an sb3-hacl state graph (missing {sorted(missing)})")
+        state["format"] = str(state["format"])
+        return cls.from_state_dict(state)
+
+    def copy(self) -> StateGraph:
+        return StateGraph.from_state_dict(self.state_dict())
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, StateGraph):
+            return NotImplemented
+        return (
+            self.delta == other.delta
+            and self.clip_length == other.clip_length
+            and self.max_macros == other.max_macros
+            and self._dim == other._dim
+            and np.array_equal(self.positions, other.positions)
+            and np.array_equal(self.adjacency, other.adjacency)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"StateGraph(delta={self.delta}, n_macros={self._n}, n_edges={self.n_edges}, max_macros={self.max_macros})"
