@@ -1,0 +1,19 @@
+# Sourced by demo.sh and test.sh: make (or reuse) the virtual environment and install sb3-hacl.
+#   VENV        where the environment lives (default: .venv in the repository)
+#   PYTHON      the interpreter that creates it (default: python3)
+#   TORCH_SPEC  the torch to install before the package (default: torch==2.13.0, a CPU build on
+#               this project's machines; elsewhere pass e.g. TORCH_SPEC=torch for your own build)
+#   EXTRAS      extras of sb3-hacl to install, e.g. "tests" or "tests,extra"
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/.."
+VENV="${VENV:-.venv}"
+PYTHON="${PYTHON:-python3}"
+if [ ! -x "$VENV/bin/python" ]; then
+    echo "Creating the virtual environment $VENV" >&2
+    "$PYTHON" -m venv "$VENV"
+fi
+PY="$VENV/bin/python"
+"$PY" -m pip install --quiet --upgrade pip
+# torch first: a plain 'torch' requirement would otherwise pull a multi-GB CUDA build.
+"$PY" -c "import torch" 2>/dev/null || "$PY" -m pip install --quiet "${TORCH_SPEC:-torch==2.13.0}"
+"$PY" -m pip install --quiet -e ".${EXTRAS:+[$EXTRAS]}"

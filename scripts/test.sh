@@ -1,0 +1,8 @@
+#!/usr/bin/env bash
+# Install sb3-hacl with its test extra, lint, and run the default test suite (slow tests excluded).
+# Extra arguments go to pytest, e.g. `bash scripts/test.sh -m slow` for the learning checks.
+set -euo pipefail
+EXTRAS="${EXTRAS:-tests}"
+source "$(dirname "$0")/_venv.sh"
+"$PY" -m ruff check .
+"$PY" -m pytest "$@"
