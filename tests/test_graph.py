@@ -189,11 +189,12 @@ def test_invariants(case):
     assert first_visit == sorted(first_visit)
     if delta == 0.0:
         assert graph.n_macros == len({tuple(p) for p in seen})
-    # updating again with what it has seen adds nothing and no edge
+    # replaying what it has seen adds no macro-state; it may add edges (an old position can now
+    # be nearest to a macro-state created after it was first seen) but never removes one
     n, e = graph.n_macros, edge_set(graph)
     for trajectory in batch:
         graph.update(trajectory)
-    assert graph.n_macros == n and edge_set(graph) == e
+    assert graph.n_macros == n and edge_set(graph) >= e
 
 
 @given(trajectory_batches(), st.integers(0, 2**31 - 1))
