@@ -103,8 +103,11 @@ def choose_delta(
         for trajectory in walks.trajectories:
             graph.update(trajectory)
         stages = full_curriculum(graph, initial_size, expand_count)
-        false = false_transitions(graph, *truth) if truth is not None else None
-        strict = false_transitions(graph, *truth, connected_regions=True) if truth is not None else None
+        false = strict = None
+        if truth is not None:
+            cells, steps = truth
+            false = false_transitions(graph, cells, steps)
+            strict = false_transitions(graph, cells, steps, connected_regions=True)
         image = os.path.join(out_dir, f"graph_delta_{value:g}.png")
         title = (
             f"{name}: delta={value:g}, {graph.n_macros} macro-states, {graph.n_edges} edges, "

@@ -9,6 +9,8 @@ The paper's tasks, registered with gymnasium under the ``HACL`` namespace on ``i
 A custom maze is ``gym.make("HACL/Maze15-v0", layout=ascii_text)``.
 """
 
+from typing import Any
+
 from gymnasium.envs.registration import register, registry
 
 from sb3_hacl.envs.chain import StochasticChainEnv
@@ -24,7 +26,7 @@ from sb3_hacl.envs.optimality import (
 )
 
 #: gymnasium id -> (entry point, default kwargs)
-TASKS = {
+TASKS: dict[str, tuple[str, dict[str, Any]]] = {
     "HACL/StochasticChain-v0": ("sb3_hacl.envs.chain:StochasticChainEnv", {"n_states": 17, "max_episode_steps": 500}),
     "HACL/Maze15-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze15", "max_episode_steps": 500}),
     "HACL/Maze20-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze20", "max_episode_steps": 800}),
