@@ -73,11 +73,53 @@ def build_parser() -> argparse.ArgumentParser:
     delta.add_argument("--K", type=_positive_int, default=3, help="targets added per expansion (default: 3)")
     delta.add_argument("--max-macros", type=_positive_int, default=5000, help="graph capacity (default: 5000)")
     delta.add_argument("--out", default="delta_out", help="output folder (default: delta_out)")
+
+    train = commands.add_parser(
+        "train",
+        help="train HACL on a task and save the agent, a state-graph picture and metrics",
+        description="Train HACL (any SB3 executor) and write agent.zip, graph.png, metrics.csv and summary.json to --out.",
+    )
+    train.add_argument("--env", default="HACL/Maze15-v0", help="gymnasium id (default: HACL/Maze15-v0)")
+    train.add_argument("--algo", default="ppo", choices=["ppo", "a2c", "dqn"], help="executor (default: ppo)")
+    train.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
+    train.add_argument(
+        "--timesteps", type=_positive_int, default=1_000_000, help="frame budget, graph seeding included (default: 1,000,000)"
+    )
+    train.add_argument("--preset", default=None, help="HACL preset (default: the task's; see sb3_hacl.config.PRESETS)")
+    train.add_argument("--ablation", default="none", choices=["none", "noabs", "no2hl", "random"], help="paper ablation")
+    train.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one HACL parameter, e.g. --set conductor_lr=0.3 (repeatable; values are JSON)",
+    )
+    train.add_argument("--n-envs", type=_positive_int, default=6, help="parallel envs (default: 6)")
+    train.add_argument("--vec-env", default="dummy", choices=["dummy", "subproc"], help="vectorisation (default: dummy)")
+    train.add_argument("--stop-on-solve", action="store_true", help="stop at the first exactly optimal policy (chain, mazes)")
+    train.add_argument("--check-freq", type=_positive_int, default=2000, help="steps between optimality checks")
+    train.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    train.add_argument("--out", default=None, help="output folder (default: runs/<env>-<algo>-<seed>)")
+
+    evaluate = commands.add_parser("evaluate", help="evaluate a saved agent with SB3's evaluate_policy")
+    evaluate.add_argument("path", help="agent file written by 'sb3-hacl train' (agent.zip)")
+    evaluate.add_argument("--episodes", type=_positive_int, default=20, help="episodes (default: 20)")
+    evaluate.add_argument("--env", default=None, help="gymnasium id (default: the one the agent was trained on)")
+    evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of acting greedily")
+    evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default: 0)")
     return parser
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "train":
+        from sb3_hacl.training import train_command
+
+        return train_command(args)
+    if args.command == "evaluate":
+        from sb3_hacl.training import evaluate_command
+
+        return evaluate_command(args)
     if args.command == "delta":
         reports, frames = choose_delta(
             args.env,

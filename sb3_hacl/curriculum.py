@@ -87,7 +87,8 @@ class StageRecord:
     :param stage: 0 for the initial target set, then 1, 2, ...
     :param targets: the whole target set at this stage
     :param added: the macro-states added to reach it
-    :param reason: ``"initial"``, ``"success"`` (the ``p`` rule) or ``"budget"`` (the ``D`` rule)
+    :param reason: ``"initial"``, ``"success"`` (the ``p`` rule), ``"budget"`` (the ``D`` rule) or
+        ``"fixed"`` (NoCL)
     :param decisions: high-level decisions made in the previous stage
     :param attempts: target attempts counted in the previous stage's window
     :param success_rate: their success rate (``nan`` without attempts)
@@ -118,6 +119,10 @@ class TargetSet:
         for this many attempts since the last expansion, then uses the most recent ones
     :param decision_budget: the paper's ``D``: ``None`` (no budget), a fixed number of
         decisions, or a callable ``stage -> decisions`` such as :class:`ExponentialBudget`
+    :param fill_covered: our extension, off by default: when Algorithm 2 finds no uncovered
+        macro-state, add the smallest-index macro-states that are not targets yet. Without it a
+        macro-state that is only ever a neighbour of targets never becomes one: on the 17-state
+        chain that is the rewarding end ``s16`` (targets ``s1, s3, ..., s15``)
     """
 
     def __init__(
@@ -128,6 +133,7 @@ class TargetSet:
         success_threshold: float,
         success_window: int = 20,
         decision_budget: DecisionBudget = None,
+        fill_covered: bool = False,
     ) -> None:
         self.initial_size = check_int("initial_size", initial_size, minimum=1)
         self.expand_count = check_int("expand_count", expand_count, minimum=1)
@@ -139,6 +145,7 @@ class TargetSet:
         if decision_budget is not None and not callable(decision_budget):
             check_int("decision_budget", decision_budget, minimum=1)
         self.decision_budget = decision_budget
+        self.fill_covered = bool(fill_covered)
         self.targets: list[int] = []
         self.history: list[StageRecord] = []
         self.decisions_since_expansion = 0
@@ -235,6 +242,10 @@ class TargetSet:
         if reason is None:
             return ()
         expanded = expand_targets(graph, self.targets, self.expand_count)
+        if self.fill_covered and len(expanded) - len(self.targets) < self.expand_count:
+            chosen = set(expanded)
+            spare = [i for i in range(graph.n_macros) if i not in chosen]
+            expanded += spare[: self.expand_count - (len(expanded) - len(self.targets))]
         added = tuple(expanded[len(self.targets) :])
         if not added:
             return ()

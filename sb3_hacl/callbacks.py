@@ -1,0 +1,168 @@
+"""
+The SB3 half of HACL: :class:`HACLCallback`, the single writer of the learner state.
+
+Every step it applies the envs' reports (``info["hacl_trajectory"]`` chunks to the graph,
+``info["hacl"]`` option outcomes to the conductors and the target set), and keeps the envs'
+view of the learner current: in-process envs share the callback's learner object; envs in
+other processes get snapshots (``env_method("hacl_sync", ...)``) whenever it changed, at most
+every ``sync_interval`` steps.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any, Optional, Union
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.validation import check_int
+from sb3_hacl.wrappers.option import REPORT_KEY
+from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
+
+
+class HACLCallback(BaseCallback):
+    """
+    Drive HACL inside ``model.learn``: seed the graph (Algorithm 3, line 1; the frames count),
+    assign roles (the first ``n_explore`` envs run HC-explore), train the conductors, expand the
+    target set, keep the envs in sync, and log under ``hacl/``.
+
+    :param config: HACL hyperparameters (config, dict of fields, or preset name); must match the
+        envs' (checked at training start)
+    :param learner: an existing learner to continue (e.g. seeded by :class:`~sb3_hacl.HACL`)
+    :param seed: seed of the random-walk seeding
+    :param log_interval: steps between ``hacl/`` log records
+    :param verbose: 1 prints each curriculum expansion
+    """
+
+    def __init__(
+        self,
+        config: Union[HACLConfig, dict[str, Any], str, None] = None,
+        learner: Optional[HACLLearner] = None,
+        seed: Optional[int] = None,
+        log_interval: int = 64,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        self.learner = learner if learner is not None else HACLLearner(resolve_config(config))
+        self.config = self.learner.config
+        self.seed = seed
+        self.log_interval = check_int("log_interval", log_interval, minimum=1)
+        self._shared = False
+        self._dirty = False
+        self._steps_since_sync = 0
+        self._returns: deque[float] = deque(maxlen=100)
+
+    @property
+    def frames(self) -> int:
+        """Environment steps so far, graph seeding included."""
+        return int(self.num_timesteps) + self.learner.seed_frames
+
+    # --- SB3 hooks ---------------------------------------------------------------------------------------
+    def _init_callback(self) -> None:
+        venv = self.training_env
+        try:
+            configs = venv.env_method("hacl_config")
+        except AttributeError:
+            raise ValueError(
+                "HACLCallback needs envs wrapped by HACLOptionWrapper (see sb3_hacl.wrappers.make_hacl_env)"
+            ) from None
+        for index, values in enumerate(configs):
+            env_config = HACLConfig.from_dict(values)
+            for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale"):
+                if getattr(env_config, name) != getattr(self.config, name):
+                    raise ValueError(
+                        f"env {index}'s HACL wrapper has {name}={getattr(env_config, name)!r}, the callback "
+                        f"{getattr(self.config, name)!r}: build both from the same config"
+                    )
+        n_envs = venv.num_envs
+        if self.config.n_explore > n_envs:
+            raise ValueError(f"n_explore={self.config.n_explore} exceeds the number of envs ({n_envs})")
+        for index in range(n_envs):
+            venv.env_method("hacl_set_role", EXPLORE if index < self.config.n_explore else EXPLOIT, indices=[index])
+        self._shared = isinstance(_innermost(venv), DummyVecEnv)
+        if self._shared:
+            venv.env_method("hacl_attach", self.learner)
+
+    def _on_training_start(self) -> None:
+        seeded = False
+        if not self.learner.ready and self.config.seed_episodes > 0:
+            walks = self.training_env.env_method("hacl_random_walks", self.config.seed_episodes, self.seed, indices=[0])[0]
+            self.learner.seed(walks.trajectories, walks.frames)
+            seeded = True
+            if self.verbose:
+                print(
+                    f"HACL: seeded the graph with {self.config.seed_episodes} random-walk episodes "
+                    f"({walks.frames} frames): {self.learner.graph.n_macros} macro-states, "
+                    f"targets {self.learner.targets.targets}"
+                )
+        self._sync(force=True)
+        if seeded or self.model.num_timesteps == 0:
+            # The envs were reset before the target set existed: restart them so that the first
+            # options have subgoals (and, after seeding, the task envs start fresh).
+            self.model._last_obs = self.training_env.reset()  # type: ignore[assignment]
+            self.model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
+            if self.model._vec_normalize_env is not None:
+                self.model._last_original_obs = self.model._vec_normalize_env.get_original_obs()
+
+    def _on_step(self) -> bool:
+        learner = self.learner
+        frames = self.frames
+        for index, info in enumerate(self.locals["infos"]):
+            chunk = info.get(TRAJECTORY_KEY)
+            if chunk is not None and learner.apply_trajectory(chunk[0], chunk[1]):
+                self._dirty = True
+            report = info.get(REPORT_KEY)
+            if report is not None:
+                added = learner.apply_option(index, report, frames)
+                self._dirty = True
+                if added and self.verbose:
+                    record = learner.targets.history[-1]
+                    print(
+                        f"HACL: stage {record.stage} ({record.reason}) at {frames} frames: added {list(added)}, "
+                        f"{len(learner.targets)} targets, {learner.graph.n_macros} macro-states"
+                    )
+            episode = info.get("episode")
+            if episode is not None:
+                self._returns.append(float(episode["r"]))
+        self._steps_since_sync += 1
+        if not self._shared and self._dirty and self._steps_since_sync >= self.config.sync_interval:
+            self._sync()
+        if self.n_calls % self.log_interval == 0:
+            self._log()
+        return True
+
+    def _on_training_end(self) -> None:
+        self._log()
+
+    # --- internals ------------------------------------------------------------------------------------------
+    def _sync(self, force: bool = False) -> None:
+        if self._shared:
+            return
+        if force or self._dirty:
+            self.training_env.env_method("hacl_sync", self.learner.snapshot())
+            self._dirty = False
+            self._steps_since_sync = 0
+
+    def _log(self) -> None:
+        learner = self.learner
+        subgoal_rate, option_length = learner.option_statistics()
+        record = self.logger.record
+        record("hacl/frames", self.frames)
+        record("hacl/n_macros", learner.graph.n_macros)
+        record("hacl/n_targets", len(learner.targets))
+        record("hacl/stage", max(learner.targets.stage, 0))
+        record("hacl/target_success_rate", learner.targets.success_rate)
+        record("hacl/subgoal_success_rate", subgoal_rate)
+        record("hacl/option_length", option_length)
+        if self._returns:
+            record("hacl/ep_return", float(np.mean(self._returns)))
+
+
+def _innermost(venv: VecEnv) -> VecEnv:
+    while hasattr(venv, "venv"):
+        venv = venv.venv  # type: ignore[attr-defined]
+    return venv

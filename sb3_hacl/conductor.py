@@ -1,0 +1,170 @@
+"""
+High-level conductors (Section 3.2): HC-explore, HC-exploit and the random one.
+
+A conductor picks the next subgoal among the target set. Tables are indexed by *slots*, the
+positions of macro-states in the target set (append-only, so a slot always means the same
+macro-state), not by macro-state index, which keeps tables small: ``max_targets`` slots instead
+of ``max_macros``. Only the first ``n_t`` slots (the live target set) can be chosen.
+
+The context of a decision is ``(target slot, previous-subgoal slot)``: the paper's
+``A(t, m1, m2)`` for HC-explore. HC-exploit has no target and uses target slot 0 (its
+``A(m1, m2)``). The previous subgoal ``m1`` is the last subgoal *reached* in the episode, or
+``START`` (slot ``max_targets``) before any.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import numpy as np
+
+from sb3_hacl.validation import check_float, check_int
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One high-level decision and what it earned.
+
+    :param target: target slot of the context (0 for HC-exploit)
+    :param previous: previous-subgoal slot of the context (``START`` before any)
+    :param action: the chosen subgoal slot
+    :param n_live: target-set size when it was taken (the action mask)
+    :param reward: the conductor's reward for it (Eq. 2 for HC-explore, extrinsic for HC-exploit)
+    """
+
+    target: int
+    previous: int
+    action: int
+    n_live: int
+    reward: float
+
+
+class TabularConductor:
+    """
+    A tabular actor-critic over target-set slots, trained with A2C-style updates: discounted
+    returns over a high-level episode (bootstrapped by the critic if it did not end), advantage
+    ``R - V``, a softmax policy-gradient step on the logits with an entropy bonus ``beta``
+    (Eqs. 3-5), and a step of the critic towards ``R``.
+
+    :param max_targets: slots (the table size ``T``)
+    :param n_target_contexts: ``T`` for HC-explore (conditioned on the target), 1 for HC-exploit
+    :param learning_rate: step size of both tables
+    :param gamma: discount per decision
+    :param entropy: entropy weight ``beta``
+    """
+
+    def __init__(self, max_targets: int, n_target_contexts: int, learning_rate: float, gamma: float, entropy: float) -> None:
+        self.max_targets = check_int("max_targets", max_targets, minimum=1)
+        self.n_target_contexts = check_int("n_target_contexts", n_target_contexts, minimum=1)
+        self.learning_rate = check_float("learning_rate", learning_rate, minimum=0.0, min_inclusive=False)
+        self.gamma = check_float("gamma", gamma, minimum=0.0, maximum=1.0)
+        self.entropy = check_float("entropy", entropy, minimum=0.0)
+        shape = (self.n_target_contexts, self.max_targets + 1)
+        self.logits = np.zeros((*shape, self.max_targets))
+        self.values = np.zeros(shape)
+        self.updates = 0
+
+    @property
+    def start(self) -> int:
+        """The previous-subgoal slot before any subgoal was reached."""
+        return self.max_targets
+
+    def probabilities(self, target: int, previous: int, n_live: int) -> np.ndarray:
+        """The policy over the first ``n_live`` slots in a context."""
+        logits = self.logits[target, previous, :n_live]
+        shifted = np.exp(logits - logits.max())
+        return shifted / shifted.sum()
+
+    def act(self, target: int, previous: int, n_live: int, rng: np.random.Generator, deterministic: bool = False) -> int:
+        """Choose a subgoal slot among the first ``n_live``."""
+        if n_live < 1:
+            raise ValueError("the target set is empty: nothing to choose from")
+        if deterministic:
+            return int(np.argmax(self.logits[target, previous, :n_live]))
+        probs = self.probabilities(target, previous, n_live)
+        return int(min(np.searchsorted(np.cumsum(probs), rng.random() * probs.sum(), side="right"), n_live - 1))
+
+    def value(self, target: int, previous: int) -> float:
+        return float(self.values[target, previous])
+
+    def update(self, decisions: Sequence[Decision], bootstrap: float = 0.0) -> None:
+        """
+        One A2C update from a high-level episode (or a segment of one).
+
+        :param decisions: the decisions in order, with their rewards
+        :param bootstrap: value of the state after the last decision (0 if the episode ended)
+        """
+        running = float(bootstrap)
+        for decision in reversed(decisions):
+            running = decision.reward + self.gamma * running
+            t, m, a, n = decision.target, decision.previous, decision.action, decision.n_live
+            advantage = running - self.values[t, m]
+            probs = self.probabilities(t, m, n)
+            log_probs = np.log(np.maximum(probs, 1e-300))
+            entropy = -float(np.sum(probs * log_probs))
+            gradient = -advantage * probs
+            gradient[a] += advantage
+            gradient += self.entropy * (-probs * (log_probs + entropy))
+            self.logits[t, m, :n] += self.learning_rate * gradient
+            self.values[t, m] += self.learning_rate * advantage
+        self.updates += 1
+
+    # --- snapshots for other processes -------------------------------------------------------------
+    def live_state(self, n_live: int) -> dict[str, Any]:
+        """The part of the tables the first ``n_live`` slots use (for pushing to worker envs)."""
+        rows = np.r_[0:n_live, self.start]
+        targets = min(n_live, self.n_target_contexts)
+        return {
+            "n_live": n_live,
+            "logits": self.logits[:targets][:, rows, :n_live].astype(np.float32),
+            "values": self.values[:targets][:, rows].astype(np.float32),
+        }
+
+    def load_live_state(self, state: dict[str, Any]) -> None:
+        n_live = int(state["n_live"])
+        rows = np.r_[0:n_live, self.start]
+        targets = state["logits"].shape[0]
+        self.logits[:targets][:, rows, :n_live] = state["logits"]
+        self.values[:targets][:, rows] = state["values"]
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"logits": self.logits.copy(), "values": self.values.copy(), "updates": self.updates}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        if state["logits"].shape != self.logits.shape or state["values"].shape != self.values.shape:
+            raise ValueError(
+                f"conductor tables have shape {state['logits'].shape}, expected {self.logits.shape}; "
+                "max_targets differs from the saved one"
+            )
+        self.logits = np.array(state["logits"], dtype=float)
+        self.values = np.array(state["values"], dtype=float)
+        self.updates = int(state.get("updates", 0))
+
+
+class RandomConductor(TabularConductor):
+    """The paper's HACL-random: a uniform choice among the live slots; learns nothing."""
+
+    def act(self, target: int, previous: int, n_live: int, rng: np.random.Generator, deterministic: bool = False) -> int:
+        if n_live < 1:
+            raise ValueError("the target set is empty: nothing to choose from")
+        return int(rng.integers(n_live))
+
+    def update(self, decisions: Sequence[Decision], bootstrap: float = 0.0) -> None:
+        self.updates += 1
+
+
+def make_conductor(
+    kind: str,
+    max_targets: int,
+    explore: bool,
+    learning_rate: float,
+    gamma: float,
+    entropy: float,
+) -> TabularConductor:
+    """HC-explore (``explore=True``, conditioned on the target) or HC-exploit, tabular or random."""
+    cls: Optional[type[TabularConductor]] = {"tabular": TabularConductor, "random": RandomConductor}.get(kind)
+    if cls is None:
+        raise ValueError(f"conductor must be 'tabular' or 'random', got {kind!r}")
+    return cls(max_targets, max_targets if explore else 1, learning_rate, gamma, entropy)

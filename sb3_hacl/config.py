@@ -1,0 +1,279 @@
+"""HACL hyperparameters, the paper's presets (Table B.4) and the ablation flags."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Optional, Union
+
+from sb3_hacl.curriculum import ExponentialBudget
+from sb3_hacl.validation import check_float, check_int
+
+GOAL_ENCODINGS = ("onehot", "relative")
+CONDUCTORS = ("tabular", "random")
+
+
+@dataclass(frozen=True)
+class HACLConfig:
+    """
+    Every HACL hyperparameter, with the paper's symbols.
+
+    :param delta: state-graph threshold (``delta``)
+    :param clip_length: trailing positions dropped before a death (``l``)
+    :param max_macros: graph capacity and one-hot size (``M``)
+    :param initial_targets: first target-set size (``m1``)
+    :param expand_count: macro-states added per expansion (``K``)
+    :param sample_window: HC-explore targets come from the last ``n`` targets (``n``)
+    :param success_threshold: expansion success rate (``p``)
+    :param success_window: attempts the success rate is measured over
+    :param decision_budget: ``D``: ``None``, a number, or ``{"base": b, "factor": f}`` for
+        ``b * f**stage``
+    :param fill_covered: once every macro-state is covered, keep adding non-target macro-states
+        in index order (our extension; see :class:`~sb3_hacl.curriculum.TargetSet`)
+    :param max_targets: conductor table size: the target set never grows beyond it
+    :param n_explore: how many of the training envs run HC-explore (the rest run HC-exploit)
+    :param alpha: executor reward mix (``alpha``, Eq. 6)
+    :param gamma: conductor discount per high-level decision (``gamma``)
+    :param entropy: conductor entropy weight (``beta``)
+    :param c1: HC-explore target bonus (Eq. 2)
+    :param c2: executor subgoal reward and extrinsic clip (Eq. 6)
+    :param c3: executor step cost (Eq. 6)
+    :param conductor_lr: conductor learning rate (tabular: a step on the logits and values)
+    :param option_steps: executor step limit per option (``s``)
+    :param goal_encoding: ``"onehot"`` (the paper) or ``"relative"`` (subgoal position minus
+        agent position, times ``goal_scale``)
+    :param goal_scale: scale of the relative encoding
+    :param conductor: ``"tabular"`` or ``"random"`` (the paper's HACL-random)
+    :param seed_episodes: random-walk episodes that seed the graph before training
+    :param conductor_n_steps: conductor updates at least every this many decisions per env
+    :param sync_interval: steps between state pushes to out-of-process envs
+    :param fixed_targets: NoCL: a fixed target set (macro indices of ``fixed_graph``), never expanded
+    :param fixed_graph: NoCL: path of a saved state graph providing the hierarchy
+    """
+
+    delta: float = math.sqrt(2)
+    clip_length: int = 0
+    max_macros: int = 256
+    initial_targets: int = 6
+    expand_count: int = 3
+    sample_window: int = 6
+    success_threshold: float = 0.5
+    success_window: int = 20
+    decision_budget: Union[int, dict[str, float], None] = None
+    fill_covered: bool = False
+    max_targets: int = 64
+    n_explore: int = 2
+    alpha: float = 0.5
+    gamma: float = 0.99
+    entropy: float = 0.02
+    c1: float = 2.0
+    c2: float = 5.0
+    c3: float = 0.1
+    conductor_lr: float = 0.5
+    option_steps: int = 40
+    goal_encoding: str = "relative"
+    goal_scale: float = 0.1
+    conductor: str = "tabular"
+    seed_episodes: int = 200
+    conductor_n_steps: int = 20
+    sync_interval: int = 256
+    fixed_targets: Optional[tuple[int, ...]] = None
+    fixed_graph: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        check_float("delta", self.delta, minimum=0.0)
+        check_int("clip_length", self.clip_length, minimum=0)
+        check_int("max_macros", self.max_macros, minimum=2)
+        check_int("initial_targets", self.initial_targets, minimum=1)
+        check_int("expand_count", self.expand_count, minimum=1)
+        check_int("sample_window", self.sample_window, minimum=1)
+        check_float("success_threshold", self.success_threshold, minimum=0.0, maximum=1.0, min_inclusive=False)
+        check_int("success_window", self.success_window, minimum=1)
+        if isinstance(self.decision_budget, dict):
+            unknown = set(self.decision_budget) - {"base", "factor"}
+            if unknown:
+                raise ValueError(f"decision_budget accepts keys 'base' and 'factor', got {sorted(unknown)}")
+        elif self.decision_budget is not None:
+            check_int("decision_budget", self.decision_budget, minimum=1)
+        check_int("max_targets", self.max_targets, minimum=1)
+        if self.initial_targets > self.max_targets:
+            raise ValueError(f"initial_targets ({self.initial_targets}) must be <= max_targets ({self.max_targets})")
+        if self.max_targets > self.max_macros:
+            raise ValueError(f"max_targets ({self.max_targets}) must be <= max_macros ({self.max_macros})")
+        check_int("n_explore", self.n_explore, minimum=0)
+        check_float("alpha", self.alpha, minimum=0.0, maximum=1.0, min_inclusive=False)
+        check_float("gamma", self.gamma, minimum=0.0, maximum=1.0)
+        check_float("entropy", self.entropy, minimum=0.0)
+        check_float("c1", self.c1, minimum=0.0, min_inclusive=False)
+        check_float("c2", self.c2, minimum=0.0, min_inclusive=False)
+        check_float("c3", self.c3, minimum=0.0)
+        check_float("conductor_lr", self.conductor_lr, minimum=0.0, min_inclusive=False)
+        check_int("option_steps", self.option_steps, minimum=1)
+        if self.goal_encoding not in GOAL_ENCODINGS:
+            raise ValueError(f"goal_encoding must be one of {GOAL_ENCODINGS}, got {self.goal_encoding!r}")
+        check_float("goal_scale", self.goal_scale, minimum=0.0, min_inclusive=False)
+        if self.conductor not in CONDUCTORS:
+            raise ValueError(f"conductor must be one of {CONDUCTORS}, got {self.conductor!r}")
+        check_int("seed_episodes", self.seed_episodes, minimum=0)
+        check_int("conductor_n_steps", self.conductor_n_steps, minimum=1)
+        check_int("sync_interval", self.sync_interval, minimum=1)
+        if (self.fixed_targets is None) != (self.fixed_graph is None):
+            raise ValueError("fixed_targets and fixed_graph (NoCL) must be given together")
+
+    def budget(self) -> Union[int, ExponentialBudget, None]:
+        """The decision budget as :class:`~sb3_hacl.curriculum.TargetSet` takes it."""
+        if isinstance(self.decision_budget, dict):
+            return ExponentialBudget(
+                int(self.decision_budget.get("base", 10_000)), float(self.decision_budget.get("factor", 2.0))
+            )
+        return self.decision_budget
+
+    def replace(self, **changes: Any) -> HACLConfig:
+        """A copy with some fields changed (validated again)."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise TypeError(
+                f"unknown HACL parameter(s) {sorted(unknown)}; known: {sorted(f.name for f in dataclasses.fields(self))}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        values = dataclasses.asdict(self)
+        if values["fixed_targets"] is not None:
+            values["fixed_targets"] = list(values["fixed_targets"])
+        return values
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> HACLConfig:
+        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
+        if unknown:
+            raise TypeError(
+                f"unknown HACL parameter(s) {sorted(unknown)}; known: {sorted(f.name for f in dataclasses.fields(cls))}"
+            )
+        values = dict(values)
+        if values.get("fixed_targets") is not None:
+            values["fixed_targets"] = tuple(int(t) for t in values["fixed_targets"])
+        return cls(**values)
+
+
+_PAPER_COMMON: dict[str, Any] = {
+    "alpha": 0.5,
+    "gamma": 0.99,
+    "entropy": 0.02,
+    "c1": 2.0,
+    "c2": 5.0,
+    "option_steps": 40,
+    "goal_encoding": "onehot",
+    "conductor_lr": 5e-5,
+}
+
+#: Table B.4 of the paper, as published (its learning rate 5e-5 was for Adam on A3C).
+PAPER_PRESETS: dict[str, HACLConfig] = {
+    "chain-paper": HACLConfig(
+        delta=0.0,
+        clip_length=0,
+        initial_targets=2,
+        expand_count=1,
+        sample_window=2,
+        success_threshold=0.2,
+        decision_budget={"base": 10_000, "factor": 2.0},
+        n_explore=4,
+        c3=0.1,
+        fill_covered=True,
+        **_PAPER_COMMON,
+    ),
+    "maze15-paper": HACLConfig(
+        delta=math.sqrt(2),
+        initial_targets=6,
+        expand_count=3,
+        sample_window=6,
+        success_threshold=0.5,
+        decision_budget=None,
+        n_explore=2,
+        c3=0.1,
+        **_PAPER_COMMON,
+    ),
+    "maze20-paper": HACLConfig(
+        delta=math.sqrt(2),
+        initial_targets=6,
+        expand_count=3,
+        sample_window=6,
+        success_threshold=0.5,
+        decision_budget=None,
+        n_explore=3,
+        c3=0.1,
+        **_PAPER_COMMON,
+    ),
+    "montezuma-paper": HACLConfig(
+        delta=20.0,
+        clip_length=30,
+        initial_targets=6,
+        expand_count=2,
+        sample_window=6,
+        success_threshold=0.4,
+        decision_budget=2500,
+        n_explore=1,
+        c3=0.0,
+        **{**_PAPER_COMMON, "option_steps": 300},
+    ),
+}
+
+#: Our defaults: the paper's structure, with a tabular conductor step size that learns in our budget
+#: and the relative subgoal encoding.
+PRESETS: dict[str, HACLConfig] = {
+    **PAPER_PRESETS,
+    "chain": PAPER_PRESETS["chain-paper"].replace(
+        conductor_lr=0.5, goal_encoding="relative", goal_scale=0.1, decision_budget=2_000
+    ),
+    "maze15": PAPER_PRESETS["maze15-paper"].replace(conductor_lr=0.5, goal_encoding="relative", goal_scale=0.1),
+    "maze20": PAPER_PRESETS["maze20-paper"].replace(conductor_lr=0.5, goal_encoding="relative", goal_scale=0.1),
+    "montezuma": PAPER_PRESETS["montezuma-paper"].replace(conductor_lr=0.5, goal_encoding="relative", goal_scale=0.01),
+}
+
+#: Which preset a task uses by default.
+TASK_PRESETS = {
+    "HACL/StochasticChain-v0": "chain",
+    "HACL/Maze15-v0": "maze15",
+    "HACL/Maze20-v0": "maze20",
+    "ALE/MontezumaRevenge-v5": "montezuma",
+}
+
+ABLATIONS = ("none", "noabs", "no2hl", "random")
+
+
+def get_preset(name: str) -> HACLConfig:
+    """A preset by name (see :data:`PRESETS`)."""
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; available: {sorted(PRESETS)}")
+    return PRESETS[name]
+
+
+def apply_ablation(config: HACLConfig, ablation: str) -> HACLConfig:
+    """
+    The paper's ablations as flags: ``noabs`` (``delta = 0``), ``no2hl`` (no HC-explore envs),
+    ``random`` (random high level). NoCL needs a saved graph: set ``fixed_graph`` and
+    ``fixed_targets`` instead.
+    """
+    if ablation not in ABLATIONS:
+        raise ValueError(f"ablation must be one of {ABLATIONS}, got {ablation!r}")
+    if ablation == "noabs":
+        return config.replace(delta=0.0)
+    if ablation == "no2hl":
+        return config.replace(n_explore=0)
+    if ablation == "random":
+        return config.replace(conductor="random")
+    return config
+
+
+def resolve_config(config: Union[HACLConfig, dict[str, Any], str, None]) -> HACLConfig:
+    """A config from a config, a dict of its fields (e.g. from YAML), a preset name, or ``None`` (defaults)."""
+    if config is None:
+        return HACLConfig()
+    if isinstance(config, HACLConfig):
+        return config
+    if isinstance(config, str):
+        return get_preset(config)
+    if isinstance(config, dict):
+        return HACLConfig.from_dict(config)
+    raise TypeError(f"config must be an HACLConfig, a dict of its fields or a preset name, got {type(config).__name__}")

@@ -1,0 +1,199 @@
+"""The ``HACL`` facade: task env, wrapper stack, executor, callback and training in one object."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Optional, Union
+
+import gymnasium as gym
+from stable_baselines3 import A2C, DQN, PPO
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+from sb3_hacl.callbacks import HACLCallback
+from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
+from sb3_hacl.delta import make_task_env
+from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.positions import PositionFn
+from sb3_hacl.validation import check_int
+from sb3_hacl.wrappers import make_hacl_env
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "a2c": A2C, "dqn": DQN}
+
+#: Executor hyperparameters for the paper's small tasks (one-hot cell plus subgoal input); anything
+#: passed as ``algo_kwargs`` overrides them. Chosen by short runs on Maze15 (docs/hierarchy.md).
+EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "n_steps": 128,
+        "batch_size": 256,
+        "n_epochs": 4,
+        "learning_rate": 1e-3,
+        "ent_coef": 0.01,
+        "policy_kwargs": {"net_arch": [64, 64]},
+    },
+    "a2c": {"n_steps": 8, "learning_rate": 1e-3, "ent_coef": 0.01, "policy_kwargs": {"net_arch": [64, 64]}},
+    "dqn": {
+        "learning_rate": 5e-4,
+        "buffer_size": 100_000,
+        "learning_starts": 5_000,
+        "batch_size": 128,
+        "train_freq": 4,
+        "target_update_interval": 2_000,
+        "exploration_fraction": 0.2,
+        "exploration_final_eps": 0.05,
+        "policy_kwargs": {"net_arch": [64, 64]},
+    },
+}
+
+
+class HACL:
+    """
+    Train HACL with any SB3 algorithm as the executor.
+
+    >>> agent = HACL("HACL/Maze15-v0", algo="ppo", seed=0)
+    >>> agent.learn(1_000_000)          # frames, graph seeding included
+    >>> agent.save("maze15.zip")        # a HierarchicalPolicy file
+
+    :param env: a gymnasium id, or a function returning a new task env
+    :param algo: ``"ppo"``, ``"a2c"``, ``"dqn"`` or any SB3 algorithm class taking ``MultiInputPolicy``
+    :param config: HACL hyperparameters: a config, a dict of fields, or a preset name; ``None``
+        uses the task's preset (:data:`~sb3_hacl.config.TASK_PRESETS`), else the defaults
+    :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
+    :param vec_env: ``"dummy"`` (one process) or ``"subproc"``
+    :param seed: seed of everything (envs, executor, seeding walks, subgoal sampling)
+    :param algo_kwargs: executor keyword arguments (override :data:`EXECUTOR_DEFAULTS`)
+    :param env_kwargs: keyword arguments of ``gym.make``
+    :param position_fn: how to locate the agent (detected for known envs)
+    :param verbose: 0 quiet, 1 curriculum events and SB3's logs
+    :param tensorboard_log: SB3's TensorBoard folder
+    """
+
+    def __init__(
+        self,
+        env: Union[str, Callable[[], gym.Env]],
+        algo: Union[str, type[BaseAlgorithm]] = "ppo",
+        config: Union[HACLConfig, dict[str, Any], str, None] = None,
+        n_envs: int = 6,
+        vec_env: str = "dummy",
+        seed: int = 0,
+        algo_kwargs: Optional[dict[str, Any]] = None,
+        env_kwargs: Optional[dict[str, Any]] = None,
+        position_fn: Union[str, PositionFn, None] = None,
+        verbose: int = 0,
+        tensorboard_log: Optional[str] = None,
+    ) -> None:
+        check_int("n_envs", n_envs, minimum=1)
+        if vec_env not in ("dummy", "subproc"):
+            raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+        if config is None and isinstance(env, str) and env in TASK_PRESETS:
+            config = TASK_PRESETS[env]
+        self.config = resolve_config(config)
+        if self.config.n_explore > n_envs:
+            raise ValueError(f"config.n_explore={self.config.n_explore} exceeds n_envs={n_envs}")
+        self.algo_class = _resolve_algo(algo)
+        self.env_id = env if isinstance(env, str) else getattr(env, "__name__", "custom")
+        self.seed = seed
+        env_kwargs = dict(env_kwargs or {})
+        self.env_kwargs = env_kwargs
+        make_task: Callable[[], gym.Env] = (lambda: make_task_env(env, **env_kwargs)) if isinstance(env, str) else env
+        self.make_task = make_task
+        config_ = self.config
+        factories: list[Callable[[], gym.Env]] = [
+            _EnvFactory(make_task, config_, EXPLORE if i < config_.n_explore else EXPLOIT, position_fn, seed + i)
+            for i in range(n_envs)
+        ]
+        self.env: VecEnv = SubprocVecEnv(factories) if vec_env == "subproc" else DummyVecEnv(factories)
+        self.env.seed(seed)
+        defaults = EXECUTOR_DEFAULTS.get(self.algo_class.__name__.lower(), {})
+        kwargs = {**defaults, **(algo_kwargs or {})}
+        self.model = self.algo_class(
+            "MultiInputPolicy", self.env, seed=seed, verbose=verbose, tensorboard_log=tensorboard_log, **kwargs
+        )
+        self.learner = HACLLearner(self.config)
+        self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
+        self.verbose = verbose
+
+    @property
+    def frames(self) -> int:
+        """Environment steps so far: graph seeding plus executor training."""
+        return self.learner.seed_frames + int(self.model.num_timesteps)
+
+    def seed_graph(self) -> int:
+        """Run the random-walk seeding now (otherwise the first ``learn`` does); returns its frames."""
+        if self.learner.ready or self.config.seed_episodes == 0:
+            return 0
+        walks = self.env.env_method("hacl_random_walks", self.config.seed_episodes, self.seed, indices=[0])[0]
+        self.learner.seed(walks.trajectories, walks.frames)
+        return walks.frames
+
+    def learn(
+        self,
+        total_frames: int,
+        callback: Optional[BaseCallback] = None,
+        progress_bar: bool = False,
+        log_interval: int = 1,
+    ) -> HACL:
+        """
+        Train until ``total_frames`` environment steps in all, seeding included (repeated calls
+        continue the run up to the new total).
+
+        :param total_frames: the frame budget of the whole run so far
+        :param callback: more SB3 callbacks (e.g. an ``EvalCallback``)
+        :param progress_bar: SB3's progress bar
+        :param log_interval: SB3's log interval
+        """
+        check_int("total_frames", total_frames, minimum=1)
+        self.seed_graph()
+        remaining = total_frames - self.frames
+        if remaining <= 0:
+            return self
+        callbacks: BaseCallback = self.callback if callback is None else CallbackList([self.callback, callback])
+        self.model.learn(
+            remaining,
+            callback=callbacks,
+            progress_bar=progress_bar,
+            log_interval=log_interval,
+            reset_num_timesteps=False,
+        )
+        return self
+
+    def policy(self) -> HierarchicalPolicy:
+        """The trained agent: HC-exploit plus the executor."""
+        metadata = {"env_id": self.env_id, "env_kwargs": self.env_kwargs, "frames": self.frames, "seed": self.seed}
+        return HierarchicalPolicy(self.model, self.learner, metadata)
+
+    def save(self, path: str) -> None:
+        """Save the trained agent as one :class:`HierarchicalPolicy` file."""
+        self.policy().save(path)
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class _EnvFactory:
+    """A picklable env factory (SubprocVecEnv sends it to the worker)."""
+
+    def __init__(
+        self,
+        make_task: Callable[[], gym.Env],
+        config: HACLConfig,
+        role: str,
+        position_fn: Union[str, PositionFn, None],
+        seed: int,
+    ) -> None:
+        self.make_task, self.config, self.role, self.position_fn, self.seed = make_task, config, role, position_fn, seed
+
+    def __call__(self) -> gym.Env:
+        return make_hacl_env(self.make_task(), self.config, role=self.role, position_fn=self.position_fn, seed=self.seed)
+
+
+def _resolve_algo(algo: Union[str, type[BaseAlgorithm]]) -> type[BaseAlgorithm]:
+    if isinstance(algo, str):
+        if algo.lower() not in ALGORITHMS:
+            raise ValueError(f"algo must be one of {sorted(ALGORITHMS)} or an SB3 algorithm class, got {algo!r}")
+        return ALGORITHMS[algo.lower()]
+    if isinstance(algo, type) and issubclass(algo, BaseAlgorithm):
+        return algo
+    raise TypeError(f"algo must be a name or an SB3 algorithm class, got {algo!r}")

@@ -1,0 +1,201 @@
+"""
+The learner state: graph, target set and conductors, and how reports from the envs change it.
+
+One :class:`HACLLearner` is authoritative (the one :class:`~sb3_hacl.callbacks.HACLCallback`
+owns: the single writer). Envs in the same process hold a reference to it; envs in other
+processes hold a replica refreshed from :meth:`HACLLearner.snapshot`. Macro-state indices and
+target slots are the owner's, so every env agrees on them.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections import deque
+from collections.abc import Sequence
+from typing import Any, Optional
+
+import numpy as np
+
+from sb3_hacl.conductor import Decision, TabularConductor, make_conductor
+from sb3_hacl.config import HACLConfig
+from sb3_hacl.curriculum import TargetSet
+from sb3_hacl.graph import StateGraph
+from sb3_hacl.rewards import explore_reward
+
+EXPLORE, EXPLOIT = "explore", "exploit"
+
+
+class HACLLearner:
+    """
+    :param config: the hyperparameters
+    :param graph: a graph to start from (NoCL passes the saved one); a new empty graph otherwise
+    """
+
+    def __init__(self, config: HACLConfig, graph: Optional[StateGraph] = None) -> None:
+        self.config = config
+        if graph is None and config.fixed_graph is not None:
+            graph = StateGraph.load(config.fixed_graph)
+        self.graph = graph if graph is not None else StateGraph(config.delta, config.clip_length, config.max_macros)
+        self.targets = TargetSet(
+            config.initial_targets,
+            config.expand_count,
+            config.sample_window,
+            config.success_threshold,
+            config.success_window,
+            config.budget(),
+            config.fill_covered,
+        )
+        self.fixed_targets = config.fixed_targets is not None
+        if self.fixed_targets:
+            self._install_fixed_targets(config.fixed_targets)  # type: ignore[arg-type]
+        kind, lr = config.conductor, config.conductor_lr
+        self.conductors: dict[str, TabularConductor] = {
+            EXPLORE: make_conductor(kind, config.max_targets, True, lr, config.gamma, config.entropy),
+            EXPLOIT: make_conductor(kind, config.max_targets, False, lr, config.gamma, config.entropy),
+        }
+        self.seed_frames = 0
+        self._pending: dict[int, list[Decision]] = {}
+        self._option_stats: deque[tuple[bool, int]] = deque(maxlen=500)
+        self._capacity_warned = False
+
+    # --- read access used by the wrappers ------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        """Whether there is a target set to choose subgoals from."""
+        return len(self.targets.targets) > 0
+
+    @property
+    def n_live(self) -> int:
+        return min(len(self.targets), self.config.max_targets)
+
+    def macro_of_slot(self, slot: int) -> int:
+        return self.targets.targets[slot]
+
+    def explore_slots(self) -> list[int]:
+        """Slots HC-explore draws its target from: the last ``n`` of the live target set."""
+        n_live = self.n_live
+        return list(range(max(0, n_live - self.config.sample_window), n_live))
+
+    # --- seeding -----------------------------------------------------------------------------------
+    def seed(self, trajectories: Sequence[np.ndarray], frames: int) -> None:
+        """Algorithm 3, lines 1-3: build the first graph from random walks, then ExpandT(m1)."""
+        if not self.fixed_targets:
+            for trajectory in trajectories:
+                self.graph.update(trajectory)
+        self.seed_frames += int(frames)
+        if not self.targets.initialized and not self.fixed_targets:
+            self.targets.initialize(self.graph, frames=self.seed_frames)
+
+    def _install_fixed_targets(self, targets: Sequence[int]) -> None:
+        for target in targets:
+            if not 0 <= target < self.graph.n_macros:
+                raise ValueError(
+                    f"fixed target {target} is not a macro-state of the fixed graph (0..{self.graph.n_macros - 1})"
+                )
+        self.targets.targets = [int(t) for t in targets]
+        self.targets.history = []
+        self.targets._record(self.graph, tuple(self.targets.targets), "fixed", 0)
+
+    # --- reports from the envs ------------------------------------------------------------------------
+    def apply_trajectory(self, positions: np.ndarray, clip_length: int) -> int:
+        """A trajectory chunk from a :class:`~sb3_hacl.wrappers.GraphRecorder`; returns macro-states added."""
+        if self.fixed_targets:
+            return 0
+        return self.graph.update(positions, clip_length=clip_length)
+
+    def apply_option(self, env_index: int, report: dict[str, Any], frames: Optional[int] = None) -> tuple[int, ...]:
+        """
+        An option's outcome from an env: train the conductor at the end of its high-level episode
+        (or every ``conductor_n_steps`` decisions), count the decision, and on HC-explore episode
+        ends record the target attempt and apply the expansion rule.
+
+        :return: macro-states added to the target set (usually none)
+        """
+        self._option_stats.append((bool(report["reached"]), int(report["steps"])))
+        if report.get("action") is None:  # no target set yet: nothing was decided
+            return ()
+        role = report["role"]
+        reward = float(
+            explore_reward(report["target_reached"], report["extrinsic"], self.config.c1)
+            if role == EXPLORE
+            else report["extrinsic"]
+        )
+        decision = Decision(report["target"], report["previous"], report["action"], report["n_live"], reward)
+        pending = self._pending.setdefault(env_index, [])
+        pending.append(decision)
+        self.targets.record_decisions(1)
+        conductor = self.conductors[role]
+        if report["hl_end"] or len(pending) >= self.config.conductor_n_steps:
+            bootstrap = 0.0 if report["hl_terminal"] else conductor.value(report["target"], report["next_previous"])
+            conductor.update(pending, bootstrap)
+            pending.clear()
+        added: tuple[int, ...] = ()
+        if role == EXPLORE and report["hl_end"] and not self.fixed_targets:
+            self.targets.record_attempt(report["target_macro"], bool(report["target_reached"]))
+            added = self._maybe_expand(frames)
+        elif role == EXPLOIT and report["hl_end"] and not self.fixed_targets and self.config.n_explore == 0:
+            added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
+        return added
+
+    def _maybe_expand(self, frames: Optional[int]) -> tuple[int, ...]:
+        if len(self.targets) >= self.config.max_targets:
+            if not self._capacity_warned:
+                warnings.warn(
+                    f"the target set reached max_targets={self.config.max_targets} and stops growing; raise max_targets",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                self._capacity_warned = True
+            return ()
+        return self.targets.maybe_expand(self.graph, frames=frames)
+
+    def forget_pending(self, env_index: int) -> None:
+        """Drop an env's untrained decisions (e.g. when its role changes)."""
+        self._pending.pop(env_index, None)
+
+    # --- statistics -------------------------------------------------------------------------------------
+    def option_statistics(self) -> tuple[float, float]:
+        """Subgoal success rate and mean option length over the last 500 options."""
+        if not self._option_stats:
+            return float("nan"), float("nan")
+        reached, steps = zip(*self._option_stats, strict=True)
+        return float(np.mean(reached)), float(np.mean(steps))
+
+    # --- snapshots ----------------------------------------------------------------------------------------
+    def snapshot(self) -> dict[str, Any]:
+        """What a worker env needs to act: graph, targets, and the live part of the conductors."""
+        n_live = self.n_live
+        return {
+            "graph": self.graph.state_dict(),
+            "targets": list(self.targets.targets),
+            "conductors": {role: c.live_state(n_live) for role, c in self.conductors.items()},
+        }
+
+    def load_snapshot(self, snapshot: dict[str, Any]) -> None:
+        """Replace this replica's state by the owner's snapshot."""
+        self.graph = StateGraph.from_state_dict(snapshot["graph"])
+        self.targets.targets = list(snapshot["targets"])
+        for role, state in snapshot["conductors"].items():
+            self.conductors[role].load_live_state(state)
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything, for saving (graph and tables in full)."""
+        return {
+            "config": self.config.to_dict(),
+            "graph": self.graph.state_dict(),
+            "targets": self.targets.state_dict(),
+            "conductors": {role: c.state_dict() for role, c in self.conductors.items()},
+            "seed_frames": self.seed_frames,
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> HACLLearner:
+        config = HACLConfig.from_dict(state["config"])
+        learner = cls(config.replace(fixed_targets=None, fixed_graph=None), StateGraph.from_state_dict(state["graph"]))
+        learner.config = config
+        learner.fixed_targets = config.fixed_targets is not None
+        learner.targets.load_state_dict(state["targets"])
+        for role, conductor_state in state["conductors"].items():
+            learner.conductors[role].load_state_dict(conductor_state)
+        learner.seed_frames = int(state["seed_frames"])
+        return learner

@@ -1,0 +1,146 @@
+"""
+Options: one high-level decision and the executor's run towards it.
+
+Shared by the training wrapper (:class:`~sb3_hacl.wrappers.HACLOptionWrapper`) and the trained
+agent (:class:`~sb3_hacl.policy.HierarchicalPolicy`), so both follow the same rules:
+
+- an option lasts at least one executor step, and ends when the agent's nearest macro-state is the
+  subgoal (reached), after ``option_steps`` steps (exceeded), or when the real episode ends;
+- the context of the next decision is the last subgoal *reached* (``START`` before any): after an
+  exceeded option the conductor decides again from the same context.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+from gymnasium import spaces
+
+from sb3_hacl.learner import EXPLORE, HACLLearner
+
+#: Bound of the relative goal boxes (positions are scaled; anything sane is far inside).
+_GOAL_BOUND = 1e6
+
+
+@dataclass
+class OptionState:
+    """Where one env stands in the hierarchy.
+
+    :param previous: slot of the last reached subgoal (``max_targets`` = START before any)
+    :param subgoal: slot of the current subgoal (``None`` before the target set exists)
+    :param target: HC-explore's target slot (``None`` for HC-exploit)
+    :param steps: executor steps in the current option
+    :param extrinsic: extrinsic reward accumulated in the current option
+    :param target_hit: HC-explore's target was reached during the current option
+    """
+
+    previous: int
+    subgoal: Optional[int] = None
+    target: Optional[int] = None
+    steps: int = 0
+    extrinsic: float = 0.0
+    target_hit: bool = False
+
+
+def new_episode(learner: HACLLearner, role: str, rng: np.random.Generator) -> OptionState:
+    """State at a real episode start; HC-explore draws a target from the last ``n`` targets."""
+    state = OptionState(previous=learner.config.max_targets)
+    if role == EXPLORE and learner.ready:
+        slots = learner.explore_slots()
+        state.target = slots[int(rng.integers(len(slots)))]
+    return state
+
+
+def decide(learner: HACLLearner, role: str, state: OptionState, rng: np.random.Generator, deterministic: bool) -> None:
+    """Start an option: the conductor of ``role`` picks the subgoal slot (none without targets)."""
+    state.steps, state.extrinsic, state.target_hit = 0, 0.0, False
+    if not learner.ready:
+        state.subgoal = None
+        return
+    n_live = learner.n_live
+    if state.target is None and role == EXPLORE:
+        slots = learner.explore_slots()
+        state.target = slots[int(rng.integers(len(slots)))]
+    target = 0 if role != EXPLORE else state.target
+    state.subgoal = learner.conductors[role].act(target, state.previous, n_live, rng, deterministic)  # type: ignore[arg-type]
+
+
+def advance(learner: HACLLearner, state: OptionState, nearest: int, extrinsic: float) -> tuple[bool, bool]:
+    """
+    Account for one executor step that ended with the agent nearest to macro-state ``nearest``.
+
+    :return: ``(reached, exceeded)`` for this step
+    """
+    state.steps += 1
+    state.extrinsic += extrinsic
+    reached = state.subgoal is not None and nearest >= 0 and nearest == learner.macro_of_slot(state.subgoal)
+    if state.target is not None and nearest >= 0 and nearest == learner.macro_of_slot(state.target):
+        state.target_hit = True
+    exceeded = not reached and state.steps >= learner.config.option_steps
+    return reached, exceeded
+
+
+class GoalEncoder:
+    """
+    The executor's ``desired_goal`` and ``achieved_goal``.
+
+    - ``"onehot"`` (the paper): one-hot over ``max_macros`` of the subgoal and of the agent's nearest
+      macro-state. Works with ``HerReplayBuffer``.
+    - ``"relative"``: ``desired_goal = (subgoal position - agent position) * scale`` and
+      ``achieved_goal = agent position * scale``. It generalises to new macro-states (no new input
+      unit), but HER's relabelling does not apply to it.
+
+    :param encoding: ``"onehot"`` or ``"relative"``
+    :param max_macros: one-hot size
+    :param position_dim: dimension of agent positions
+    :param scale: position scale of the relative encoding
+    """
+
+    def __init__(self, encoding: str, max_macros: int, position_dim: int, scale: float) -> None:
+        if encoding not in ("onehot", "relative"):
+            raise ValueError(f"goal_encoding must be 'onehot' or 'relative', got {encoding!r}")
+        self.encoding = encoding
+        self.max_macros = max_macros
+        self.position_dim = position_dim
+        self.scale = scale
+
+    def spaces(self) -> tuple[spaces.Box, spaces.Box]:
+        if self.encoding == "onehot":
+            box = spaces.Box(0.0, 1.0, (self.max_macros,), dtype=np.float32)
+            return box, box
+        box = spaces.Box(-_GOAL_BOUND, _GOAL_BOUND, (self.position_dim,), dtype=np.float32)
+        return box, box
+
+    def encode(
+        self, learner: HACLLearner, subgoal_slot: Optional[int], position: np.ndarray, nearest: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self.encoding == "onehot":
+            desired = np.zeros(self.max_macros, dtype=np.float32)
+            achieved = np.zeros(self.max_macros, dtype=np.float32)
+            if subgoal_slot is not None:
+                desired[learner.macro_of_slot(subgoal_slot)] = 1.0
+            if nearest >= 0:
+                achieved[nearest] = 1.0
+            return desired, achieved
+        achieved = (np.asarray(position, dtype=np.float32) * self.scale).astype(np.float32)
+        if subgoal_slot is None:
+            return np.zeros(self.position_dim, dtype=np.float32), achieved
+        goal = learner.graph.positions[learner.macro_of_slot(subgoal_slot)]
+        desired = ((goal - position) * self.scale).astype(np.float32)
+        return np.clip(desired, -_GOAL_BOUND, _GOAL_BOUND), np.clip(achieved, -_GOAL_BOUND, _GOAL_BOUND)
+
+    def reached(self, learner: HACLLearner, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """Vectorised: whether ``achieved`` is in the subgoal's macro-state (for ``compute_reward``)."""
+        achieved = np.atleast_2d(achieved)
+        desired = np.atleast_2d(desired)
+        if self.encoding == "onehot":
+            return (desired.max(axis=1) > 0) & (achieved.argmax(axis=1) == desired.argmax(axis=1)) & (achieved.max(axis=1) > 0)
+        if learner.graph.n_macros == 0:
+            return np.zeros(len(achieved), dtype=bool)
+        agent = achieved / self.scale
+        goal = agent + desired / self.scale
+        agent_macro, _ = learner.graph.nearest(agent.astype(float))
+        goal_macro, _ = learner.graph.nearest(goal.astype(float))
+        return (agent_macro == goal_macro) & np.any(desired != 0, axis=1)

@@ -1,0 +1,275 @@
+"""The trained agent: HC-exploit plus the executor, as a drop-in SB3-style policy."""
+
+from __future__ import annotations
+
+import importlib
+import io
+import json
+import zipfile
+from typing import Any, Optional, Union
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_hacl._version import package_version
+from sb3_hacl.graph import StateGraph
+from sb3_hacl.io_utils import PathLike, atomic_write
+from sb3_hacl.learner import EXPLOIT, HACLLearner
+from sb3_hacl.options import GoalEncoder, OptionState, advance, decide
+from sb3_hacl.positions import PositionFn
+from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
+
+FORMAT = "sb3-hacl/hierarchical-policy"
+FORMAT_VERSION = 1
+
+
+class PositionObservation(gym.ObservationWrapper):
+    """
+    The evaluation wrapper: ``Dict(observation=task observation, agent_position=position)``, the
+    input :class:`HierarchicalPolicy` needs (it must know where the agent is to track its options).
+    Use :func:`make_eval_env` to build it.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        dim = int(env.get_wrapper_attr("position_dim"))
+        self.observation_space = spaces.Dict(
+            {
+                "observation": env.observation_space,
+                "agent_position": spaces.Box(-np.inf, np.inf, (dim,), dtype=np.float64),
+            }
+        )
+        self._position = np.zeros(dim)
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._position = info[POSITION_KEY]
+        return self.observation(obs), info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._position = info[POSITION_KEY]
+        return self.observation(obs), float(reward), terminated, truncated, info
+
+    def observation(self, observation: Any) -> dict[str, Any]:
+        return {"observation": observation, "agent_position": self._position}
+
+
+def make_eval_env(env: gym.Env, position_fn: Union[str, PositionFn, None] = None, monitor: bool = True) -> gym.Env:
+    """Wrap a task env for :class:`HierarchicalPolicy`: ``Monitor`` (episode stats), position, Dict observation."""
+    from stable_baselines3.common.monitor import Monitor
+
+    if monitor:
+        env = Monitor(env)
+    return PositionObservation(AgentPositionWrapper(env, position_fn))
+
+
+class HierarchicalPolicy:
+    """
+    HC-exploit plus the trained executor (the paper's test phase: no target, no HC-explore, no graph
+    growth).
+
+    :meth:`predict` has SB3's signature and carries each env's option in ``state``: a one-element
+    tuple holding an int array ``(n_envs, 3)`` (previous-subgoal slot, subgoal slot or -1, steps in
+    the option), as ``RecurrentPPO`` carries its LSTM state, so ``stable_baselines3.common.evaluation.evaluate_policy``
+    works on an env built by :func:`make_eval_env`.
+
+    :param executor: the trained SB3 model (observation ``Dict(observation, desired_goal, achieved_goal)``)
+    :param learner: the learner state (graph, target set, conductors, config)
+    :param metadata: JSON-able facts saved with the policy (e.g. ``env_id``, ``env_kwargs``)
+    """
+
+    def __init__(self, executor: BaseAlgorithm, learner: HACLLearner, metadata: Optional[dict[str, Any]] = None) -> None:
+        self.executor = executor
+        self.learner = learner
+        self.metadata: dict[str, Any] = dict(metadata or {})
+        config = learner.config
+        dim = learner.graph.position_dim
+        if dim is None:
+            raise ValueError("the learner's graph is empty: train (or seed) before building a policy")
+        self.encoder = GoalEncoder(config.goal_encoding, config.max_macros, dim, config.goal_scale)
+        self._rng = np.random.default_rng(0)
+
+    @property
+    def config(self):
+        return self.learner.config
+
+    def initial_state(self, n_envs: int) -> np.ndarray:
+        state = np.zeros((n_envs, 3), dtype=np.int64)
+        state[:, 0] = self.config.max_targets
+        state[:, 1] = -1
+        return state
+
+    def predict(
+        self,
+        observation: Union[np.ndarray, dict[str, np.ndarray]],
+        state: Optional[tuple[np.ndarray, ...]] = None,
+        episode_start: Optional[np.ndarray] = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Optional[tuple[np.ndarray, ...]]]:
+        """
+        :param observation: ``{"observation": ..., "agent_position": ...}`` (batched or single)
+        :param state: the option state returned by the previous call (``None`` at the start)
+        :param episode_start: which envs start a new episode (their option state is reset)
+        :param deterministic: greedy conductor and executor (the default, as for evaluation)
+        :return: the actions and the new state
+        """
+        if not isinstance(observation, dict) or "agent_position" not in observation:
+            raise ValueError("HierarchicalPolicy needs observations with the agent position: build the env with make_eval_env")
+        positions = np.asarray(observation["agent_position"], dtype=float)
+        single = positions.ndim == 1
+        if single:
+            positions = positions[None]
+        raw = observation["observation"]
+        raw_batch = np.asarray(raw)[None] if single else np.asarray(raw)
+        n_envs = len(positions)
+        if state is None:
+            new_state = self.initial_state(n_envs)
+        else:
+            new_state = np.array(state[0] if isinstance(state, tuple) else state, dtype=np.int64).reshape(n_envs, 3)
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            new_state[starts] = self.initial_state(int(starts.sum()))
+        nearest, _ = self.learner.graph.nearest(positions)
+        desired, achieved = [], []
+        for i in range(n_envs):
+            option = OptionState(
+                previous=int(new_state[i, 0]),
+                subgoal=None if new_state[i, 1] < 0 else int(new_state[i, 1]),
+                steps=int(new_state[i, 2]),
+            )
+            if option.subgoal is not None and option.steps > 0:
+                # the previous step ended here: did it end the option?
+                option.steps -= 1
+                reached, exceeded = advance(self.learner, option, int(nearest[i]), 0.0)
+                if reached:
+                    option.previous = option.subgoal
+                if reached or exceeded:
+                    option.subgoal = None
+            if option.subgoal is None:
+                decide(self.learner, EXPLOIT, option, self._rng, deterministic)
+            goal, agent = self.encoder.encode(self.learner, option.subgoal, positions[i], int(nearest[i]))
+            desired.append(goal)
+            achieved.append(agent)
+            new_state[i] = (option.previous, -1 if option.subgoal is None else option.subgoal, option.steps + 1)
+        executor_obs = {"observation": raw_batch, "desired_goal": np.stack(desired), "achieved_goal": np.stack(achieved)}
+        actions, _ = self.executor.predict(executor_obs, deterministic=deterministic)
+        if single:
+            return actions[0], (new_state,)
+        return actions, (new_state,)
+
+    def step_fn(self, to_observation: Any = None):
+        """
+        ``step_fn(obs, policy_state) -> (action, next_state)`` for the exact optimality checks
+        (:func:`~sb3_hacl.envs.is_optimal_chain_policy`): the state is a hashable tuple.
+
+        :param to_observation: maps the task observation to this policy's input; the default takes
+            the task's own position (the chain: the state; the mazes: decoded from the cell index)
+        """
+
+        def step(obs: Any, policy_state: Any) -> tuple[int, Any]:
+            observation = to_observation(obs) if to_observation is not None else obs
+            state = None if policy_state is None else (np.array(policy_state, dtype=np.int64)[None],)
+            action, new_state = self.predict(observation, state, deterministic=True)
+            assert new_state is not None
+            return int(np.asarray(action).reshape(-1)[0]), tuple(int(v) for v in new_state[0][0])
+
+        return step
+
+    # --- save / load ---------------------------------------------------------------------------------------
+    def save(self, path: PathLike) -> None:
+        """One zip file: the executor (SB3's own format), the graph, the conductors, the target set, the config."""
+        executor_bytes = io.BytesIO()
+        self.executor.save(executor_bytes)
+        state = self.learner.state_dict()
+        arrays: dict[str, np.ndarray] = {
+            "graph_positions": state["graph"]["positions"],
+            "graph_edges": state["graph"]["edges"],
+        }
+        for role, tables in state["conductors"].items():
+            arrays[f"{role}_logits"] = tables["logits"]
+            arrays[f"{role}_values"] = tables["values"]
+        meta = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "sb3_hacl_version": package_version(),
+            "executor_class": f"{type(self.executor).__module__}:{type(self.executor).__qualname__}",
+            "config": state["config"],
+            "graph": {k: v for k, v in state["graph"].items() if k not in ("positions", "edges")},
+            "targets": state["targets"],
+            "conductor_updates": {role: tables["updates"] for role, tables in state["conductors"].items()},
+            "seed_frames": state["seed_frames"],
+            "metadata": self.metadata,
+        }
+        tables = io.BytesIO()
+        np.savez(tables, **arrays)  # type: ignore[arg-type]
+
+        def write(stream: Any) -> None:
+            with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+                archive.writestr("hacl.json", json.dumps(meta, indent=1))
+                archive.writestr("tables.npz", tables.getvalue())
+                archive.writestr("executor.zip", executor_bytes.getvalue())
+
+        atomic_write(path, write)
+
+    @classmethod
+    def load(cls, path: PathLike, device: str = "auto", custom_objects: Optional[dict[str, Any]] = None) -> HierarchicalPolicy:
+        """
+        Load a policy written by :meth:`save`.
+
+        :raises ValueError: on a truncated, corrupt or foreign file, or another format version
+        """
+        try:
+            with zipfile.ZipFile(path) as archive:
+                names = set(archive.namelist())
+                missing = {"hacl.json", "tables.npz", "executor.zip"} - names
+                if missing:
+                    raise ValueError(f"missing {sorted(missing)}")
+                meta = json.loads(archive.read("hacl.json"))
+                with np.load(io.BytesIO(archive.read("tables.npz")), allow_pickle=False) as data:
+                    arrays = {key: data[key] for key in data.files}
+                executor_bytes = archive.read("executor.zip")
+        except FileNotFoundError:
+            raise
+        except (zipfile.BadZipFile, ValueError, KeyError, OSError, EOFError, json.JSONDecodeError) as error:
+            raise ValueError(f"{path} is not a readable sb3-hacl policy: {error}") from error
+        if meta.get("format") != FORMAT:
+            raise ValueError(f"{path} is not an sb3-hacl policy (format {meta.get('format')!r})")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"{path} has policy format version {meta.get('format_version')}, this sb3-hacl reads {FORMAT_VERSION}"
+            )
+        graph_state = dict(meta["graph"], positions=arrays["graph_positions"], edges=arrays["graph_edges"])
+        state = {
+            "config": meta["config"],
+            "graph": graph_state,
+            "targets": meta["targets"],
+            "conductors": {
+                role: {"logits": arrays[f"{role}_logits"], "values": arrays[f"{role}_values"], "updates": updates}
+                for role, updates in meta["conductor_updates"].items()
+            },
+            "seed_frames": meta["seed_frames"],
+        }
+        learner = HACLLearner.from_state_dict(state)
+        executor_class = _import_class(meta["executor_class"])
+        executor = executor_class.load(io.BytesIO(executor_bytes), device=device, custom_objects=custom_objects)
+        return cls(executor, learner, meta.get("metadata"))
+
+    @property
+    def graph(self) -> StateGraph:
+        return self.learner.graph
+
+
+def _import_class(path: str) -> type[BaseAlgorithm]:
+    module_name, _, qualname = path.partition(":")
+    if not module_name.startswith(("stable_baselines3", "sb3_contrib", "sb3_hacl")):
+        raise ValueError(
+            f"refusing to import executor class {path!r} from outside stable_baselines3/sb3_contrib/sb3_hacl; "
+            "load the executor yourself and build HierarchicalPolicy(executor, learner)"
+        )
+    target: Any = importlib.import_module(module_name)
+    for part in qualname.split("."):
+        target = getattr(target, part)
+    return target

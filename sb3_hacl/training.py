@@ -1,0 +1,143 @@
+"""What ``sb3-hacl train`` and ``sb3-hacl evaluate`` do."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any, Optional
+
+import numpy as np
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger
+
+from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
+from sb3_hacl.delta import make_task_env
+from sb3_hacl.evaluation import SolvedCallback, is_solved
+from sb3_hacl.hacl import HACL
+from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.plotting import plot_state_graph
+from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+
+
+def parse_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``["key=value", ...]`` with JSON values (a bare word stays a string)."""
+    overrides: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"sb3-hacl: --set expects KEY=VALUE, got {pair!r}")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value
+    return overrides
+
+
+def evaluate_agent(
+    policy: HierarchicalPolicy,
+    env_id: str,
+    episodes: int,
+    deterministic: bool = True,
+    seed: int = 0,
+    env_kwargs: Optional[dict[str, Any]] = None,
+) -> dict[str, float]:
+    """SB3's ``evaluate_policy`` on the task; success is the task's ``info["is_success"]`` at episode end."""
+    env = make_eval_env(make_task_env(env_id, **(env_kwargs or {})))
+    env.reset(seed=seed)
+    successes: list[bool] = []
+
+    def on_step(local_vars: dict[str, Any], _globals: dict[str, Any]) -> None:
+        if local_vars["done"]:
+            successes.append(bool(local_vars["info"].get("is_success", False)))
+
+    returns, lengths = evaluate_policy(
+        policy, env, n_eval_episodes=episodes, deterministic=deterministic, return_episode_rewards=True, callback=on_step
+    )
+    env.close()
+    return {
+        "episodes": episodes,
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "success_rate": float(np.mean(successes)) if successes else float("nan"),
+        "mean_length": float(np.mean(lengths)),
+    }
+
+
+def train_command(args: argparse.Namespace) -> int:
+    preset = args.preset or TASK_PRESETS.get(args.env)
+    config = get_preset(preset) if preset else None
+    if config is None:
+        raise SystemExit(f"sb3-hacl: no preset for {args.env}; pass --preset (one of sb3_hacl.config.PRESETS)")
+    config = apply_ablation(config.replace(**parse_overrides(args.set)), args.ablation)
+    out = args.out or os.path.join("runs", f"{args.env.replace('/', '_')}-{args.algo}-{args.seed}")
+    os.makedirs(out, exist_ok=True)
+    agent = HACL(args.env, algo=args.algo, config=config, n_envs=args.n_envs, vec_env=args.vec_env, seed=args.seed)
+    agent.model.set_logger(Logger(out, [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]))
+    solved = SolvedCallback(
+        agent.callback, make_task_env(args.env), check_freq=args.check_freq, stop_on_solve=args.stop_on_solve
+    )
+    start = time.time()
+    agent.learn(args.timesteps, callback=solved, progress_bar=not args.no_progress_bar)
+    wall = time.time() - start
+    agent.save(os.path.join(out, "agent.zip"))
+    graph = agent.learner.graph
+    task = make_task_env(args.env).unwrapped
+    background = task.background_image() if hasattr(task, "background_image") else None
+    plot_state_graph(
+        graph,
+        os.path.join(out, "graph.png"),
+        targets=agent.learner.targets.targets,
+        background=background,
+        title=f"{args.env}: {graph.n_macros} macro-states, {len(agent.learner.targets)} targets after {agent.frames} frames",
+    )
+    policy = agent.policy()
+    result = is_solved(policy, make_task_env(args.env))
+    evaluation = evaluate_agent(policy, args.env, episodes=20, seed=args.seed)
+    summary = {
+        "env": args.env,
+        "algo": args.algo,
+        "seed": args.seed,
+        "preset": preset,
+        "ablation": args.ablation,
+        "config": config.to_dict(),
+        "frames": agent.frames,
+        "seed_frames": agent.learner.seed_frames,
+        "wall_seconds": round(wall, 1),
+        "solved_at_frames": solved.solved_at,
+        "optimal_at_end": None if result is None else result.optimal,
+        "curriculum": [record.__dict__ for record in agent.learner.targets.history],
+        "evaluation": evaluation,
+    }
+    atomic_write_text(os.path.join(out, "summary.json"), json.dumps(summary, indent=1, default=float) + "\n")
+    agent.close()
+    print(
+        f"frames {agent.frames} ({agent.learner.seed_frames} seeding), {wall:.0f} s; "
+        f"optimal: {summary['optimal_at_end']} (first at {solved.solved_at} frames); "
+        f"success rate {evaluation['success_rate']:.2f}, return {evaluation['mean_return']:.3f}; saved to {out}/"
+    )
+    return 0
+
+
+def evaluate_command(args: argparse.Namespace) -> int:
+    policy = HierarchicalPolicy.load(args.path)
+    env_id = args.env or policy.metadata.get("env_id")
+    if not env_id:
+        raise SystemExit("sb3-hacl: the agent does not say which env it was trained on; pass --env")
+    result = evaluate_agent(
+        policy,
+        env_id,
+        args.episodes,
+        deterministic=not args.stochastic,
+        seed=args.seed,
+        env_kwargs=policy.metadata.get("env_kwargs") if args.env is None else None,
+    )
+    optimal = is_solved(policy, make_task_env(env_id))
+    print(
+        f"{env_id}: {args.episodes} episodes, success rate {result['success_rate']:.2f}, "
+        f"return {result['mean_return']:.3f} +- {result['std_return']:.3f}, length {result['mean_length']:.1f}"
+        + ("" if optimal is None else f", optimal policy: {optimal.optimal}")
+    )
+    return 0

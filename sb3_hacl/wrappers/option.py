@@ -1,0 +1,255 @@
+"""The subgoal / option wrapper: what the executor sees, earns, and where its episodes end."""
+
+from __future__ import annotations
+
+from typing import Any, Optional, Union
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.monitor import Monitor
+
+from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.options import GoalEncoder, OptionState, advance, decide, new_episode
+from sb3_hacl.random_walk import RandomWalks, collect_random_walks
+from sb3_hacl.rewards import executor_reward
+from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
+from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
+
+REPORT_KEY = "hacl"
+ROLES = (EXPLORE, EXPLOIT)
+
+
+class HACLOptionWrapper(gym.Wrapper):
+    """
+    Turn a task env into the executor's env: **an option is an episode**.
+
+    At each option start the conductor of this env's role (HC-explore or HC-exploit) picks a
+    subgoal among the target set. The executor then acts; the option ends when the agent's
+    nearest macro-state is the subgoal (``terminated``), after ``option_steps`` steps
+    (``truncated``), or when the real episode ends. Each step pays Eq. 6. Between options,
+    ``reset()`` is a *soft* reset: the inner env goes on where it is, and only a real episode end
+    resets it (like SB3's ``EpisodicLifeEnv``), so a ``Monitor`` inside sees the real episodes.
+
+    The observation is ``Dict(observation, desired_goal, achieved_goal)`` (SB3's goal-env layout;
+    :meth:`compute_reward` is vectorised, ``info["is_success"]`` is "subgoal reached"). At every
+    option end, ``info["hacl"]`` reports the outcome for the learner.
+
+    The env below must carry the agent position (:class:`AgentPositionWrapper`) and, for graph
+    growth, a :class:`~sb3_hacl.wrappers.GraphRecorder`; :func:`make_hacl_env` builds the stack.
+
+    :param env: the wrapped task env
+    :param config: a :class:`~sb3_hacl.config.HACLConfig`, a dict of its fields, or a preset name
+    :param role: ``"explore"`` or ``"exploit"``; :class:`~sb3_hacl.callbacks.HACLCallback`
+        reassigns it
+    :param learner: the learner to read (and, when this wrapper owns it, to update). ``None``: a
+        private learner this wrapper updates itself from its own reports (one env, no SB3); seed it
+        with :meth:`seed_graph`
+    :param seed: seed of the subgoal sampling
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        config: Union[HACLConfig, dict[str, Any], str, None] = None,
+        role: str = EXPLOIT,
+        learner: Optional[HACLLearner] = None,
+        seed: Optional[int] = None,
+    ) -> None:
+        super().__init__(env)
+        self.config = resolve_config(config if config is not None else (learner.config if learner else HACLConfig()))
+        if role not in ROLES:
+            raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+        try:
+            position_dim = int(env.get_wrapper_attr("position_dim"))
+        except AttributeError:
+            raise ValueError(
+                "HACLOptionWrapper needs the agent position below it: wrap the env in AgentPositionWrapper "
+                "and GraphRecorder first, or use sb3_hacl.wrappers.make_hacl_env"
+            ) from None
+        self.role = role
+        self.learner = learner if learner is not None else HACLLearner(self.config)
+        self.owns_learner = learner is None
+        if (
+            self.learner.config.goal_encoding != self.config.goal_encoding
+            or self.learner.config.max_macros != self.config.max_macros
+        ):
+            raise ValueError("the learner's goal_encoding and max_macros must match the wrapper's config")
+        self.encoder = GoalEncoder(self.config.goal_encoding, self.config.max_macros, position_dim, self.config.goal_scale)
+        desired, achieved = self.encoder.spaces()
+        self.observation_space = spaces.Dict(
+            {"observation": env.observation_space, "desired_goal": desired, "achieved_goal": achieved}
+        )
+        self._rng = np.random.default_rng(seed)
+        self._needs_reset = True
+        self._obs: Any = None
+        self._position = np.zeros(position_dim)
+        self._nearest = -1
+        self._state = OptionState(previous=self.config.max_targets)
+        self._decision_n_live = 0
+
+    # --- gymnasium API ---------------------------------------------------------------------------------
+    def reset(
+        self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            self._needs_reset = True
+        info: dict[str, Any] = {}
+        if self._needs_reset:
+            self._obs, info = self.env.reset(seed=seed, options=options)
+            self._position = info[POSITION_KEY]
+            if self.owns_learner and TRAJECTORY_KEY in info:
+                self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
+            self._state = new_episode(self.learner, self.role, self._rng)
+            self._needs_reset = False
+        self._nearest = self._nearest_macro(self._position)
+        decide(self.learner, self.role, self._state, self._rng, deterministic=False)
+        self._decision_n_live = self.learner.n_live
+        return self._observation(), info
+
+    def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
+        if self._needs_reset:
+            raise RuntimeError("the option ended with the real episode: call reset() before step()")
+        self._obs, extrinsic, terminated, truncated, info = self.env.step(action)
+        self._position = info[POSITION_KEY]
+        if self.owns_learner and TRAJECTORY_KEY in info:
+            self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
+        self._nearest = self._nearest_macro(self._position)
+        reached, exceeded = advance(self.learner, self._state, self._nearest, float(extrinsic))
+        config = self.config
+        reward = float(executor_reward(reached, exceeded, float(extrinsic), config.alpha, config.c2, config.c3))
+        episode_end = terminated or truncated
+        if reached or exceeded or episode_end:
+            report = self._finish_option(reached, terminated, episode_end)
+            info[REPORT_KEY] = report
+            if self.owns_learner:
+                self.learner.apply_option(0, report)
+        info["is_success"] = bool(reached)
+        option_terminated = bool(reached or terminated)
+        option_truncated = not option_terminated and bool(exceeded or truncated)
+        return self._observation(), reward, option_terminated, option_truncated, info
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        """Eq. 6 without the extrinsic and step-limit terms (what HER can recompute), vectorised."""
+        reached = self.encoder.reached(self.learner, achieved_goal, desired_goal)
+        config = self.config
+        return np.asarray(executor_reward(reached, False, 0.0, config.alpha, config.c2, config.c3), dtype=np.float32)
+
+    # --- internals ---------------------------------------------------------------------------------------
+    def _nearest_macro(self, position: np.ndarray) -> int:
+        if self.learner.graph.n_macros == 0:
+            return -1
+        index, _ = self.learner.graph.nearest(position)
+        return int(index)
+
+    def _observation(self) -> dict[str, Any]:
+        desired, achieved = self.encoder.encode(self.learner, self._state.subgoal, self._position, self._nearest)
+        return {"observation": self._obs, "desired_goal": desired, "achieved_goal": achieved}
+
+    def _finish_option(self, reached: bool, terminated: bool, episode_end: bool) -> dict[str, Any]:
+        state = self._state
+        previous = state.previous
+        if reached:
+            state.previous = state.subgoal  # type: ignore[assignment]
+        explore = self.role == EXPLORE and state.target is not None
+        hl_end = episode_end or (explore and state.target_hit)
+        report = {
+            "role": self.role,
+            "target": state.target if explore else 0,
+            "target_macro": self.learner.macro_of_slot(state.target) if explore else -1,  # type: ignore[arg-type]
+            "previous": previous,
+            "action": state.subgoal,
+            "n_live": self._decision_n_live,
+            "extrinsic": state.extrinsic,
+            "reached": reached,
+            "target_reached": bool(explore and state.target_hit),
+            "steps": state.steps,
+            "hl_end": hl_end,
+            "hl_terminal": terminated or (explore and state.target_hit),
+            "next_previous": state.previous,
+        }
+        if explore and state.target_hit:
+            state.target = None  # a new HC-explore target at the next decision
+        if episode_end:
+            self._needs_reset = True
+        return report
+
+    # --- the learner connection (called through VecEnv.env_method) -----------------------------------------
+    def hacl_config(self) -> dict[str, Any]:
+        return self.config.to_dict()
+
+    def hacl_attach(self, learner: HACLLearner) -> None:
+        """Share the owner's learner (same process: the callback's object itself)."""
+        self._check_compatible(learner.config)
+        self.learner = learner
+        self.owns_learner = False
+
+    def hacl_sync(self, snapshot: dict[str, Any]) -> None:
+        """Refresh a replica of the owner's learner (another process)."""
+        if self.owns_learner:
+            self.learner = HACLLearner(self.config)
+            self.owns_learner = False
+        self.learner.load_snapshot(snapshot)
+
+    def hacl_set_role(self, role: str) -> None:
+        if role not in ROLES:
+            raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+        if role != self.role:
+            self.role = role
+            self._needs_reset = True
+
+    def hacl_random_walks(self, n_episodes: int, seed: Optional[int] = None) -> RandomWalks:
+        """Random-walk episodes on the task env below any ``Monitor`` (they are not training episodes)."""
+        position_wrapper, below_monitor = _find_walk_env(self.env)
+        walks = collect_random_walks(
+            below_monitor, n_episodes, seed=seed, position_fn=position_wrapper.position_fn, max_steps_per_episode=100_000
+        )
+        self._needs_reset = True
+        return walks
+
+    def hacl_summary(self) -> dict[str, Any]:
+        """What this env believes (for consistency checks across processes)."""
+        return {
+            "n_macros": self.learner.graph.n_macros,
+            "positions": self.learner.graph.positions.copy(),
+            "targets": list(self.learner.targets.targets),
+            "role": self.role,
+        }
+
+    def seed_graph(self, n_episodes: Optional[int] = None, seed: Optional[int] = None) -> int:
+        """Standalone use: seed this wrapper's own learner with random walks; returns the frames used."""
+        if not self.owns_learner:
+            raise RuntimeError("this wrapper reads a learner it does not own; seed through its owner")
+        walks = self.hacl_random_walks(self.config.seed_episodes if n_episodes is None else n_episodes, seed)
+        self.learner.seed(walks.trajectories, walks.frames)
+        return walks.frames
+
+    def _check_compatible(self, other: HACLConfig) -> None:
+        for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale"):
+            mine, theirs = getattr(self.config, name), getattr(other, name)
+            if mine != theirs:
+                raise ValueError(
+                    f"HACL wrapper and learner disagree on {name} ({mine!r} vs {theirs!r}): build both from the same config"
+                )
+        self.config = other
+
+
+def _find_walk_env(env: gym.Env) -> tuple[AgentPositionWrapper, gym.Env]:
+    """The position wrapper, and the env random walks should run on (below any Monitor)."""
+    position_wrapper: Optional[AgentPositionWrapper] = None
+    current: gym.Env = env
+    while True:
+        if isinstance(current, AgentPositionWrapper) and position_wrapper is None:
+            position_wrapper = current
+        if isinstance(current, Monitor):
+            current = current.env
+            break
+        if not isinstance(current, gym.Wrapper):
+            break
+        current = current.env
+    if position_wrapper is None:
+        raise ValueError("no AgentPositionWrapper below the HACL wrapper")
+    walk_env = current if isinstance(current, gym.Env) else position_wrapper.env
+    return position_wrapper, walk_env

@@ -1,0 +1,150 @@
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.evaluation import evaluate_policy
+
+import sb3_hacl  # noqa: F401
+from sb3_hacl.cli import main
+from sb3_hacl.config import get_preset
+from sb3_hacl.hacl import HACL
+from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+
+FAST = {"seed_episodes": 10, "sync_interval": 32}
+TINY_PPO = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
+
+
+def small_agent(algo="ppo", vec_env="dummy", n_envs=3, env="HACL/Maze15-v0", **kwargs):
+    config = get_preset("maze15" if "Maze" in env else "chain").replace(n_explore=1, **FAST)
+    algo_kwargs = {"ppo": TINY_PPO, "a2c": {"n_steps": 5}, "dqn": {"learning_starts": 200, "buffer_size": 5000}}[algo]
+    return HACL(env, algo=algo, config=config, n_envs=n_envs, vec_env=vec_env, seed=0, algo_kwargs=algo_kwargs, **kwargs)
+
+
+@pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
+def test_learn_runs_with_each_executor_and_counts_seeding_frames(algo, tmp_path):
+    agent = small_agent(algo)
+    agent.learn(8000)
+    assert agent.learner.seed_frames == 10 * 500
+    assert agent.frames >= 8000 and agent.model.num_timesteps == agent.frames - 5000
+    assert agent.learner.ready and agent.learner.graph.n_macros > 0
+    assert agent.learner.conductors["explore"].updates + agent.learner.conductors["exploit"].updates > 0
+    path = tmp_path / "agent.zip"
+    agent.save(path)
+    loaded = HierarchicalPolicy.load(path)
+    assert loaded.metadata["env_id"] == "HACL/Maze15-v0"
+    agent.close()
+
+
+def test_save_load_gives_identical_deterministic_actions(tmp_path):
+    agent = small_agent()
+    agent.learn(7000)
+    policy = agent.policy()
+    path = tmp_path / "agent.zip"
+    policy.save(path)
+    loaded = HierarchicalPolicy.load(path)
+    assert loaded.learner.graph == policy.learner.graph
+    assert loaded.learner.targets.targets == policy.learner.targets.targets
+    for role in ("explore", "exploit"):
+        assert np.array_equal(loaded.learner.conductors[role].logits, policy.learner.conductors[role].logits)
+    rollouts = []
+    for candidate in (policy, loaded):
+        env = make_eval_env(gym.make("HACL/Maze15-v0"))
+        obs, _ = env.reset(seed=3)
+        state, actions = None, []
+        for _ in range(200):
+            action, state = candidate.predict(obs, state, deterministic=True)
+            actions.append(int(action))
+            obs, _, terminated, truncated, _ = env.step(int(action))
+            if terminated or truncated:
+                break
+        rollouts.append(actions)
+    assert rollouts[0] == rollouts[1]
+    agent.close()
+
+
+def test_evaluate_policy_from_sb3_runs_on_the_loaded_agent(tmp_path):
+    agent = small_agent(env="HACL/StochasticChain-v0")
+    agent.learn(6000)
+    agent.save(tmp_path / "chain.zip")
+    policy = HierarchicalPolicy.load(tmp_path / "chain.zip")
+    env = make_eval_env(gym.make("HACL/StochasticChain-v0"))
+    mean, std = evaluate_policy(policy, env, n_eval_episodes=5, deterministic=True)
+    assert 0.0 <= mean <= 10.0 and std >= 0.0
+    agent.close()
+
+
+def test_subproc_envs_agree_on_macro_indices_and_targets():
+    agent = small_agent(vec_env="subproc", n_envs=3)
+    agent.learn(6000)
+    owner = agent.learner
+    summaries = agent.env.env_method("hacl_summary")
+    for summary in summaries:  # replicas lag by at most one sync, and a graph only ever appends
+        n = summary["n_macros"]
+        assert 0 < n <= owner.graph.n_macros
+        assert np.array_equal(summary["positions"], owner.graph.positions[:n])
+        assert summary["targets"] == owner.targets.targets[: len(summary["targets"])]
+    assert [s["role"] for s in summaries] == ["explore", "exploit", "exploit"]
+    agent.callback._sync(force=True)
+    for summary in agent.env.env_method("hacl_summary"):
+        assert np.array_equal(summary["positions"], owner.graph.positions)
+        assert summary["targets"] == owner.targets.targets
+    agent.close()
+
+
+def test_dummy_envs_share_the_callbacks_learner():
+    agent = small_agent(n_envs=2)
+    agent.learn(5500)
+    learners = agent.env.get_attr("learner")
+    assert all(learner is agent.learner for learner in learners)
+    agent.close()
+
+
+def test_callback_refuses_plain_envs():
+    from stable_baselines3 import PPO
+
+    from sb3_hacl.callbacks import HACLCallback
+
+    model = PPO("MlpPolicy", "CartPole-v1", n_steps=32)
+    with pytest.raises(ValueError, match="HACLOptionWrapper"):
+        model.learn(64, callback=HACLCallback())
+
+
+def test_bad_facade_arguments():
+    with pytest.raises(ValueError, match="algo"):
+        HACL("HACL/Maze15-v0", algo="sac")
+    with pytest.raises(ValueError, match="n_explore"):
+        HACL("HACL/Maze15-v0", n_envs=1)
+    with pytest.raises(ValueError, match="vec_env"):
+        HACL("HACL/Maze15-v0", vec_env="ray")
+
+
+def test_cli_train_and_evaluate(tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(
+        [
+            "train",
+            "--env",
+            "HACL/StochasticChain-v0",
+            "--timesteps",
+            "6000",
+            "--n-envs",
+            "4",
+            "--no-progress-bar",
+            "--set",
+            "seed_episodes=20",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    for name in ("agent.zip", "graph.png", "metrics.csv", "summary.json"):
+        assert (out / name).exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] >= 6000 and summary["config"]["seed_episodes"] == 20
+    header = (out / "metrics.csv").read_text().splitlines()[0]
+    assert "hacl/n_macros" in header and "hacl/target_success_rate" in header
+    capsys.readouterr()
+    assert main(["evaluate", str(out / "agent.zip"), "--episodes", "4"]) == 0
+    printed = capsys.readouterr().out
+    assert "HACL/StochasticChain-v0: 4 episodes" in printed and "optimal policy" in printed
