@@ -53,9 +53,19 @@ class TabularConductor:
     :param learning_rate: step size of both tables
     :param gamma: discount per decision
     :param entropy: entropy weight ``beta``
+    :param normalize_advantage: divide the actor's advantage by its running RMS, so that the step
+        size does not depend on the reward scale (rewards of 10 on the chain, 1 in the mazes)
     """
 
-    def __init__(self, max_targets: int, n_target_contexts: int, learning_rate: float, gamma: float, entropy: float) -> None:
+    def __init__(
+        self,
+        max_targets: int,
+        n_target_contexts: int,
+        learning_rate: float,
+        gamma: float,
+        entropy: float,
+        normalize_advantage: bool = False,
+    ) -> None:
         self.max_targets = check_int("max_targets", max_targets, minimum=1)
         self.n_target_contexts = check_int("n_target_contexts", n_target_contexts, minimum=1)
         self.learning_rate = check_float("learning_rate", learning_rate, minimum=0.0, min_inclusive=False)
@@ -65,6 +75,8 @@ class TabularConductor:
         self.logits = np.zeros((*shape, self.max_targets))
         self.values = np.zeros(shape)
         self.updates = 0
+        self.normalize_advantage = bool(normalize_advantage)
+        self.advantage_rms = 1.0
 
     @property
     def start(self) -> int:
@@ -101,11 +113,15 @@ class TabularConductor:
             running = decision.reward + self.gamma * running
             t, m, a, n = decision.target, decision.previous, decision.action, decision.n_live
             advantage = running - self.values[t, m]
+            actor_advantage = advantage
+            if self.normalize_advantage:
+                self.advantage_rms = float(np.sqrt(0.99 * self.advantage_rms**2 + 0.01 * advantage**2))
+                actor_advantage = advantage / max(self.advantage_rms, 1e-3)
             probs = self.probabilities(t, m, n)
             log_probs = np.log(np.maximum(probs, 1e-300))
             entropy = -float(np.sum(probs * log_probs))
-            gradient = -advantage * probs
-            gradient[a] += advantage
+            gradient = -actor_advantage * probs
+            gradient[a] += actor_advantage
             gradient += self.entropy * (-probs * (log_probs + entropy))
             self.logits[t, m, :n] += self.learning_rate * gradient
             self.values[t, m] += self.learning_rate * advantage
@@ -130,7 +146,12 @@ class TabularConductor:
         self.values[:targets][:, rows] = state["values"]
 
     def state_dict(self) -> dict[str, Any]:
-        return {"logits": self.logits.copy(), "values": self.values.copy(), "updates": self.updates}
+        return {
+            "logits": self.logits.copy(),
+            "values": self.values.copy(),
+            "updates": self.updates,
+            "advantage_rms": self.advantage_rms,
+        }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         if state["logits"].shape != self.logits.shape or state["values"].shape != self.values.shape:
@@ -141,6 +162,7 @@ class TabularConductor:
         self.logits = np.array(state["logits"], dtype=float)
         self.values = np.array(state["values"], dtype=float)
         self.updates = int(state.get("updates", 0))
+        self.advantage_rms = float(state.get("advantage_rms", 1.0))
 
 
 class RandomConductor(TabularConductor):
@@ -162,9 +184,10 @@ def make_conductor(
     learning_rate: float,
     gamma: float,
     entropy: float,
+    normalize_advantage: bool = False,
 ) -> TabularConductor:
     """HC-explore (``explore=True``, conditioned on the target) or HC-exploit, tabular or random."""
     cls: Optional[type[TabularConductor]] = {"tabular": TabularConductor, "random": RandomConductor}.get(kind)
     if cls is None:
         raise ValueError(f"conductor must be 'tabular' or 'random', got {kind!r}")
-    return cls(max_targets, max_targets if explore else 1, learning_rate, gamma, entropy)
+    return cls(max_targets, max_targets if explore else 1, learning_rate, gamma, entropy, normalize_advantage)

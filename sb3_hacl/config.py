@@ -40,7 +40,12 @@ class HACLConfig:
     :param c2: executor subgoal reward and extrinsic clip (Eq. 6)
     :param c3: executor step cost (Eq. 6)
     :param conductor_lr: conductor learning rate (tabular: a step on the logits and values)
+    :param normalize_advantage: conductor actor steps use the advantage over its running RMS
     :param option_steps: executor step limit per option (``s``)
+    :param penalize_termination: our fix of an escape hatch in Eq. 6: an option that the real episode
+        *terminates* before its subgoal is reached is a failure (``-c2``) like an exceeded one.
+        Without it, ending the episode (falling into the chain's ``s0``, dying in Montezuma) is the
+        executor's cheapest way out of a hard option; the paper presets keep Eq. 6 as printed
     :param goal_encoding: ``"onehot"`` (the paper) or ``"relative"`` (subgoal position minus
         agent position, times ``goal_scale``)
     :param goal_scale: scale of the relative encoding
@@ -71,7 +76,9 @@ class HACLConfig:
     c2: float = 5.0
     c3: float = 0.1
     conductor_lr: float = 0.5
+    normalize_advantage: bool = True
     option_steps: int = 40
+    penalize_termination: bool = True
     goal_encoding: str = "relative"
     goal_scale: float = 0.1
     conductor: str = "tabular"
@@ -158,6 +165,7 @@ class HACLConfig:
 
 
 _PAPER_COMMON: dict[str, Any] = {
+    "penalize_termination": False,
     "alpha": 0.5,
     "gamma": 0.99,
     "entropy": 0.02,
@@ -166,6 +174,7 @@ _PAPER_COMMON: dict[str, Any] = {
     "option_steps": 40,
     "goal_encoding": "onehot",
     "conductor_lr": 5e-5,
+    "normalize_advantage": False,
 }
 
 #: Table B.4 of the paper, as published (its learning rate 5e-5 was for Adam on A3C).
@@ -219,16 +228,21 @@ PAPER_PRESETS: dict[str, HACLConfig] = {
     ),
 }
 
-#: Our defaults: the paper's structure, with a tabular conductor step size that learns in our budget
-#: and the relative subgoal encoding.
+#: Our defaults: the paper's structure, with conductor steps that learn within our budget (scale-free
+#: through advantage normalisation), Eq. 6 without its escape hatch, and the relative subgoal encoding.
+_OURS: dict[str, Any] = {
+    "conductor_lr": 0.5,
+    "normalize_advantage": True,
+    "penalize_termination": True,
+    "goal_encoding": "relative",
+    "goal_scale": 0.1,
+}
 PRESETS: dict[str, HACLConfig] = {
     **PAPER_PRESETS,
-    "chain": PAPER_PRESETS["chain-paper"].replace(
-        conductor_lr=0.5, goal_encoding="relative", goal_scale=0.1, decision_budget=2_000
-    ),
-    "maze15": PAPER_PRESETS["maze15-paper"].replace(conductor_lr=0.5, goal_encoding="relative", goal_scale=0.1),
-    "maze20": PAPER_PRESETS["maze20-paper"].replace(conductor_lr=0.5, goal_encoding="relative", goal_scale=0.1),
-    "montezuma": PAPER_PRESETS["montezuma-paper"].replace(conductor_lr=0.5, goal_encoding="relative", goal_scale=0.01),
+    "chain": PAPER_PRESETS["chain-paper"].replace(**_OURS, decision_budget=2_000),
+    "maze15": PAPER_PRESETS["maze15-paper"].replace(**_OURS),
+    "maze20": PAPER_PRESETS["maze20-paper"].replace(**_OURS),
+    "montezuma": PAPER_PRESETS["montezuma-paper"].replace(**{**_OURS, "goal_scale": 0.01}),
 }
 
 #: Which preset a task uses by default.

@@ -50,8 +50,12 @@ class HACLLearner:
             self._install_fixed_targets(config.fixed_targets)  # type: ignore[arg-type]
         kind, lr = config.conductor, config.conductor_lr
         self.conductors: dict[str, TabularConductor] = {
-            EXPLORE: make_conductor(kind, config.max_targets, True, lr, config.gamma, config.entropy),
-            EXPLOIT: make_conductor(kind, config.max_targets, False, lr, config.gamma, config.entropy),
+            EXPLORE: make_conductor(
+                kind, config.max_targets, True, lr, config.gamma, config.entropy, config.normalize_advantage
+            ),
+            EXPLOIT: make_conductor(
+                kind, config.max_targets, False, lr, config.gamma, config.entropy, config.normalize_advantage
+            ),
         }
         self.seed_frames = 0
         self._pending: dict[int, list[Decision]] = {}

@@ -200,6 +200,7 @@ class HierarchicalPolicy:
             "graph": {k: v for k, v in state["graph"].items() if k not in ("positions", "edges")},
             "targets": state["targets"],
             "conductor_updates": {role: tables["updates"] for role, tables in state["conductors"].items()},
+            "conductor_advantage_rms": {role: tables["advantage_rms"] for role, tables in state["conductors"].items()},
             "seed_frames": state["seed_frames"],
             "metadata": self.metadata,
         }
@@ -247,7 +248,12 @@ class HierarchicalPolicy:
             "graph": graph_state,
             "targets": meta["targets"],
             "conductors": {
-                role: {"logits": arrays[f"{role}_logits"], "values": arrays[f"{role}_values"], "updates": updates}
+                role: {
+                    "logits": arrays[f"{role}_logits"],
+                    "values": arrays[f"{role}_values"],
+                    "updates": updates,
+                    "advantage_rms": meta.get("conductor_advantage_rms", {}).get(role, 1.0),
+                }
                 for role, updates in meta["conductor_updates"].items()
             },
             "seed_frames": meta["seed_frames"],

@@ -67,6 +67,10 @@ def evaluate_agent(
 
 
 def train_command(args: argparse.Namespace) -> int:
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     preset = args.preset or TASK_PRESETS.get(args.env)
     config = get_preset(preset) if preset else None
     if config is None:

@@ -230,3 +230,33 @@ def test_use_before_initialise_and_empty_graph_are_clear_errors():
         targets.initialize(StateGraph(delta=1.0))
     with pytest.raises(ValueError, match="base"):
         ExponentialBudget(base=0)
+
+
+def test_fill_covered_adds_covered_macro_states_once_nothing_is_uncovered():
+    graph = path_graph(6)  # 0-1-2-3-4-5: Algorithm 2 stops at [0, 2, 4]
+    plain = make_targets(initial_size=3, decision_budget=1)
+    plain.initialize(graph)
+    plain.record_decisions(1)
+    assert plain.targets == [0, 2, 4] and plain.maybe_expand(graph) == ()
+    filled = make_targets(initial_size=3, expand_count=2, decision_budget=1, fill_covered=True)
+    filled.initialize(graph)
+    filled.record_decisions(1)
+    assert filled.maybe_expand(graph) == (1, 3)  # smallest non-target indices
+    filled.record_decisions(1)
+    assert filled.maybe_expand(graph) == (5,)
+    filled.record_decisions(1)
+    assert filled.maybe_expand(graph) == ()
+
+
+def test_on_the_17_chain_the_rewarding_end_is_a_target_only_with_fill_covered():
+    # discovery order from the start s1: s1 -> index 0, s0 -> 1, s_k -> k for k >= 2
+    index = {1: 0, 0: 1, **{k: k for k in range(2, 17)}}
+    chain = graph_from_edges(17, [(index[k], index[k + 1]) for k in range(16)])
+    assert index[16] not in full_curriculum(chain, 2, 1)[-1]  # targets s1, s3, ..., s15
+    targets = make_targets(initial_size=2, expand_count=1, decision_budget=1, fill_covered=True)
+    targets.initialize(chain)
+    while True:
+        targets.record_decisions(1)
+        if not targets.maybe_expand(chain):
+            break
+    assert sorted(targets.targets) == list(range(17))

@@ -325,3 +325,24 @@ def test_ablations_are_flags():
 def test_bad_config_is_rejected_by_name(changes, match):
     with pytest.raises((ValueError, TypeError), match=match):
         HACLConfig().replace(**changes)
+
+
+@pytest.mark.parametrize("penalize, expected", [(True, 0.5 * (-5 - 0.1) + 0.5 * 1.0), (False, -0.05 + 0.5 * 1.0)])
+def test_a_termination_before_the_subgoal_is_a_failure_only_with_penalize_termination(penalize, expected):
+    learner = corridor_learner(penalize_termination=penalize)
+    force_choice(learner, EXPLOIT, learner.config.max_targets, 0)  # subgoal: back at x = 1
+    env, _, _ = corridor_env(learner)
+    env.reset(seed=0)
+    env.unwrapped._cell = np.array([1, 7])  # teleport next to the goal, inside macro 3's region
+    _, reward, terminated, _, info = env.step(DOWN)  # the episode ends on the goal; subgoal not reached
+    assert terminated and not info["is_success"]
+    assert reward == pytest.approx(expected)
+
+
+def test_normalised_advantage_step_by_hand():
+    conductor = TabularConductor(2, 1, learning_rate=0.5, gamma=0.9, entropy=0.0, normalize_advantage=True)
+    conductor.update([Decision(0, 0, 0, 2, 10.0)])
+    rms = math.sqrt(0.99 * 1.0 + 0.01 * 100.0)
+    assert conductor.advantage_rms == pytest.approx(rms)
+    assert conductor.logits[0, 0, :2].tolist() == pytest.approx([0.5 * (10 / rms) * 0.5, -0.5 * (10 / rms) * 0.5])
+    assert conductor.values[0, 0] == pytest.approx(5.0)  # the critic learns on the raw return

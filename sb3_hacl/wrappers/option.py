@@ -119,7 +119,8 @@ class HACLOptionWrapper(gym.Wrapper):
         self._nearest = self._nearest_macro(self._position)
         reached, exceeded = advance(self.learner, self._state, self._nearest, float(extrinsic))
         config = self.config
-        reward = float(executor_reward(reached, exceeded, float(extrinsic), config.alpha, config.c2, config.c3))
+        failed = exceeded or (config.penalize_termination and terminated and not reached)
+        reward = float(executor_reward(reached, failed, float(extrinsic), config.alpha, config.c2, config.c3))
         episode_end = terminated or truncated
         if reached or exceeded or episode_end:
             report = self._finish_option(reached, terminated, episode_end)
