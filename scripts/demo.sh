@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The main job: install sb3-hacl, seed state graphs of Maze15 from 200 random-walk episodes for
-# three deltas (the paper's Section 5.2), and write their pictures to demo_out/.
+# The main job: install sb3-hacl, train HACL (PPO executor) on Maze15 until its policy is exactly
+# optimal (the 73-step path) or 2M frames pass, then evaluate the saved agent with SB3's
+# evaluate_policy. Output in demo_out/: agent.zip, graph.png, metrics.csv, summary.json.
 set -euo pipefail
 source "$(dirname "$0")/_venv.sh"
-"$VENV/bin/sb3-hacl" delta --env HACL/Maze15-v0 --episodes 200 --deltas "sqrt(2)" 2 3 --seed 0 --out demo_out
-echo "Pictures of the state graphs and their target sets: demo_out/graph_delta_*.png"
+"$VENV/bin/sb3-hacl" train --env HACL/Maze15-v0 --algo ppo --seed 0 --timesteps 2000000 --stop-on-solve --threads 1 --out demo_out
+"$VENV/bin/sb3-hacl" evaluate demo_out/agent.zip --episodes 20

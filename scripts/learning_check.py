@@ -139,9 +139,8 @@ def main() -> int:
     parser.add_argument("--parallel", type=int, default=2)
     parser.add_argument("--check-freq", type=int, default=20_000, help="flat: steps between optimality checks")
     parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "hierarchy"))
-    parser.add_argument("extra", nargs=argparse.REMAINDER, help="after --: more 'sb3-hacl train' arguments")
-    args = parser.parse_args()
-    extra = [a for a in args.extra if a != "--"]
+    args, extra = parser.parse_known_args()  # anything else goes to 'sb3-hacl train'
+    extra = [a for a in extra if a != "--"]
     os.makedirs(args.out, exist_ok=True)
     if args.mode == "hacl":
         with ThreadPoolExecutor(args.parallel) as pool:

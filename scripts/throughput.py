@@ -1,0 +1,112 @@
+"""
+Training throughput: HACL with an SB3 executor against the same SB3 algorithm on the raw task,
+same n_envs, network and PPO settings, measured one after the other in one process (repeated,
+alternating, to average out machine noise). Also the wrappers' per-step cost against the raw env.
+
+    .venv/bin/python scripts/throughput.py --env HACL/Maze15-v0 --steps 100000 --repeats 2
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.env_util import make_vec_env
+
+import sb3_hacl
+from sb3_hacl.hacl import EXECUTOR_DEFAULTS, HACL
+from sb3_hacl.wrappers import make_hacl_env
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def time_hacl(env_id: str, steps: int, seed: int) -> float:
+    agent = HACL(env_id, algo="ppo", seed=seed)
+    agent.seed_graph()  # seeding is not training: time learn() only
+    start = time.perf_counter()
+    agent.model.learn(steps, callback=agent.callback)
+    elapsed = time.perf_counter() - start
+    agent.close()
+    return steps / elapsed
+
+
+def time_flat(env_id: str, steps: int, seed: int) -> float:
+    model = PPO("MlpPolicy", make_vec_env(env_id, n_envs=6, seed=seed), seed=seed, verbose=0, **EXECUTOR_DEFAULTS["ppo"])
+    start = time.perf_counter()
+    model.learn(steps)
+    elapsed = time.perf_counter() - start
+    model.env.close()
+    return steps / elapsed
+
+
+def wrapper_step_cost(env_id: str, steps: int) -> dict[str, float]:
+    rng = np.random.default_rng(0)
+    actions = rng.integers(4 if "Maze" in env_id else 2, size=steps)
+    raw = gym.make(env_id)
+    raw.reset(seed=0)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = raw.step(int(action))
+        if terminated or truncated:
+            raw.reset()
+    raw_time = time.perf_counter() - start
+    wrapped = make_hacl_env(
+        gym.make(env_id), sb3_hacl.config.get_preset(sb3_hacl.config.TASK_PRESETS[env_id]).replace(seed_episodes=20)
+    )
+    wrapped.seed_graph(seed=0)
+    wrapped.reset(seed=0)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = wrapped.step(int(action))
+        if terminated or truncated:
+            wrapped.reset()
+    wrapped_time = time.perf_counter() - start
+    return {"raw_us_per_step": 1e6 * raw_time / steps, "wrapped_us_per_step": 1e6 * wrapped_time / steps}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="HACL/Maze15-v0")
+    parser.add_argument("--steps", type=int, default=100_000)
+    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "throughput.json"))
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    hacl, flat = [], []
+    for repeat in range(args.repeats):
+        flat.append(time_flat(args.env, args.steps, repeat))
+        hacl.append(time_hacl(args.env, args.steps, repeat))
+    result = {
+        "env": args.env,
+        "steps": args.steps,
+        "repeats": args.repeats,
+        "torch_threads": args.threads,
+        "n_envs": 6,
+        "executor": "PPO",
+        "ppo_kwargs": {k: str(v) for k, v in EXECUTOR_DEFAULTS["ppo"].items()},
+        "hacl_steps_per_s": hacl,
+        "flat_steps_per_s": flat,
+        "ratio_mean": float(np.mean(hacl) / np.mean(flat)),
+        "wrapper_cost": wrapper_step_cost(args.env, 50_000),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"torch {torch.__version__}",
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+        "command": "python scripts/throughput.py "
+        + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "out"),
+    }
+    os.makedirs(os.path.dirname(args.out), exist_ok=True)
+    with open(args.out, "w") as stream:
+        json.dump(result, stream, indent=1)
+    print(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
