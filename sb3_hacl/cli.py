@@ -99,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--stop-on-solve", action="store_true", help="stop at the first exactly optimal policy (chain, mazes)")
     train.add_argument("--check-freq", type=_positive_int, default=2000, help="steps between optimality checks")
     train.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    train.add_argument("--eval-episodes", type=_positive_int, default=20, help="final evaluation episodes (default: 20)")
     train.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: torch's choice)")
     train.add_argument("--out", default=None, help="output folder (default: runs/<env>-<algo>-<seed>)")
 

@@ -240,9 +240,12 @@ _OURS: dict[str, Any] = {
 PRESETS: dict[str, HACLConfig] = {
     **PAPER_PRESETS,
     # the chain: a shorter conductor horizon, so the direct plan START -> s16 -> s0 clearly beats
-    # detours through contexts that are ambiguous before and after the visit; a goal scale that
-    # separates "one state left" from "here" for the executor
-    "chain": PAPER_PRESETS["chain-paper"].replace(**{**_OURS, "goal_scale": 0.5}, decision_budget=2_000, gamma=0.9),
+    # detours through contexts that are ambiguous before and after the visit; more entropy, so
+    # HC-exploit does not lock onto the sure 0.01 before the executor can reach s16; a goal scale
+    # that separates "one state left" from "here" for the executor
+    "chain": PAPER_PRESETS["chain-paper"].replace(
+        **{**_OURS, "goal_scale": 0.5}, decision_budget=2_000, gamma=0.9, entropy=0.1
+    ),
     "maze15": PAPER_PRESETS["maze15-paper"].replace(**_OURS),
     "maze20": PAPER_PRESETS["maze20-paper"].replace(**_OURS),
     "montezuma": PAPER_PRESETS["montezuma-paper"].replace(**{**_OURS, "goal_scale": 0.01}),

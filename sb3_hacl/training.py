@@ -99,7 +99,7 @@ def train_command(args: argparse.Namespace) -> int:
     )
     policy = agent.policy()
     result = is_solved(policy, make_task_env(args.env))
-    evaluation = evaluate_agent(policy, args.env, episodes=20, seed=args.seed)
+    evaluation = evaluate_agent(policy, args.env, episodes=args.eval_episodes, seed=args.seed)
     summary = {
         "env": args.env,
         "algo": args.algo,

@@ -167,9 +167,8 @@ def main() -> int:
         "command": " ".join(sys.argv),
         "runs": runs,
     }
-    name = (
-        f"{args.mode}-{args.env.replace('/', '_')}-{args.algo}{'-' + '_'.join(extra).replace('=', '-') if extra else ''}.json"
-    )
+    seeds = f"seeds{args.seeds[0]}-{args.seeds[-1]}" if len(args.seeds) > 1 else f"seed{args.seeds[0]}"
+    name = f"{args.mode}-{args.env.replace('/', '_')}-{args.algo}-{seeds}.json"
     with open(os.path.join(args.out, name), "w") as stream:
         json.dump(summary, stream, indent=1)
     print(json.dumps({k: summary[k] for k in ("env", "algo", "solved", "frames_to_solve")}))

@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -75,7 +76,7 @@ def test_evaluate_policy_from_sb3_runs_on_the_loaded_agent(tmp_path):
 
 
 def test_subproc_envs_agree_on_macro_indices_and_targets():
-    agent = small_agent(vec_env="subproc", n_envs=3)
+    agent = small_agent(vec_env="subproc", n_envs=6)
     agent.learn(6000)
     owner = agent.learner
     summaries = agent.env.env_method("hacl_summary")
@@ -84,7 +85,7 @@ def test_subproc_envs_agree_on_macro_indices_and_targets():
         assert 0 < n <= owner.graph.n_macros
         assert np.array_equal(summary["positions"], owner.graph.positions[:n])
         assert summary["targets"] == owner.targets.targets[: len(summary["targets"])]
-    assert [s["role"] for s in summaries] == ["explore", "exploit", "exploit"]
+    assert [s["role"] for s in summaries] == ["explore"] + ["exploit"] * 5
     agent.callback._sync(force=True)
     for summary in agent.env.env_method("hacl_summary"):
         assert np.array_equal(summary["positions"], owner.graph.positions)
@@ -93,7 +94,7 @@ def test_subproc_envs_agree_on_macro_indices_and_targets():
 
 
 def test_dummy_envs_share_the_callbacks_learner():
-    agent = small_agent(n_envs=2)
+    agent = small_agent(n_envs=6)
     agent.learn(5500)
     learners = agent.env.get_attr("learner")
     assert all(learner is agent.learner for learner in learners)
@@ -148,3 +149,19 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
     assert main(["evaluate", str(out / "agent.zip"), "--episodes", "4"]) == 0
     printed = capsys.readouterr().out
     assert "HACL/StochasticChain-v0: 4 episodes" in printed and "optimal policy" in printed
+
+
+SOLVED_MAZE15 = (
+    Path(__file__).resolve().parent.parent / "docs" / "results" / "hierarchy" / "HACL_Maze15-v0-ppo-seed1" / "agent.zip"
+)
+
+
+@pytest.mark.skipif(not SOLVED_MAZE15.exists(), reason="the committed Maze15 agent is not present")
+def test_sb3_evaluate_policy_and_the_cli_agree_on_a_solved_maze15_agent(capsys):
+    policy = HierarchicalPolicy.load(SOLVED_MAZE15)
+    env = make_eval_env(gym.make("HACL/Maze15-v0"))
+    returns, lengths = evaluate_policy(policy, env, n_eval_episodes=3, deterministic=True, return_episode_rewards=True)
+    assert returns == [1.0, 1.0, 1.0] and lengths == [73, 73, 73]  # the shortest path, every time
+    assert main(["evaluate", str(SOLVED_MAZE15), "--episodes", "3"]) == 0
+    printed = capsys.readouterr().out
+    assert "success rate 1.00, return 1.000 +- 0.000, length 73.0, optimal policy: True" in printed
