@@ -203,17 +203,6 @@ PAPER_PRESETS: dict[str, HACLConfig] = {
         c3=0.1,
         **_PAPER_COMMON,
     ),
-    "maze20-paper": HACLConfig(
-        delta=math.sqrt(2),
-        initial_targets=6,
-        expand_count=3,
-        sample_window=6,
-        success_threshold=0.5,
-        decision_budget=None,
-        n_explore=3,
-        c3=0.1,
-        **_PAPER_COMMON,
-    ),
     "montezuma-paper": HACLConfig(
         delta=20.0,
         clip_length=30,
@@ -227,6 +216,9 @@ PAPER_PRESETS: dict[str, HACLConfig] = {
         **{**_PAPER_COMMON, "option_steps": 300},
     ),
 }
+
+# Table B.4 gives Maze20 the Maze15 settings but for 3 HC-explore workers.
+PAPER_PRESETS["maze20-paper"] = PAPER_PRESETS["maze15-paper"].replace(n_explore=3)
 
 #: Our defaults: the paper's structure, with conductor steps that learn within our budget (scale-free
 #: through advantage normalisation), Eq. 6 without its escape hatch, and the relative subgoal encoding.

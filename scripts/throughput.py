@@ -46,28 +46,24 @@ def time_flat(env_id: str, steps: int, seed: int) -> float:
     return steps / elapsed
 
 
+def _seconds_for_random_steps(env: gym.Env, actions: np.ndarray) -> float:
+    env.reset(seed=0)
+    start = time.perf_counter()
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(int(action))
+        if terminated or truncated:
+            env.reset()
+    return time.perf_counter() - start
+
+
 def wrapper_step_cost(env_id: str, steps: int) -> dict[str, float]:
-    rng = np.random.default_rng(0)
-    actions = rng.integers(4 if "Maze" in env_id else 2, size=steps)
-    raw = gym.make(env_id)
-    raw.reset(seed=0)
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = raw.step(int(action))
-        if terminated or truncated:
-            raw.reset()
-    raw_time = time.perf_counter() - start
-    wrapped = make_hacl_env(
-        gym.make(env_id), sb3_hacl.config.get_preset(sb3_hacl.config.TASK_PRESETS[env_id]).replace(seed_episodes=20)
-    )
+    """Microseconds per random step: the raw task env, and the whole HACL wrapper stack on it."""
+    actions = np.random.default_rng(0).integers(4 if "Maze" in env_id else 2, size=steps)
+    raw_time = _seconds_for_random_steps(gym.make(env_id), actions)
+    preset = sb3_hacl.config.get_preset(sb3_hacl.config.TASK_PRESETS[env_id]).replace(seed_episodes=20)
+    wrapped = make_hacl_env(gym.make(env_id), preset)
     wrapped.seed_graph(seed=0)
-    wrapped.reset(seed=0)
-    start = time.perf_counter()
-    for action in actions:
-        _, _, terminated, truncated, _ = wrapped.step(int(action))
-        if terminated or truncated:
-            wrapped.reset()
-    wrapped_time = time.perf_counter() - start
+    wrapped_time = _seconds_for_random_steps(wrapped, actions)
     return {"raw_us_per_step": 1e6 * raw_time / steps, "wrapped_us_per_step": 1e6 * wrapped_time / steps}
 
 
