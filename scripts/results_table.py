@@ -27,13 +27,13 @@ def main() -> None:
         print("|---|---|---|---|---|---|")
         for run in summary["runs"]:
             evaluation = run.get("evaluation") or {}
-            success = evaluation.get("success_rate", run.get("final_mean_return"))
+            success = evaluation.get("success_rate")
+            mean_return = evaluation.get("mean_return", run.get("final_mean_return"))
             print(
                 f"| {run['seed']} | {fmt(run.get('solved_at_frames'))} | {run.get('frames', 0) / 1e6:.3f}M | "
-                f"{run.get('wall_seconds')} | {evaluation.get('success_rate', '-')} | "
-                f"{evaluation.get('mean_return', run.get('final_mean_return'))} |"
+                f"{run.get('wall_seconds')} | {'-' if success is None else f'{success:.3f}'} | "
+                f"{'-' if mean_return is None else f'{mean_return:.3f}'} |"
             )
-            del success
         line = f"Solved {summary['solved']} within {summary['budget'] / 1e6:g}M frames"
         if solved:
             line += f"; median {fmt(statistics.median(solved))}, range {fmt(min(solved))} to {fmt(max(solved))}"
