@@ -72,7 +72,7 @@ class HACLCallback(BaseCallback):
             ) from None
         for index, values in enumerate(configs):
             env_config = HACLConfig.from_dict(values)
-            for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale"):
+            for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout"):
                 if getattr(env_config, name) != getattr(self.config, name):
                     raise ValueError(
                         f"env {index}'s HACL wrapper has {name}={getattr(env_config, name)!r}, the callback "

@@ -12,6 +12,7 @@ from sb3_hacl.validation import check_float, check_int
 
 GOAL_ENCODINGS = ("onehot", "relative")
 CONDUCTORS = ("tabular", "random")
+OBSERVATION_LAYOUTS = ("dict", "flat")
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,10 @@ class HACLConfig:
     :param goal_encoding: ``"onehot"`` (the paper) or ``"relative"`` (subgoal position minus
         agent position, times ``goal_scale``)
     :param goal_scale: scale of the relative encoding
+    :param observation_layout: ``"dict"`` (``Dict(observation, desired_goal, achieved_goal)``, for
+        ``MultiInputPolicy`` and HER) or ``"flat"`` (one ``Box``: the flattened task observation, then
+        ``desired_goal``, then ``achieved_goal``, for ``MlpPolicy``; the same network input, without
+        SB3's per-key Dict overhead)
     :param conductor: ``"tabular"`` or ``"random"`` (the paper's HACL-random)
     :param seed_episodes: random-walk episodes that seed the graph before training
     :param conductor_n_steps: conductor updates at least every this many decisions per env
@@ -81,6 +86,7 @@ class HACLConfig:
     penalize_termination: bool = True
     goal_encoding: str = "relative"
     goal_scale: float = 0.1
+    observation_layout: str = "dict"
     conductor: str = "tabular"
     seed_episodes: int = 200
     conductor_n_steps: int = 20
@@ -120,6 +126,8 @@ class HACLConfig:
         if self.goal_encoding not in GOAL_ENCODINGS:
             raise ValueError(f"goal_encoding must be one of {GOAL_ENCODINGS}, got {self.goal_encoding!r}")
         check_float("goal_scale", self.goal_scale, minimum=0.0, min_inclusive=False)
+        if self.observation_layout not in OBSERVATION_LAYOUTS:
+            raise ValueError(f"observation_layout must be one of {OBSERVATION_LAYOUTS}, got {self.observation_layout!r}")
         if self.conductor not in CONDUCTORS:
             raise ValueError(f"conductor must be one of {CONDUCTORS}, got {self.conductor!r}")
         check_int("seed_episodes", self.seed_episodes, minimum=0)

@@ -50,6 +50,8 @@ class StateGraph:
         self._positions = np.empty((0, 0))
         self._adjacency = np.zeros((0, 0), dtype=bool)
         self._capacity_warned = False
+        self._cache: dict[bytes, int] = {}
+        self._cache_n = -1
 
     # --- read access ---------------------------------------------------------------------------
     @property
@@ -115,6 +117,31 @@ class StateGraph:
         if single:
             return indices[0], distances[0]
         return indices, distances
+
+    def nearest_index(self, position: np.ndarray) -> int:
+        """
+        The nearest macro-state of one validated ``(dim,)`` position, or -1 for an empty graph.
+        The per-step fast path of the wrappers (no checks, no chunking); ties go to the lower index.
+        Answers are cached per position until a macro-state is added (existing ones never move),
+        which makes revisited positions (grid cells, Atari pixels) nearly free.
+        """
+        if self._n == 0:
+            return -1
+        if self._cache_n != self._n or len(self._cache) > 100_000:
+            self._cache, self._cache_n = {}, self._n
+        key = position.tobytes()
+        index = self._cache.get(key)
+        if index is None:
+            difference = self._positions[: self._n] - position
+            index = int(np.argmin(np.einsum("ij,ij->i", difference, difference)))
+            self._cache[key] = index
+        return index
+
+    def position_of(self, index: int) -> np.ndarray:
+        """Position of one macro-state (a read-only view)."""
+        view = self._positions[index]
+        view.flags.writeable = False
+        return view
 
     # --- Algorithm 1 ---------------------------------------------------------------------------
     def update(self, trajectory: np.ndarray, clip_length: Optional[int] = None) -> int:

@@ -109,7 +109,12 @@ class HACL:
         defaults = EXECUTOR_DEFAULTS.get(self.algo_class.__name__.lower(), {})
         kwargs = {**defaults, **(algo_kwargs or {})}
         self.model = self.algo_class(
-            "MultiInputPolicy", self.env, seed=seed, verbose=verbose, tensorboard_log=tensorboard_log, **kwargs
+            "MultiInputPolicy" if self.config.observation_layout == "dict" else "MlpPolicy",
+            self.env,
+            seed=seed,
+            verbose=verbose,
+            tensorboard_log=tensorboard_log,
+            **kwargs,
         )
         self.learner = HACLLearner(self.config)
         self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
@@ -162,7 +167,8 @@ class HACL:
     def policy(self) -> HierarchicalPolicy:
         """The trained agent: HC-exploit plus the executor."""
         metadata = {"env_id": self.env_id, "env_kwargs": self.env_kwargs, "frames": self.frames, "seed": self.seed}
-        return HierarchicalPolicy(self.model, self.learner, metadata)
+        task_space = self.env.get_attr("layout")[0].task_space
+        return HierarchicalPolicy(self.model, self.learner, metadata, task_space)
 
     def save(self, path: str) -> None:
         """Save the trained agent as one :class:`HierarchicalPolicy` file."""

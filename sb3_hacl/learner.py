@@ -12,7 +12,7 @@ from __future__ import annotations
 import warnings
 from collections import deque
 from collections.abc import Sequence
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 
@@ -21,6 +21,9 @@ from sb3_hacl.config import HACLConfig
 from sb3_hacl.curriculum import TargetSet
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.rewards import explore_reward
+
+if TYPE_CHECKING:
+    from sb3_hacl.options import OptionReport
 
 EXPLORE, EXPLOIT = "explore", "exploit"
 
@@ -107,7 +110,7 @@ class HACLLearner:
             return 0
         return self.graph.update(positions, clip_length=clip_length)
 
-    def apply_option(self, env_index: int, report: dict[str, Any], frames: Optional[int] = None) -> tuple[int, ...]:
+    def apply_option(self, env_index: int, report: OptionReport, frames: Optional[int] = None) -> tuple[int, ...]:
         """
         An option's outcome from an env: train the conductor at the end of its high-level episode
         (or every ``conductor_n_steps`` decisions), count the decision, and on HC-explore episode
@@ -115,29 +118,27 @@ class HACLLearner:
 
         :return: macro-states added to the target set (usually none)
         """
-        self._option_stats.append((bool(report["reached"]), int(report["steps"])))
-        if report.get("action") is None:  # no target set yet: nothing was decided
+        self._option_stats.append((bool(report.reached), int(report.steps)))
+        if report.action is None:  # no target set yet: nothing was decided
             return ()
-        role = report["role"]
+        role = report.role
         reward = float(
-            explore_reward(report["target_reached"], report["extrinsic"], self.config.c1)
-            if role == EXPLORE
-            else report["extrinsic"]
+            explore_reward(report.target_reached, report.extrinsic, self.config.c1) if role == EXPLORE else report.extrinsic
         )
-        decision = Decision(report["target"], report["previous"], report["action"], report["n_live"], reward)
+        decision = Decision(report.target, report.previous, report.action, report.n_live, reward)
         pending = self._pending.setdefault(env_index, [])
         pending.append(decision)
         self.targets.record_decisions(1)
         conductor = self.conductors[role]
-        if report["hl_end"] or len(pending) >= self.config.conductor_n_steps:
-            bootstrap = 0.0 if report["hl_terminal"] else conductor.value(report["target"], report["next_previous"])
+        if report.hl_end or len(pending) >= self.config.conductor_n_steps:
+            bootstrap = 0.0 if report.hl_terminal else conductor.value(report.target, report.next_previous)
             conductor.update(pending, bootstrap)
             pending.clear()
         added: tuple[int, ...] = ()
-        if role == EXPLORE and report["hl_end"] and not self.fixed_targets:
-            self.targets.record_attempt(report["target_macro"], bool(report["target_reached"]))
+        if role == EXPLORE and report.hl_end and not self.fixed_targets:
+            self.targets.record_attempt(report.target_macro, bool(report.target_reached))
             added = self._maybe_expand(frames)
-        elif role == EXPLOIT and report["hl_end"] and not self.fixed_targets and self.config.n_explore == 0:
+        elif role == EXPLOIT and report.hl_end and not self.fixed_targets and self.config.n_explore == 0:
             added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
         return added
 

@@ -13,7 +13,7 @@ agent (:class:`~sb3_hacl.policy.HierarchicalPolicy`), so both follow the same ru
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 from gymnasium import spaces
@@ -22,6 +22,44 @@ from sb3_hacl.learner import EXPLORE, HACLLearner
 
 #: Bound of the relative goal boxes (positions are scaled; anything sane is far inside).
 _GOAL_BOUND = 1e6
+
+
+@dataclass(frozen=True)
+class OptionReport:
+    """What an env reports at an option's end (``info["hacl"]``), for the learner.
+
+    :param role: ``"explore"`` or ``"exploit"``
+    :param target: HC-explore's target slot (0 for HC-exploit)
+    :param target_macro: the target's macro-state (-1 for HC-exploit)
+    :param previous: the context's previous-subgoal slot
+    :param action: the subgoal slot chosen (``None`` before the target set existed)
+    :param n_live: target-set size at the decision
+    :param extrinsic: extrinsic reward accumulated during the option
+    :param reached: the subgoal was reached
+    :param target_reached: HC-explore's target was reached during the option
+    :param steps: executor steps of the option
+    :param hl_end: the high-level episode ended with this option
+    :param hl_terminal: ... and ended for good (no bootstrap)
+    :param next_previous: the previous-subgoal slot for the next decision
+    """
+
+    role: str
+    target: int
+    target_macro: int
+    previous: int
+    action: Optional[int]
+    n_live: int
+    extrinsic: float
+    reached: bool
+    target_reached: bool
+    steps: int
+    hl_end: bool
+    hl_terminal: bool
+    next_previous: int
+
+    def __deepcopy__(self, memo: dict) -> OptionReport:
+        # immutable: SB3's DummyVecEnv deep-copies every info each step, and a copy buys nothing
+        return self
 
 
 @dataclass
@@ -82,6 +120,43 @@ def advance(learner: HACLLearner, state: OptionState, nearest: int, extrinsic: f
     return reached, exceeded
 
 
+class ExecutorObservation:
+    """
+    The executor's observation in the configured layout: ``"dict"`` keeps SB3's goal-env keys,
+    ``"flat"`` concatenates ``flatten(observation), desired_goal, achieved_goal`` into one Box
+    (gymnasium's ``flatten``: a ``Discrete`` becomes one-hot, as SB3 would encode it).
+    """
+
+    def __init__(self, layout: str, task_space: spaces.Space, goal_spaces: tuple[spaces.Box, spaces.Box]) -> None:
+        self.layout = layout
+        self.task_space = task_space
+        desired, achieved = goal_spaces
+        if layout == "dict":
+            self.space: spaces.Space = spaces.Dict(
+                {"observation": task_space, "desired_goal": desired, "achieved_goal": achieved}
+            )
+        elif layout == "flat":
+            flat = spaces.flatten_space(task_space)
+            if not isinstance(flat, spaces.Box):
+                raise ValueError(f"observation_layout='flat' needs a flattenable observation space, got {task_space}")
+            low = np.concatenate([flat.low, desired.low, achieved.low]).astype(np.float32)
+            high = np.concatenate([flat.high, desired.high, achieved.high]).astype(np.float32)
+            self.space = spaces.Box(low, high, dtype=np.float32)
+        else:
+            raise ValueError(f"observation_layout must be 'dict' or 'flat', got {layout!r}")
+
+    def make(self, observation: Any, desired: np.ndarray, achieved: np.ndarray) -> Any:
+        if self.layout == "dict":
+            return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
+        flat = spaces.flatten(self.task_space, observation)
+        return np.concatenate([np.asarray(flat, dtype=np.float32), desired, achieved])
+
+    def make_batch(self, observations: np.ndarray, desired: np.ndarray, achieved: np.ndarray) -> Any:
+        if self.layout == "dict":
+            return {"observation": observations, "desired_goal": desired, "achieved_goal": achieved}
+        return np.stack([self.make(obs, d, a) for obs, d, a in zip(observations, desired, achieved, strict=True)])
+
+
 class GoalEncoder:
     """
     The executor's ``desired_goal`` and ``achieved_goal``.
@@ -124,12 +199,11 @@ class GoalEncoder:
             if nearest >= 0:
                 achieved[nearest] = 1.0
             return desired, achieved
-        achieved = (np.asarray(position, dtype=np.float32) * self.scale).astype(np.float32)
+        achieved = (position * self.scale).astype(np.float32)
         if subgoal_slot is None:
             return np.zeros(self.position_dim, dtype=np.float32), achieved
-        goal = learner.graph.positions[learner.macro_of_slot(subgoal_slot)]
-        desired = ((goal - position) * self.scale).astype(np.float32)
-        return np.clip(desired, -_GOAL_BOUND, _GOAL_BOUND), np.clip(achieved, -_GOAL_BOUND, _GOAL_BOUND)
+        goal = learner.graph.position_of(learner.macro_of_slot(subgoal_slot))
+        return ((goal - position) * self.scale).astype(np.float32), achieved
 
     def reached(self, learner: HACLLearner, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """Vectorised: whether ``achieved`` is in the subgoal's macro-state (for ``compute_reward``)."""

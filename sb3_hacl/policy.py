@@ -17,7 +17,7 @@ from sb3_hacl._version import package_version
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.io_utils import PathLike, atomic_write
 from sb3_hacl.learner import EXPLOIT, HACLLearner
-from sb3_hacl.options import GoalEncoder, OptionState, advance, decide
+from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionState, advance, decide
 from sb3_hacl.positions import PositionFn
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 
@@ -79,9 +79,17 @@ class HierarchicalPolicy:
     :param executor: the trained SB3 model (observation ``Dict(observation, desired_goal, achieved_goal)``)
     :param learner: the learner state (graph, target set, conductors, config)
     :param metadata: JSON-able facts saved with the policy (e.g. ``env_id``, ``env_kwargs``)
+    :param task_observation_space: the task's observation space; needed with
+        ``observation_layout="flat"`` (the executor only sees the flattened Box)
     """
 
-    def __init__(self, executor: BaseAlgorithm, learner: HACLLearner, metadata: Optional[dict[str, Any]] = None) -> None:
+    def __init__(
+        self,
+        executor: BaseAlgorithm,
+        learner: HACLLearner,
+        metadata: Optional[dict[str, Any]] = None,
+        task_observation_space: Optional[spaces.Space] = None,
+    ) -> None:
         self.executor = executor
         self.learner = learner
         self.metadata: dict[str, Any] = dict(metadata or {})
@@ -90,6 +98,17 @@ class HierarchicalPolicy:
         if dim is None:
             raise ValueError("the learner's graph is empty: train (or seed) before building a policy")
         self.encoder = GoalEncoder(config.goal_encoding, config.max_macros, dim, config.goal_scale)
+        task_space = executor.observation_space
+        if isinstance(task_space, spaces.Dict):
+            task_space = task_space["observation"]
+            if config.observation_layout != "dict":
+                raise ValueError("the executor takes Dict observations but the config says observation_layout='flat'")
+        elif config.observation_layout == "flat":
+            if task_observation_space is None:
+                raise ValueError("observation_layout='flat' needs task_observation_space (the task env's observation space)")
+            task_space = task_observation_space
+        self.task_observation_space = task_space
+        self._layout = ExecutorObservation(config.observation_layout, task_space, self.encoder.spaces())
         self._rng = np.random.default_rng(0)
 
     @property
@@ -154,7 +173,7 @@ class HierarchicalPolicy:
             desired.append(goal)
             achieved.append(agent)
             new_state[i] = (option.previous, -1 if option.subgoal is None else option.subgoal, option.steps + 1)
-        executor_obs = {"observation": raw_batch, "desired_goal": np.stack(desired), "achieved_goal": np.stack(achieved)}
+        executor_obs = self._layout.make_batch(raw_batch, np.stack(desired), np.stack(achieved))
         actions, _ = self.executor.predict(executor_obs, deterministic=deterministic)
         if single:
             return actions[0], (new_state,)
@@ -203,6 +222,7 @@ class HierarchicalPolicy:
             "conductor_advantage_rms": {role: tables["advantage_rms"] for role, tables in state["conductors"].items()},
             "seed_frames": state["seed_frames"],
             "metadata": self.metadata,
+            "task_observation_space": _space_to_json(self.task_observation_space),
         }
         tables = io.BytesIO()
         np.savez(tables, **arrays)  # type: ignore[arg-type]
@@ -261,11 +281,34 @@ class HierarchicalPolicy:
         learner = HACLLearner.from_state_dict(state)
         executor_class = _import_class(meta["executor_class"])
         executor = executor_class.load(io.BytesIO(executor_bytes), device=device, custom_objects=custom_objects)
-        return cls(executor, learner, meta.get("metadata"))
+        task_space = meta.get("task_observation_space")
+        return cls(executor, learner, meta.get("metadata"), None if task_space is None else _space_from_json(task_space))
 
     @property
     def graph(self) -> StateGraph:
         return self.learner.graph
+
+
+def _space_to_json(space: spaces.Space) -> Optional[dict[str, Any]]:
+    """The task observation spaces a flat layout can flatten, as JSON (others: ``None``)."""
+    if isinstance(space, spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
+    if isinstance(space, spaces.MultiDiscrete):
+        return {"type": "MultiDiscrete", "nvec": space.nvec.tolist()}
+    if isinstance(space, spaces.Box):
+        return {"type": "Box", "low": space.low.tolist(), "high": space.high.tolist(), "dtype": str(space.dtype)}
+    return None
+
+
+def _space_from_json(value: dict[str, Any]) -> spaces.Space:
+    kind = value.get("type")
+    if kind == "Discrete":
+        return spaces.Discrete(value["n"], start=value.get("start", 0))
+    if kind == "MultiDiscrete":
+        return spaces.MultiDiscrete(value["nvec"])
+    if kind == "Box":
+        return spaces.Box(np.array(value["low"]), np.array(value["high"]), dtype=np.dtype(value["dtype"]))
+    raise ValueError(f"unknown saved observation space {value!r}")
 
 
 def _import_class(path: str) -> type[BaseAlgorithm]:

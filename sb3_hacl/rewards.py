@@ -29,6 +29,12 @@ def executor_reward(
     return float(result) if np.ndim(result) == 0 else result
 
 
+def executor_step_reward(reached: bool, exceeded: bool, extrinsic: float, alpha: float, c2: float, c3: float) -> float:
+    """Eq. 6 for one step, in plain Python (the wrappers' per-step path; same values as :func:`executor_reward`)."""
+    clipped = min(max(extrinsic, -c2), c2)
+    return alpha * (c2 * reached - c2 * exceeded - c3) + (1.0 - alpha) * clipped
+
+
 def explore_reward(target_reached: ArrayLike, extrinsic_return: ArrayLike, c1: float) -> ArrayLike:
     """Eq. 2: ``c1 * 1{target reached} + R_ex``, per high-level decision of HC-explore."""
     result = c1 * np.asarray(target_reached, dtype=float) + np.asarray(extrinsic_return, dtype=float)

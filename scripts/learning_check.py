@@ -75,7 +75,9 @@ def run_flat(env: str, algo: str, seed: int, budget: int, out: str, check_freq: 
 
     torch.set_num_threads(1)
     algo_class = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[algo]
-    kwargs = {"ppo": {"n_steps": 128}, "a2c": {}, "dqn": {"learning_starts": 5000}}[algo]
+    from sb3_hacl.hacl import EXECUTOR_DEFAULTS
+
+    kwargs = EXECUTOR_DEFAULTS[algo]  # the same hyperparameters as HACL's executor
     n_envs = 1 if algo == "dqn" else 6
     model = algo_class("MlpPolicy", _vec(env, n_envs, seed), seed=seed, verbose=0, **kwargs)
     probe = gym.make(env)
@@ -116,7 +118,7 @@ def run_flat(env: str, algo: str, seed: int, budget: int, out: str, check_freq: 
         "checks": checks,
     }
     os.makedirs(out, exist_ok=True)
-    with open(os.path.join(out, f"flat-{env.replace('/', '_')}-{algo}-seed{seed}.json"), "w") as stream:
+    with open(os.path.join(out, f"flat-run-{env.replace('/', '_')}-{algo}-seed{seed}.json"), "w") as stream:
         json.dump(result, stream, indent=1)
     return result
 

@@ -18,6 +18,8 @@ def main() -> None:
     for path in sorted(glob.glob(os.path.join(ROOT, "docs", "results", "hierarchy", "*.json"))):
         with open(path) as stream:
             summary = json.load(stream)
+        if "mode" not in summary or summary["mode"] != "hacl":  # flat baselines have their own table
+            continue
         solved = [f for f in summary["frames_to_solve"] if f is not None]
         print(f"### {summary['mode']} {summary['env']} {summary['algo']} {' '.join(summary['extra_args'])}".rstrip())
         print()

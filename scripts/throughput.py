@@ -1,6 +1,7 @@
 """
-Training throughput: HACL with an SB3 executor against the same SB3 algorithm on the raw task,
-same n_envs, network and PPO settings, measured one after the other in one process (repeated,
+Training throughput: HACL with an SB3 executor (both observation layouts: Dict with
+MultiInputPolicy, flat with MlpPolicy) against the same SB3 algorithm on the raw task, same
+n_envs, network and PPO settings, measured one after the other in one process (repeated,
 alternating, to average out machine noise). Also the wrappers' per-step cost against the raw env.
 
     .venv/bin/python scripts/throughput.py --env HACL/Maze15-v0 --steps 100000 --repeats 2
@@ -27,8 +28,9 @@ from sb3_hacl.wrappers import make_hacl_env
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def time_hacl(env_id: str, steps: int, seed: int) -> float:
-    agent = HACL(env_id, algo="ppo", seed=seed)
+def time_hacl(env_id: str, steps: int, seed: int, layout: str) -> float:
+    preset = sb3_hacl.config.get_preset(sb3_hacl.config.TASK_PRESETS[env_id]).replace(observation_layout=layout)
+    agent = HACL(env_id, algo="ppo", config=preset, seed=seed)
     agent.seed_graph()  # seeding is not training: time learn() only
     start = time.perf_counter()
     agent.model.learn(steps, callback=agent.callback)
@@ -76,10 +78,12 @@ def main() -> None:
     parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "throughput.json"))
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    hacl, flat = [], []
-    for repeat in range(args.repeats):
+    hacl: dict[str, list[float]] = {"dict": [], "flat": []}
+    flat = []
+    for repeat in range(args.repeats):  # alternate, so that machine drift hits all three alike
         flat.append(time_flat(args.env, args.steps, repeat))
-        hacl.append(time_hacl(args.env, args.steps, repeat))
+        for layout in hacl:
+            hacl[layout].append(time_hacl(args.env, args.steps, repeat, layout))
     result = {
         "env": args.env,
         "steps": args.steps,
@@ -90,7 +94,7 @@ def main() -> None:
         "ppo_kwargs": {k: str(v) for k, v in EXECUTOR_DEFAULTS["ppo"].items()},
         "hacl_steps_per_s": hacl,
         "flat_steps_per_s": flat,
-        "ratio_mean": float(np.mean(hacl) / np.mean(flat)),
+        "ratio_mean": {layout: float(np.mean(values) / np.mean(flat)) for layout, values in hacl.items()},
         "wrapper_cost": wrapper_step_cost(args.env, 50_000),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"torch {torch.__version__}",

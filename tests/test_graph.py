@@ -208,6 +208,7 @@ def test_vectorised_nearest_matches_brute_force(case, seed):
     brute = np.array([[math.dist(q, m) for m in graph.positions] for q in queries])
     assert np.allclose(dist, brute.min(axis=1))
     assert np.array_equal(indices, brute.argmin(axis=1))
+    assert [graph.nearest_index(q) for q in queries] == brute.argmin(axis=1).tolist()  # the per-step fast path
 
 
 def test_nearest_of_one_position_returns_scalars():

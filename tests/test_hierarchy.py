@@ -12,7 +12,8 @@ from sb3_hacl.config import PRESETS, HACLConfig, apply_ablation, get_preset
 from sb3_hacl.envs import GridMazeEnv
 from sb3_hacl.envs.maze import DOWN, LEFT, RIGHT, UP
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
-from sb3_hacl.rewards import executor_reward, explore_reward
+from sb3_hacl.options import OptionReport
+from sb3_hacl.rewards import executor_reward, executor_step_reward, explore_reward
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper, make_hacl_env
 
 CORRIDOR = """
@@ -38,6 +39,18 @@ CORRIDOR = """
 )
 def test_executor_reward_eq6(reached, exceeded, extrinsic, expected):
     assert executor_reward(reached, exceeded, extrinsic, alpha=0.5, c2=5.0, c3=0.1) == pytest.approx(expected, abs=1e-12)
+    assert executor_step_reward(reached, exceeded, extrinsic, alpha=0.5, c2=5.0, c3=0.1) == pytest.approx(expected, abs=1e-12)
+
+
+def test_scalar_and_vectorised_executor_rewards_agree():
+    rng = np.random.default_rng(0)
+    reached, exceeded, extrinsic = rng.integers(2, size=50), rng.integers(2, size=50), rng.uniform(-9, 9, 50)
+    vector = executor_reward(reached, exceeded, extrinsic, 0.5, 5.0, 0.1)
+    scalars = [
+        executor_step_reward(bool(a), bool(b), float(c), 0.5, 5.0, 0.1)
+        for a, b, c in zip(reached, exceeded, extrinsic, strict=True)
+    ]
+    assert np.allclose(vector, scalars)
 
 
 def test_executor_reward_is_vectorised_and_alpha_one_ignores_extrinsic():
@@ -118,7 +131,7 @@ def test_option_reaches_its_subgoal_and_the_next_reset_is_soft():
     assert (terminated, truncated, info["is_success"]) == (True, False, True)
     assert reward == pytest.approx(2.45)
     report = info["hacl"]
-    assert (report["previous"], report["action"], report["reached"], report["steps"]) == (start, 1, True, 2)
+    assert (report.previous, report.action, report.reached, report.steps) == (start, 1, True, 2)
     force_choice(learner, EXPLOIT, 1, 3)  # from macro 1: go to x = 7
     obs, _ = env.reset()
     assert counter.resets == 1  # soft: the task env was not reset
@@ -135,7 +148,7 @@ def test_option_step_limit_truncates_with_the_penalty_and_keeps_the_context():
     results = [env.step(LEFT) for _ in range(3)]  # bump into the wall 3 times
     assert [r[3] for r in results] == [False, False, True]
     assert results[-1][1] == pytest.approx(-2.55)
-    assert results[-1][4]["hacl"]["next_previous"] == start  # not reached: the context stays START
+    assert results[-1][4]["hacl"].next_previous == start  # not reached: the context stays START
     env.reset()
     assert counter.resets == 1
 
@@ -171,7 +184,7 @@ def test_reaching_the_goal_ends_the_option_and_the_episode():
     assert terminated and info["is_success"]
     assert reward == pytest.approx(0.5 * 4.9 + 0.5 * 1.0)  # Eq. 6: reached and the extrinsic reward together
     report = info["hacl"]
-    assert report["hl_end"] and report["hl_terminal"] and report["extrinsic"] == 1.0
+    assert report.hl_end and report.hl_terminal and report.extrinsic == 1.0
     env.reset()
     assert counter.resets == 2  # the real episode ended: this reset is real
     env._needs_reset = True
@@ -188,8 +201,17 @@ def test_explore_role_samples_targets_from_the_last_n_and_reports_target_hits():
     env.step(RIGHT)
     _, _, terminated, _, info = env.step(RIGHT)
     report = info["hacl"]
-    assert terminated and report["role"] == EXPLORE and report["target"] == 3 and not report["target_reached"]
-    assert not report["hl_end"]
+    assert terminated and report.role == EXPLORE and report.target == 3 and not report.target_reached
+    assert not report.hl_end
+
+
+def test_option_reports_survive_sb3s_info_deepcopy_unchanged():
+    import copy
+
+    report = OptionReport("exploit", 0, -1, 8, 1, 4, 0.0, True, False, 3, False, False, 1)
+    assert copy.deepcopy({"hacl": report})["hacl"] is report
+    with pytest.raises(AttributeError):
+        report.reached = False
 
 
 def test_compute_reward_is_vectorised():
@@ -251,21 +273,21 @@ def test_learner_expands_on_successful_explore_episodes():
     learner = corridor_learner(n_explore=1, success_window=2, success_threshold=0.5)
     graph = learner.graph
     graph.update(np.array([[7.0, 1.0], [9.0, 1.0], [11.0, 1.0]]))  # more macro-states beyond
-    report = {
-        "role": EXPLORE,
-        "target": 3,
-        "target_macro": 3,
-        "previous": 8,
-        "action": 3,
-        "n_live": 4,
-        "extrinsic": 0.0,
-        "reached": True,
-        "target_reached": True,
-        "steps": 5,
-        "hl_end": True,
-        "hl_terminal": True,
-        "next_previous": 3,
-    }
+    report = OptionReport(
+        role=EXPLORE,
+        target=3,
+        target_macro=3,
+        previous=8,
+        action=3,
+        n_live=4,
+        extrinsic=0.0,
+        reached=True,
+        target_reached=True,
+        steps=5,
+        hl_end=True,
+        hl_terminal=True,
+        next_previous=3,
+    )
     assert learner.apply_option(0, report) == ()
     assert learner.apply_option(0, report, frames=99) == (5,)
     assert learner.targets.history[-1].frames == 99

@@ -165,3 +165,20 @@ def test_sb3_evaluate_policy_and_the_cli_agree_on_a_solved_maze15_agent(capsys):
     assert main(["evaluate", str(SOLVED_MAZE15), "--episodes", "3"]) == 0
     printed = capsys.readouterr().out
     assert "success rate 1.00, return 1.000 +- 0.000, length 73.0, optimal policy: True" in printed
+
+
+def test_flat_observation_layout_trains_saves_and_reloads(tmp_path):
+    config = get_preset("maze15").replace(n_explore=1, observation_layout="flat", **FAST)
+    agent = HACL("HACL/Maze15-v0", config=config, n_envs=3, seed=0, algo_kwargs=TINY_PPO)
+    space = agent.env.observation_space
+    assert isinstance(space, gym.spaces.Box) and space.shape == (225 + 2 + 2,)  # one-hot cell, desired, achieved
+    assert type(agent.model.policy).__name__ == "ActorCriticPolicy"
+    agent.learn(6000)
+    agent.save(tmp_path / "flat.zip")
+    loaded = HierarchicalPolicy.load(tmp_path / "flat.zip")
+    env = make_eval_env(gym.make("HACL/Maze15-v0"))
+    mean, _ = evaluate_policy(loaded, env, n_eval_episodes=2)
+    assert 0.0 <= mean <= 1.0
+    obs, _ = env.reset(seed=0)
+    assert loaded.predict(obs)[0] == agent.policy().predict(obs)[0]
+    agent.close()

@@ -91,7 +91,7 @@ class StochasticChainEnv(gym.Env):
         return self._state, {"visited_end": False}
 
     def step(self, action: int) -> tuple[int, float, bool, bool, dict[str, Any]]:
-        if not self.action_space.contains(action):
+        if not (isinstance(action, (int, np.integer)) and 0 <= action < 2) and not self.action_space.contains(action):
             raise ValueError(f"action must be 0 (LEFT) or 1 (RIGHT), got {action!r}")
         if action == RIGHT and self.np_random.random() < 0.5:
             self._state = min(self._state + 1, self.n_states - 1)

@@ -129,7 +129,7 @@ class GridMazeEnv(gym.Env):
         return self._observation(), {}
 
     def step(self, action: int) -> tuple[Union[int, np.ndarray], float, bool, bool, dict[str, Any]]:
-        if not self.action_space.contains(action):
+        if not (isinstance(action, (int, np.integer)) and 0 <= action < 4) and not self.action_space.contains(action):
             raise ValueError(f"action must be in 0..3 (UP, DOWN, LEFT, RIGHT), got {action!r}")
         target = self._cell + _MOVES[int(action)]
         row, col = int(target[0]), int(target[1])

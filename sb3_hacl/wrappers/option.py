@@ -6,14 +6,13 @@ from typing import Any, Optional, Union
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
-from sb3_hacl.options import GoalEncoder, OptionState, advance, decide, new_episode
+from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionReport, OptionState, advance, decide, new_episode
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
-from sb3_hacl.rewards import executor_reward
+from sb3_hacl.rewards import executor_reward, executor_step_reward
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
 
@@ -77,10 +76,8 @@ class HACLOptionWrapper(gym.Wrapper):
         ):
             raise ValueError("the learner's goal_encoding and max_macros must match the wrapper's config")
         self.encoder = GoalEncoder(self.config.goal_encoding, self.config.max_macros, position_dim, self.config.goal_scale)
-        desired, achieved = self.encoder.spaces()
-        self.observation_space = spaces.Dict(
-            {"observation": env.observation_space, "desired_goal": desired, "achieved_goal": achieved}
-        )
+        self.layout = ExecutorObservation(self.config.observation_layout, env.observation_space, self.encoder.spaces())
+        self.observation_space = self.layout.space
         self._rng = np.random.default_rng(seed)
         self._needs_reset = True
         self._obs: Any = None
@@ -99,7 +96,7 @@ class HACLOptionWrapper(gym.Wrapper):
         info: dict[str, Any] = {}
         if self._needs_reset:
             self._obs, info = self.env.reset(seed=seed, options=options)
-            self._position = info[POSITION_KEY]
+            self._position = info.pop(POSITION_KEY)
             if self.owns_learner and TRAJECTORY_KEY in info:
                 self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
             self._state = new_episode(self.learner, self.role, self._rng)
@@ -113,14 +110,15 @@ class HACLOptionWrapper(gym.Wrapper):
         if self._needs_reset:
             raise RuntimeError("the option ended with the real episode: call reset() before step()")
         self._obs, extrinsic, terminated, truncated, info = self.env.step(action)
-        self._position = info[POSITION_KEY]
+        # internal plumbing: SB3's DummyVecEnv deep-copies every info, so the position stops here
+        self._position = np.asarray(info.pop(POSITION_KEY), dtype=float)
         if self.owns_learner and TRAJECTORY_KEY in info:
             self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
         self._nearest = self._nearest_macro(self._position)
         reached, exceeded = advance(self.learner, self._state, self._nearest, float(extrinsic))
         config = self.config
         failed = exceeded or (config.penalize_termination and terminated and not reached)
-        reward = float(executor_reward(reached, failed, float(extrinsic), config.alpha, config.c2, config.c3))
+        reward = executor_step_reward(reached, failed, float(extrinsic), config.alpha, config.c2, config.c3)
         episode_end = terminated or truncated
         if reached or exceeded or episode_end:
             report = self._finish_option(reached, terminated, episode_end)
@@ -140,37 +138,34 @@ class HACLOptionWrapper(gym.Wrapper):
 
     # --- internals ---------------------------------------------------------------------------------------
     def _nearest_macro(self, position: np.ndarray) -> int:
-        if self.learner.graph.n_macros == 0:
-            return -1
-        index, _ = self.learner.graph.nearest(position)
-        return int(index)
+        return self.learner.graph.nearest_index(position)
 
-    def _observation(self) -> dict[str, Any]:
+    def _observation(self) -> Any:
         desired, achieved = self.encoder.encode(self.learner, self._state.subgoal, self._position, self._nearest)
-        return {"observation": self._obs, "desired_goal": desired, "achieved_goal": achieved}
+        return self.layout.make(self._obs, desired, achieved)
 
-    def _finish_option(self, reached: bool, terminated: bool, episode_end: bool) -> dict[str, Any]:
+    def _finish_option(self, reached: bool, terminated: bool, episode_end: bool) -> OptionReport:
         state = self._state
         previous = state.previous
         if reached:
             state.previous = state.subgoal  # type: ignore[assignment]
         explore = self.role == EXPLORE and state.target is not None
         hl_end = episode_end or (explore and state.target_hit)
-        report = {
-            "role": self.role,
-            "target": state.target if explore else 0,
-            "target_macro": self.learner.macro_of_slot(state.target) if explore else -1,  # type: ignore[arg-type]
-            "previous": previous,
-            "action": state.subgoal,
-            "n_live": self._decision_n_live,
-            "extrinsic": state.extrinsic,
-            "reached": reached,
-            "target_reached": bool(explore and state.target_hit),
-            "steps": state.steps,
-            "hl_end": hl_end,
-            "hl_terminal": terminated or (explore and state.target_hit),
-            "next_previous": state.previous,
-        }
+        report = OptionReport(
+            role=self.role,
+            target=state.target if explore else 0,  # type: ignore[arg-type]
+            target_macro=self.learner.macro_of_slot(state.target) if explore else -1,  # type: ignore[arg-type]
+            previous=previous,
+            action=state.subgoal,
+            n_live=self._decision_n_live,
+            extrinsic=state.extrinsic,
+            reached=reached,
+            target_reached=bool(explore and state.target_hit),
+            steps=state.steps,
+            hl_end=hl_end,
+            hl_terminal=terminated or (explore and state.target_hit),
+            next_previous=state.previous,
+        )
         if explore and state.target_hit:
             state.target = None  # a new HC-explore target at the next decision
         if episode_end:
@@ -228,7 +223,7 @@ class HACLOptionWrapper(gym.Wrapper):
         return walks.frames
 
     def _check_compatible(self, other: HACLConfig) -> None:
-        for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale"):
+        for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout"):
             mine, theirs = getattr(self.config, name), getattr(other, name)
             if mine != theirs:
                 raise ValueError(

@@ -42,7 +42,7 @@ class AgentPositionWrapper(gym.Wrapper):
 
     def _locate(self) -> np.ndarray:
         position = np.asarray(self.position_fn(self.env), dtype=float).reshape(-1)
-        if position.size == 0 or not np.all(np.isfinite(position)):
+        if position.size == 0 or not np.isfinite(position).all():
             raise ValueError(f"the agent position {position!r} is not a finite, non-empty vector")
         return position
 
