@@ -199,7 +199,8 @@ class GoalEncoder:
             if nearest >= 0:
                 achieved[nearest] = 1.0
             return desired, achieved
-        achieved = (position * self.scale).astype(np.float32)
+        # float32 before scaling, as the committed results were produced (the rounding steers training)
+        achieved = (np.asarray(position, dtype=np.float32) * self.scale).astype(np.float32)
         if subgoal_slot is None:
             return np.zeros(self.position_dim, dtype=np.float32), achieved
         goal = learner.graph.position_of(learner.macro_of_slot(subgoal_slot))
