@@ -182,3 +182,27 @@ def test_flat_observation_layout_trains_saves_and_reloads(tmp_path):
     obs, _ = env.reset(seed=0)
     assert loaded.predict(obs)[0] == agent.policy().predict(obs)[0]
     agent.close()
+
+
+def test_her_replay_buffer_trains_on_the_onehot_goal_env():
+    from stable_baselines3 import HerReplayBuffer
+
+    config = get_preset("maze15").replace(goal_encoding="onehot", n_explore=1, **FAST)
+    her = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
+    agent = HACL(
+        "HACL/Maze15-v0",
+        algo="dqn",
+        config=config,
+        n_envs=2,
+        seed=0,
+        algo_kwargs={
+            "replay_buffer_class": HerReplayBuffer,
+            "replay_buffer_kwargs": her,
+            "learning_starts": 500,
+            "buffer_size": 5000,
+        },
+    )
+    agent.learn(8000)
+    assert isinstance(agent.model.replay_buffer, HerReplayBuffer)
+    assert agent.model.replay_buffer.size() > 0 and agent.learner.ready
+    agent.close()
