@@ -131,6 +131,7 @@ class ExecutorObservation:
         self.layout = layout
         self.task_space = task_space
         desired, achieved = goal_spaces
+        self._discrete_n = int(task_space.n) if isinstance(task_space, spaces.Discrete) and task_space.start == 0 else None
         if layout == "dict":
             self.space: spaces.Space = spaces.Dict(
                 {"observation": task_space, "desired_goal": desired, "achieved_goal": achieved}
@@ -148,6 +149,12 @@ class ExecutorObservation:
     def make(self, observation: Any, desired: np.ndarray, achieved: np.ndarray) -> Any:
         if self.layout == "dict":
             return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
+        if self._discrete_n is not None:  # the paper's tasks: one-hot written in place (what flatten gives)
+            out = np.zeros(self._discrete_n + len(desired) + len(achieved), dtype=np.float32)
+            out[int(observation)] = 1.0
+            out[self._discrete_n : self._discrete_n + len(desired)] = desired
+            out[self._discrete_n + len(desired) :] = achieved
+            return out
         flat = spaces.flatten(self.task_space, observation)
         return np.concatenate([np.asarray(flat, dtype=np.float32), desired, achieved])
 

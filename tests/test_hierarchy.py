@@ -368,3 +368,16 @@ def test_normalised_advantage_step_by_hand():
     assert conductor.advantage_rms == pytest.approx(rms)
     assert conductor.logits[0, 0, :2].tolist() == pytest.approx([0.5 * (10 / rms) * 0.5, -0.5 * (10 / rms) * 0.5])
     assert conductor.values[0, 0] == pytest.approx(5.0)  # the critic learns on the raw return
+
+
+def test_flat_layout_fast_path_equals_gymnasium_flatten():
+    from gymnasium import spaces as gym_spaces
+
+    from sb3_hacl.options import ExecutorObservation
+
+    goal = gym_spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+    layout = ExecutorObservation("flat", gym_spaces.Discrete(7), (goal, goal))
+    desired, achieved = np.array([0.5, -0.25], np.float32), np.array([0.1, 0.2], np.float32)
+    for observation in range(7):
+        expected = np.concatenate([gym_spaces.flatten(gym_spaces.Discrete(7), observation), desired, achieved])
+        assert np.array_equal(layout.make(observation, desired, achieved), expected.astype(np.float32))

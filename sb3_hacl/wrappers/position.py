@@ -7,7 +7,7 @@ from typing import Any, Optional, Union
 import gymnasium as gym
 import numpy as np
 
-from sb3_hacl.positions import PositionFn, resolve_position_fn
+from sb3_hacl.positions import PositionFn, native_position, resolve_position_fn
 
 POSITION_KEY = "agent_position"
 
@@ -27,6 +27,8 @@ class AgentPositionWrapper(gym.Wrapper):
         super().__init__(env)
         self.position_fn = resolve_position_fn(env, position_fn)
         self._position_dim: Optional[int] = None
+        # the paper's tasks: bind agent_position once instead of walking the wrapper chain each step
+        self._bound = env.unwrapped.agent_position if self.position_fn is native_position else None  # type: ignore[attr-defined]
 
     @property
     def position_dim(self) -> int:
@@ -41,7 +43,8 @@ class AgentPositionWrapper(gym.Wrapper):
         return self._position_dim
 
     def _locate(self) -> np.ndarray:
-        position = np.asarray(self.position_fn(self.env), dtype=float).reshape(-1)
+        raw = self._bound() if self._bound is not None else self.position_fn(self.env)
+        position = np.asarray(raw, dtype=float).reshape(-1)
         if position.size == 0 or not np.isfinite(position).all():
             raise ValueError(f"the agent position {position!r} is not a finite, non-empty vector")
         return position
