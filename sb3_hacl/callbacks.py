@@ -71,13 +71,12 @@ class HACLCallback(BaseCallback):
                 "HACLCallback needs envs wrapped by HACLOptionWrapper (see sb3_hacl.wrappers.make_hacl_env)"
             ) from None
         for index, values in enumerate(configs):
-            env_config = HACLConfig.from_dict(values)
-            for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout"):
-                if getattr(env_config, name) != getattr(self.config, name):
-                    raise ValueError(
-                        f"env {index}'s HACL wrapper has {name}={getattr(env_config, name)!r}, the callback "
-                        f"{getattr(self.config, name)!r}: build both from the same config"
-                    )
+            difference = HACLConfig.from_dict(values).mismatch(self.config)
+            if difference is not None:
+                name, theirs, mine = difference
+                raise ValueError(
+                    f"env {index}'s HACL wrapper has {name}={theirs!r}, the callback {mine!r}: build both from the same config"
+                )
         n_envs = venv.num_envs
         if self.config.n_explore > n_envs:
             raise ValueError(f"n_explore={self.config.n_explore} exceeds the number of envs ({n_envs})")

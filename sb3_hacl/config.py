@@ -13,6 +13,8 @@ from sb3_hacl.validation import check_float, check_int
 GOAL_ENCODINGS = ("onehot", "relative")
 CONDUCTORS = ("tabular", "random")
 OBSERVATION_LAYOUTS = ("dict", "flat")
+#: Fields the envs' wrappers and the learner must share: they shape the executor's observation and options.
+SHARED_FIELDS = ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout")
 
 
 @dataclass(frozen=True)
@@ -146,12 +148,23 @@ class HACLConfig:
 
     def replace(self, **changes: Any) -> HACLConfig:
         """A copy with some fields changed (validated again)."""
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
-        if unknown:
-            raise TypeError(
-                f"unknown HACL parameter(s) {sorted(unknown)}; known: {sorted(f.name for f in dataclasses.fields(self))}"
-            )
+        self._check_known(changes)
         return dataclasses.replace(self, **changes)
+
+    def mismatch(self, other: HACLConfig) -> Optional[tuple[str, Any, Any]]:
+        """The first of :data:`SHARED_FIELDS` on which two configs differ, as ``(name, mine, theirs)``."""
+        for name in SHARED_FIELDS:
+            mine, theirs = getattr(self, name), getattr(other, name)
+            if mine != theirs:
+                return name, mine, theirs
+        return None
+
+    @classmethod
+    def _check_known(cls, names: Any) -> None:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(names) - known
+        if unknown:
+            raise TypeError(f"unknown HACL parameter(s) {sorted(unknown)}; known: {sorted(known)}")
 
     def to_dict(self) -> dict[str, Any]:
         values = dataclasses.asdict(self)
@@ -161,11 +174,7 @@ class HACLConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> HACLConfig:
-        unknown = set(values) - {f.name for f in dataclasses.fields(cls)}
-        if unknown:
-            raise TypeError(
-                f"unknown HACL parameter(s) {sorted(unknown)}; known: {sorted(f.name for f in dataclasses.fields(cls))}"
-            )
+        cls._check_known(values)
         values = dict(values)
         if values.get("fixed_targets") is not None:
             values["fixed_targets"] = tuple(int(t) for t in values["fixed_targets"])

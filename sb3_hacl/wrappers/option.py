@@ -223,12 +223,12 @@ class HACLOptionWrapper(gym.Wrapper):
         return walks.frames
 
     def _check_compatible(self, other: HACLConfig) -> None:
-        for name in ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout"):
-            mine, theirs = getattr(self.config, name), getattr(other, name)
-            if mine != theirs:
-                raise ValueError(
-                    f"HACL wrapper and learner disagree on {name} ({mine!r} vs {theirs!r}): build both from the same config"
-                )
+        difference = self.config.mismatch(other)
+        if difference is not None:
+            name, mine, theirs = difference
+            raise ValueError(
+                f"HACL wrapper and learner disagree on {name} ({mine!r} vs {theirs!r}): build both from the same config"
+            )
         self.config = other
 
 
