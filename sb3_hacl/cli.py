@@ -6,8 +6,8 @@ import argparse
 import math
 import re
 import sys
-from collections.abc import Sequence
-from typing import Callable, Optional
+from collections.abc import Callable, Sequence
+from typing import Optional
 
 import sb3_hacl
 from sb3_hacl.delta import choose_delta
