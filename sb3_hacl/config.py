@@ -12,7 +12,7 @@ from sb3_hacl.validation import check_float, check_int
 
 GOAL_ENCODINGS = ("onehot", "relative")
 CONDUCTORS = ("tabular", "random")
-OBSERVATION_LAYOUTS = ("dict", "flat")
+OBSERVATION_LAYOUTS = ("auto", "dict", "flat")
 #: Fields the envs' wrappers and the learner must share: they shape the executor's observation and options.
 SHARED_FIELDS = ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout")
 
@@ -53,9 +53,12 @@ class HACLConfig:
         agent position, times ``goal_scale``)
     :param goal_scale: scale of the relative encoding
     :param observation_layout: ``"dict"`` (``Dict(observation, desired_goal, achieved_goal)``, for
-        ``MultiInputPolicy`` and HER) or ``"flat"`` (one ``Box``: the flattened task observation, then
-        ``desired_goal``, then ``achieved_goal``, for ``MlpPolicy``; the same network input, without
-        SB3's per-key Dict overhead)
+        ``MultiInputPolicy`` and HER), ``"flat"`` (one ``Box``: ``achieved_goal``, ``desired_goal``,
+        then the flattened task observation, for ``MlpPolicy``: the very input vector
+        ``MultiInputPolicy`` builds from the Dict, so training is identical, without SB3's per-key
+        Dict overhead), or ``"auto"``: ``"flat"`` for vector task observations (``Discrete``,
+        ``MultiDiscrete``, ``MultiBinary``, 1-d ``Box``), ``"dict"`` otherwise (images) and whenever
+        :class:`~sb3_hacl.hacl.HACL` is given a ``HerReplayBuffer``
     :param conductor: ``"tabular"`` or ``"random"`` (the paper's HACL-random)
     :param seed_episodes: random-walk episodes that seed the graph before training
     :param conductor_n_steps: conductor updates at least every this many decisions per env
@@ -88,7 +91,7 @@ class HACLConfig:
     penalize_termination: bool = True
     goal_encoding: str = "relative"
     goal_scale: float = 0.1
-    observation_layout: str = "dict"
+    observation_layout: str = "auto"
     conductor: str = "tabular"
     seed_episodes: int = 200
     conductor_n_steps: int = 20

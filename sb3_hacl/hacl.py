@@ -6,7 +6,7 @@ from collections.abc import Callable
 from typing import Any, Optional, Union
 
 import gymnasium as gym
-from stable_baselines3 import A2C, DQN, PPO
+from stable_baselines3 import A2C, DQN, PPO, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
@@ -57,7 +57,8 @@ class HACL:
     >>> agent.save("maze15.zip")        # a HierarchicalPolicy file
 
     :param env: a gymnasium id, or a function returning a new task env
-    :param algo: ``"ppo"``, ``"a2c"``, ``"dqn"`` or any SB3 algorithm class taking ``MultiInputPolicy``
+    :param algo: ``"ppo"``, ``"a2c"``, ``"dqn"`` or any SB3 algorithm class; it gets ``MlpPolicy``
+        with the flat observation layout and ``MultiInputPolicy`` with the Dict one
     :param config: HACL hyperparameters: a config, a dict of fields, or a preset name; ``None``
         uses the task's preset (:data:`~sb3_hacl.config.TASK_PRESETS`), else the defaults
     :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
@@ -89,7 +90,7 @@ class HACL:
             raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
         if config is None and isinstance(env, str) and env in TASK_PRESETS:
             config = TASK_PRESETS[env]
-        self.config = resolve_config(config)
+        self.config = _layout_for_replay_buffer(resolve_config(config), algo_kwargs or {})
         if self.config.n_explore > n_envs:
             raise ValueError(f"config.n_explore={self.config.n_explore} exceeds n_envs={n_envs}")
         self.algo_class = _resolve_algo(algo)
@@ -109,7 +110,7 @@ class HACL:
         defaults = EXECUTOR_DEFAULTS.get(self.algo_class.__name__.lower(), {})
         kwargs = {**defaults, **(algo_kwargs or {})}
         self.model = self.algo_class(
-            "MultiInputPolicy" if self.config.observation_layout == "dict" else "MlpPolicy",
+            "MultiInputPolicy" if self.env.get_attr("layout", indices=[0])[0].layout == "dict" else "MlpPolicy",
             self.env,
             seed=seed,
             verbose=verbose,
@@ -203,3 +204,13 @@ def _resolve_algo(algo: Union[str, type[BaseAlgorithm]]) -> type[BaseAlgorithm]:
     if isinstance(algo, type) and issubclass(algo, BaseAlgorithm):
         return algo
     raise TypeError(f"algo must be a name or an SB3 algorithm class, got {algo!r}")
+
+
+def _layout_for_replay_buffer(config: HACLConfig, algo_kwargs: dict[str, Any]) -> HACLConfig:
+    """HER relabels Dict goal-env observations: ``"auto"`` becomes ``"dict"``, ``"flat"`` is refused."""
+    buffer_class = algo_kwargs.get("replay_buffer_class")
+    if not (isinstance(buffer_class, type) and issubclass(buffer_class, HerReplayBuffer)):
+        return config
+    if config.observation_layout == "flat":
+        raise ValueError("HerReplayBuffer needs Dict observations: set observation_layout='dict' or 'auto', not 'flat'")
+    return config.replace(observation_layout="dict")

@@ -18,6 +18,7 @@ from typing import Any, Optional
 import numpy as np
 from gymnasium import spaces
 
+from sb3_hacl.graph import StateGraph
 from sb3_hacl.learner import EXPLORE, HACLLearner
 
 #: Bound of the relative goal boxes (positions are scaled; anything sane is far inside).
@@ -113,21 +114,46 @@ def advance(learner: HACLLearner, state: OptionState, nearest: int, extrinsic: f
     """
     state.steps += 1
     state.extrinsic += extrinsic
-    reached = state.subgoal is not None and nearest >= 0 and nearest == learner.macro_of_slot(state.subgoal)
-    if state.target is not None and nearest >= 0 and nearest == learner.macro_of_slot(state.target):
-        state.target_hit = True
+    reached = False
+    if nearest >= 0:
+        targets = learner.targets.targets
+        reached = state.subgoal is not None and nearest == targets[state.subgoal]
+        if state.target is not None and nearest == targets[state.target]:
+            state.target_hit = True
     exceeded = not reached and state.steps >= learner.config.option_steps
     return reached, exceeded
 
 
+def resolve_observation_layout(layout: str, task_space: spaces.Space) -> str:
+    """
+    The layout ``"auto"`` stands for with this task observation space: ``"flat"`` for vectors
+    (one-hot or concatenated, the same network input as the Dict's, cheaper per step), ``"dict"``
+    for anything else (images keep their shape for a CNN). ``"dict"`` and ``"flat"`` stay as asked.
+    """
+    if layout != "auto":
+        return layout
+    vector = isinstance(task_space, (spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)) or (
+        isinstance(task_space, spaces.Box) and len(task_space.shape) <= 1
+    )
+    return "flat" if vector else "dict"
+
+
 class ExecutorObservation:
     """
-    The executor's observation in the configured layout: ``"dict"`` keeps SB3's goal-env keys,
-    ``"flat"`` concatenates ``flatten(observation), desired_goal, achieved_goal`` into one Box
+    The executor's observation in the configured layout (``"auto"`` resolved by
+    :func:`resolve_observation_layout`; :attr:`layout` is the one in use): ``"dict"`` keeps SB3's goal-env keys,
+    ``"flat"`` concatenates ``achieved_goal, desired_goal, flatten(observation)`` into one Box
     (gymnasium's ``flatten``: a ``Discrete`` becomes one-hot, as SB3 would encode it).
+
+    The flat order is the Dict space's sorted key order, which is the order SB3's
+    ``CombinedExtractor`` concatenates the keys in: an ``MlpPolicy`` on the flat layout sees the
+    very input vector a ``MultiInputPolicy`` builds from the Dict layout, so the two train alike.
     """
 
     def __init__(self, layout: str, task_space: spaces.Space, goal_spaces: tuple[spaces.Box, spaces.Box]) -> None:
+        if layout not in ("auto", "dict", "flat"):
+            raise ValueError(f"observation_layout must be 'auto', 'dict' or 'flat', got {layout!r}")
+        layout = resolve_observation_layout(layout, task_space)
         self.layout = layout
         self.task_space = task_space
         desired, achieved = goal_spaces
@@ -140,23 +166,40 @@ class ExecutorObservation:
             flat = spaces.flatten_space(task_space)
             if not isinstance(flat, spaces.Box):
                 raise ValueError(f"observation_layout='flat' needs a flattenable observation space, got {task_space}")
-            low = np.concatenate([flat.low, desired.low, achieved.low]).astype(np.float32)
-            high = np.concatenate([flat.high, desired.high, achieved.high]).astype(np.float32)
+            self._task_dim = int(flat.shape[0])
+            low = np.concatenate([achieved.low, desired.low, flat.low]).astype(np.float32)
+            high = np.concatenate([achieved.high, desired.high, flat.high]).astype(np.float32)
             self.space = spaces.Box(low, high, dtype=np.float32)
+
+    def build(
+        self,
+        observation: Any,
+        encoder: GoalEncoder,
+        learner: HACLLearner,
+        subgoal_slot: Optional[int],
+        position: np.ndarray,
+        nearest: int,
+    ) -> Any:
+        """One executor observation; the flat layout has the goals written straight into it (the per-step path)."""
+        if self.layout == "dict":
+            desired, achieved = encoder.encode(learner, subgoal_slot, position, nearest)
+            return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
+        goal_dim = encoder.goal_dim
+        out = np.zeros(2 * goal_dim + self._task_dim, dtype=np.float32)
+        achieved, desired = out[:goal_dim], out[goal_dim : 2 * goal_dim]
+        encoder.encode_into(learner, subgoal_slot, position, nearest, achieved=achieved, desired=desired)
+        if self._discrete_n is not None:  # the paper's tasks: the one-hot gymnasium's flatten gives, written in place
+            out[2 * goal_dim + int(observation)] = 1.0
         else:
-            raise ValueError(f"observation_layout must be 'dict' or 'flat', got {layout!r}")
+            out[2 * goal_dim :] = np.asarray(spaces.flatten(self.task_space, observation), dtype=np.float32)
+        return out
 
     def make(self, observation: Any, desired: np.ndarray, achieved: np.ndarray) -> Any:
+        """The executor observation from an already encoded goal pair."""
         if self.layout == "dict":
             return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
-        if self._discrete_n is not None:  # the paper's tasks: one-hot written in place (what flatten gives)
-            out = np.zeros(self._discrete_n + len(desired) + len(achieved), dtype=np.float32)
-            out[int(observation)] = 1.0
-            out[self._discrete_n : self._discrete_n + len(desired)] = desired
-            out[self._discrete_n + len(desired) :] = achieved
-            return out
         flat = spaces.flatten(self.task_space, observation)
-        return np.concatenate([np.asarray(flat, dtype=np.float32), desired, achieved])
+        return np.concatenate([achieved, desired, np.asarray(flat, dtype=np.float32)])
 
     def make_batch(self, observations: np.ndarray, desired: np.ndarray, achieved: np.ndarray) -> Any:
         if self.layout == "dict":
@@ -187,6 +230,9 @@ class GoalEncoder:
         self.max_macros = max_macros
         self.position_dim = position_dim
         self.scale = scale
+        self._goal_graph: Optional[StateGraph] = None
+        self._goal_macro = -1
+        self._goal: list[float] = []
 
     def spaces(self) -> tuple[spaces.Box, spaces.Box]:
         if self.encoding == "onehot":
@@ -195,23 +241,55 @@ class GoalEncoder:
         box = spaces.Box(-_GOAL_BOUND, _GOAL_BOUND, (self.position_dim,), dtype=np.float32)
         return box, box
 
+    @property
+    def goal_dim(self) -> int:
+        """Size of ``desired_goal`` (and of ``achieved_goal``)."""
+        return self.max_macros if self.encoding == "onehot" else self.position_dim
+
     def encode(
         self, learner: HACLLearner, subgoal_slot: Optional[int], position: np.ndarray, nearest: int
     ) -> tuple[np.ndarray, np.ndarray]:
+        """``(desired_goal, achieved_goal)`` of the agent at ``position`` (nearest macro-state ``nearest``, -1 for none)."""
+        desired = np.zeros(self.goal_dim, dtype=np.float32)
+        achieved = np.zeros(self.goal_dim, dtype=np.float32)
+        self.encode_into(learner, subgoal_slot, position, nearest, achieved=achieved, desired=desired)
+        return desired, achieved
+
+    def encode_into(
+        self,
+        learner: HACLLearner,
+        subgoal_slot: Optional[int],
+        position: np.ndarray,
+        nearest: int,
+        achieved: np.ndarray,
+        desired: np.ndarray,
+    ) -> None:
+        """:meth:`encode` into two zero-filled float32 arrays (views of a flat observation)."""
         if self.encoding == "onehot":
-            desired = np.zeros(self.max_macros, dtype=np.float32)
-            achieved = np.zeros(self.max_macros, dtype=np.float32)
             if subgoal_slot is not None:
                 desired[learner.macro_of_slot(subgoal_slot)] = 1.0
             if nearest >= 0:
                 achieved[nearest] = 1.0
-            return desired, achieved
-        # float32 before scaling, as the committed results were produced (the rounding steers training)
-        achieved = (np.asarray(position, dtype=np.float32) * self.scale).astype(np.float32)
-        if subgoal_slot is None:
-            return np.zeros(self.position_dim, dtype=np.float32), achieved
-        goal = learner.graph.position_of(learner.macro_of_slot(subgoal_slot))
-        return ((goal - position) * self.scale).astype(np.float32), achieved
+            return
+        # The committed results fix the rounding (it steers training): achieved is the float32
+        # product of float32(position) and the scale; desired is computed in float64, then
+        # rounded to float32. Plain Python floats are float64, and the slice assignments round.
+        achieved[:] = position
+        achieved *= self.scale
+        if subgoal_slot is not None:
+            scale = self.scale
+            goal = self._goal_position(learner, subgoal_slot)
+            desired[:] = [(g - p) * scale for g, p in zip(goal, position.tolist(), strict=True)]
+
+    def _goal_position(self, learner: HACLLearner, subgoal_slot: int) -> list[float]:
+        # The subgoal changes once per option, the agent every step: remember the last goal's
+        # position. A macro-state never moves, so (graph object, macro index) identifies it.
+        macro = learner.macro_of_slot(subgoal_slot)
+        graph = learner.graph
+        if graph is not self._goal_graph or macro != self._goal_macro:
+            self._goal_graph, self._goal_macro = graph, macro
+            self._goal = graph.position_of(macro).tolist()
+        return self._goal
 
     def reached(self, learner: HACLLearner, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """Vectorised: whether ``achieved`` is in the subgoal's macro-state (for ``compute_reward``)."""

@@ -98,17 +98,23 @@ class HierarchicalPolicy:
         if dim is None:
             raise ValueError("the learner's graph is empty: train (or seed) before building a policy")
         self.encoder = GoalEncoder(config.goal_encoding, config.max_macros, dim, config.goal_scale)
+        # the executor's input space says which layout the (possibly "auto") config resolved to
         task_space = executor.observation_space
         if isinstance(task_space, spaces.Dict):
             task_space = task_space["observation"]
-            if config.observation_layout != "dict":
-                raise ValueError("the executor takes Dict observations but the config says observation_layout='flat'")
-        elif config.observation_layout == "flat":
+            layout = "dict"
+        else:
+            layout = "flat"
             if task_observation_space is None:
-                raise ValueError("observation_layout='flat' needs task_observation_space (the task env's observation space)")
+                raise ValueError("a flat-layout executor needs task_observation_space (the task env's observation space)")
             task_space = task_observation_space
+        if config.observation_layout not in ("auto", layout):
+            raise ValueError(
+                f"the executor takes {layout}-layout observations but the config says "
+                f"observation_layout={config.observation_layout!r}"
+            )
         self.task_observation_space = task_space
-        self._layout = ExecutorObservation(config.observation_layout, task_space, self.encoder.spaces())
+        self._layout = ExecutorObservation(layout, task_space, self.encoder.spaces())
         self._rng = np.random.default_rng(0)
 
     @property

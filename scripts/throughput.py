@@ -1,8 +1,9 @@
 """
-Training throughput: HACL with an SB3 executor (both observation layouts: Dict with
-MultiInputPolicy, flat with MlpPolicy) against the same SB3 algorithm on the raw task, same
-n_envs, network and PPO settings, measured one after the other in one process (repeated,
-alternating, to average out machine noise). Also the wrappers' per-step cost against the raw env.
+Training throughput: HACL with an SB3 executor (the default observation layout, "auto", which is
+flat with MlpPolicy on these tasks; and the Dict layout with MultiInputPolicy) against the same SB3
+algorithm on the raw task, same n_envs, network and PPO settings, measured one after the other in
+one process (repeated, alternating, to spread machine drift over all). Each repeat's ratio is taken
+against the plain run of the same repeat. Also the wrappers' per-step cost against the raw env.
 
     .venv/bin/python scripts/throughput.py --env HACL/Maze15-v0 --steps 100000 --repeats 2
 """
@@ -78,12 +79,13 @@ def main() -> None:
     parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "throughput.json"))
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    hacl: dict[str, list[float]] = {"dict": [], "flat": []}
-    flat = []
+    hacl: dict[str, list[float]] = {"auto": [], "dict": []}
+    plain = []
     for repeat in range(args.repeats):  # alternate, so that machine drift hits all three alike
-        flat.append(time_flat(args.env, args.steps, repeat))
+        plain.append(time_flat(args.env, args.steps, repeat))
         for layout in hacl:
             hacl[layout].append(time_hacl(args.env, args.steps, repeat, layout))
+    ratios = {layout: [h / p for h, p in zip(values, plain, strict=True)] for layout, values in hacl.items()}
     result = {
         "env": args.env,
         "steps": args.steps,
@@ -93,8 +95,10 @@ def main() -> None:
         "executor": "PPO",
         "ppo_kwargs": {k: str(v) for k, v in EXECUTOR_DEFAULTS["ppo"].items()},
         "hacl_steps_per_s": hacl,
-        "flat_steps_per_s": flat,
-        "ratio_mean": {layout: float(np.mean(values) / np.mean(flat)) for layout, values in hacl.items()},
+        "plain_steps_per_s": plain,
+        "ratio_per_repeat": ratios,
+        "ratio_mean": {layout: float(np.mean(values)) for layout, values in ratios.items()},
+        "ratio_min": {layout: float(np.min(values)) for layout, values in ratios.items()},
         "wrapper_cost": wrapper_step_cost(args.env, 50_000),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"torch {torch.__version__}",

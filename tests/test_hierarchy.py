@@ -67,6 +67,7 @@ def test_explore_reward_eq2():
 # --- a hand-made learner on a corridor ------------------------------------------------------------
 def corridor_learner(option_steps=40, n_explore=0, **overrides):
     """Macro-states at x = 1, 3, 5, 7 of the corridor's row 1 (delta 1), all of them targets."""
+    fields = {"goal_encoding": "onehot", "observation_layout": "dict", **overrides}
     config = HACLConfig(
         delta=1.0,
         max_macros=16,
@@ -74,9 +75,8 @@ def corridor_learner(option_steps=40, n_explore=0, **overrides):
         initial_targets=4,
         option_steps=option_steps,
         n_explore=n_explore,
-        goal_encoding="onehot",
         seed_episodes=0,
-        **overrides,
+        **fields,
     )
     graph = StateGraph(1.0, max_macros=16)
     graph.update(np.array([[1.0, 1.0], [3.0, 1.0], [5.0, 1.0], [7.0, 1.0]]))
@@ -370,14 +370,44 @@ def test_normalised_advantage_step_by_hand():
     assert conductor.values[0, 0] == pytest.approx(5.0)  # the critic learns on the raw return
 
 
-def test_flat_layout_fast_path_equals_gymnasium_flatten():
+def test_flat_layout_is_the_dict_in_sorted_key_order_and_its_fast_path_agrees():
     from gymnasium import spaces as gym_spaces
 
-    from sb3_hacl.options import ExecutorObservation
+    from sb3_hacl.options import ExecutorObservation, GoalEncoder
 
-    goal = gym_spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-    layout = ExecutorObservation("flat", gym_spaces.Discrete(7), (goal, goal))
-    desired, achieved = np.array([0.5, -0.25], np.float32), np.array([0.1, 0.2], np.float32)
-    for observation in range(7):
-        expected = np.concatenate([gym_spaces.flatten(gym_spaces.Discrete(7), observation), desired, achieved])
-        assert np.array_equal(layout.make(observation, desired, achieved), expected.astype(np.float32))
+    learner = corridor_learner(goal_encoding="relative", goal_scale=0.5)
+    encoder = GoalEncoder("relative", 16, 2, 0.5)
+    goal_spaces = encoder.spaces()
+    position = np.array([2.0, 1.0])
+    for task_space, observations in (
+        (gym_spaces.Discrete(7), range(7)),
+        (gym_spaces.Box(-2.0, 2.0, (3,), dtype=np.float32), [np.array([0.5, -1.0, 2.0], np.float32)]),
+    ):
+        flat = ExecutorObservation("flat", task_space, goal_spaces)
+        as_dict = ExecutorObservation("dict", task_space, goal_spaces)
+        # CombinedExtractor concatenates the Dict space's keys in their (sorted) order
+        assert list(as_dict.space.spaces) == ["achieved_goal", "desired_goal", "observation"]
+        for observation in observations:
+            fast = flat.build(observation, encoder, learner, 1, position, 0)
+            keyed = as_dict.build(observation, encoder, learner, 1, position, 0)
+            expected = np.concatenate(
+                [keyed["achieved_goal"], keyed["desired_goal"], gym_spaces.flatten(task_space, observation)]
+            ).astype(np.float32)
+            assert fast.dtype == np.float32 and np.array_equal(fast, expected)
+            assert np.array_equal(flat.make(observation, keyed["desired_goal"], keyed["achieved_goal"]), expected)
+            assert flat.space.contains(fast)
+    assert keyed["desired_goal"].tolist() == [0.5, 0.0]  # (macro at x = 3) - (agent at x = 2), times 0.5
+
+
+def test_auto_layout_is_flat_for_vectors_and_dict_for_images():
+    from gymnasium import spaces as gym_spaces
+
+    from sb3_hacl.options import resolve_observation_layout
+
+    assert resolve_observation_layout("auto", gym_spaces.Discrete(5)) == "flat"
+    assert resolve_observation_layout("auto", gym_spaces.MultiDiscrete([2, 3])) == "flat"
+    assert resolve_observation_layout("auto", gym_spaces.Box(0, 1, (4,))) == "flat"
+    assert resolve_observation_layout("auto", gym_spaces.Box(0, 255, (84, 84, 1), dtype=np.uint8)) == "dict"
+    assert resolve_observation_layout("dict", gym_spaces.Discrete(5)) == "dict"
+    with pytest.raises(ValueError, match="observation_layout"):
+        HACLConfig(observation_layout="flattened")

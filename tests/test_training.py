@@ -206,3 +206,37 @@ def test_her_replay_buffer_trains_on_the_onehot_goal_env():
     assert isinstance(agent.model.replay_buffer, HerReplayBuffer)
     assert agent.model.replay_buffer.size() > 0 and agent.learner.ready
     agent.close()
+
+
+@pytest.mark.parametrize("env_id", ["HACL/Maze15-v0", "HACL/StochasticChain-v0"])
+def test_auto_flat_layout_trains_exactly_as_the_dict_layout(env_id):
+    import torch
+
+    trained = {}
+    for layout in ("dict", "auto"):
+        config = get_preset("maze15" if "Maze" in env_id else "chain").replace(n_explore=1, observation_layout=layout, **FAST)
+        agent = HACL(env_id, config=config, n_envs=3, seed=0, algo_kwargs=TINY_PPO)
+        agent.learn(agent.seed_graph() + 3000)
+        policy_class = type(agent.model.policy).__name__
+        trained[layout] = (
+            policy_class,
+            [p.detach().clone() for p in agent.model.policy.parameters()],
+            list(agent.learner.targets.targets),
+            agent.learner.graph.n_macros,
+        )
+        agent.close()
+    assert trained["dict"][0] == "MultiInputActorCriticPolicy" and trained["auto"][0] == "ActorCriticPolicy"
+    assert trained["dict"][2:] == trained["auto"][2:]
+    assert all(torch.equal(a, b) for a, b in zip(trained["dict"][1], trained["auto"][1], strict=True))
+
+
+def test_her_refuses_the_flat_layout_and_auto_picks_the_dict():
+    from stable_baselines3 import HerReplayBuffer
+
+    her = {"replay_buffer_class": HerReplayBuffer, "learning_starts": 100, "buffer_size": 1000}
+    config = get_preset("maze15").replace(goal_encoding="onehot", n_explore=1, **FAST)
+    with pytest.raises(ValueError, match="observation_layout"):
+        HACL("HACL/Maze15-v0", algo="dqn", config=config.replace(observation_layout="flat"), n_envs=2, algo_kwargs=her)
+    agent = HACL("HACL/Maze15-v0", algo="dqn", config=config, n_envs=2, algo_kwargs=her)
+    assert agent.config.observation_layout == "dict" and isinstance(agent.env.observation_space, gym.spaces.Dict)
+    agent.close()

@@ -86,7 +86,8 @@ class GridMazeEnv(gym.Env):
 
     def agent_position(self) -> np.ndarray:
         """The agent's position ``(x, y) = (column, row)`` as floats."""
-        return np.array([float(self._cell[1]), float(self._cell[0])])
+        row, col = self._cell.tolist()
+        return np.array((col, row), dtype=float)
 
     def position_adjacency(self) -> tuple[np.ndarray, np.ndarray]:
         """

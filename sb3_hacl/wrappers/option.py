@@ -32,7 +32,9 @@ class HACLOptionWrapper(gym.Wrapper):
     resets it (like SB3's ``EpisodicLifeEnv``), so a ``Monitor`` inside sees the real episodes.
 
     The observation is ``Dict(observation, desired_goal, achieved_goal)`` (SB3's goal-env layout;
-    :meth:`compute_reward` is vectorised, ``info["is_success"]`` is "subgoal reached"). At every
+    :meth:`compute_reward` is vectorised, ``info["is_success"]`` is "subgoal reached"), or the same
+    three parts in one ``Box`` (``config.observation_layout``; ``"auto"`` is flat for vector task
+    observations, see :class:`~sb3_hacl.options.ExecutorObservation`). At every
     option end, ``info["hacl"]`` reports the outcome for the learner.
 
     The env below must carry the agent position (:class:`AgentPositionWrapper`) and, for graph
@@ -141,8 +143,7 @@ class HACLOptionWrapper(gym.Wrapper):
         return self.learner.graph.nearest_index(position)
 
     def _observation(self) -> Any:
-        desired, achieved = self.encoder.encode(self.learner, self._state.subgoal, self._position, self._nearest)
-        return self.layout.make(self._obs, desired, achieved)
+        return self.layout.build(self._obs, self.encoder, self.learner, self._state.subgoal, self._position, self._nearest)
 
     def _finish_option(self, reached: bool, terminated: bool, episode_end: bool) -> OptionReport:
         state = self._state

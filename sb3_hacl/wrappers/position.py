@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Optional, Union
 
 import gymnasium as gym
 import numpy as np
 
+from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv
 from sb3_hacl.positions import PositionFn, native_position, resolve_position_fn
 
 POSITION_KEY = "agent_position"
+_PYTHON_CHECK_MAX_DIM = 8
 
 
 class AgentPositionWrapper(gym.Wrapper):
@@ -27,8 +30,10 @@ class AgentPositionWrapper(gym.Wrapper):
         super().__init__(env)
         self.position_fn = resolve_position_fn(env, position_fn)
         self._position_dim: Optional[int] = None
-        # the paper's tasks: bind agent_position once instead of walking the wrapper chain each step
-        self._bound = env.unwrapped.agent_position if self.position_fn is native_position else None  # type: ignore[attr-defined]
+        # Our own tasks: bind agent_position once instead of walking the wrapper chain each step,
+        # and trust it (it returns a finite 1-d float array); any other env's positions are checked.
+        own_task = isinstance(env.unwrapped, (GridMazeEnv, StochasticChainEnv))
+        self._bound = env.unwrapped.agent_position if own_task and self.position_fn is native_position else None  # type: ignore[attr-defined]
 
     @property
     def position_dim(self) -> int:
@@ -43,9 +48,13 @@ class AgentPositionWrapper(gym.Wrapper):
         return self._position_dim
 
     def _locate(self) -> np.ndarray:
-        raw = self._bound() if self._bound is not None else self.position_fn(self.env)
-        position = np.asarray(raw, dtype=float).reshape(-1)
-        if position.size == 0 or not np.isfinite(position).all():
+        if self._bound is not None:  # the native tasks return a finite 1-d float array
+            return self._bound()
+        position = np.asarray(self.position_fn(self.env), dtype=float).reshape(-1)
+        # per-step path: a Python-level check beats numpy's reductions on the usual 1-3 dims
+        values = position.tolist() if position.size <= _PYTHON_CHECK_MAX_DIM else None
+        finite = all(map(math.isfinite, values)) if values is not None else bool(np.isfinite(position).all())
+        if position.size == 0 or not finite:
             raise ValueError(f"the agent position {position!r} is not a finite, non-empty vector")
         return position
 
