@@ -158,20 +158,23 @@ class StateGraph:
         used = points[: max(len(points) - clip, 0)]
         if len(used) == 0:
             return 0
-        added = self._add_macros(used)
+        added, nearest = self._add_macros(used)
         if len(used) > 1:
-            indices, _ = self._nearest(used, self._positions[: self._n])
+            indices = nearest  # without new macro-states, the first pass's nearest are the final ones
+            if indices is None or added:
+                indices = self._nearest(used, self._positions[: self._n])[0]
             src, dst = indices[:-1], indices[1:]
             moved = src != dst
             self._adjacency[src[moved], dst[moved]] = True
             self._adjacency[dst[moved], src[moved]] = True
         return added
 
-    def _add_macros(self, points: np.ndarray) -> int:
+    def _add_macros(self, points: np.ndarray) -> tuple[int, Optional[np.ndarray]]:
         # A point within delta of an existing macro-state can never become one (adding macro-states
         # only lowers its minimum distance), so only the others need the sequential pass.
+        nearest: Optional[np.ndarray] = None
         if self._n:
-            _, dist = self._nearest(points, self._positions[: self._n])
+            nearest, dist = self._nearest(points, self._positions[: self._n])
             candidates = points[dist > self.delta]
         else:
             candidates = points
@@ -192,7 +195,7 @@ class StateGraph:
                     self._capacity_warned = True
                 break
             self._append(point)
-        return self._n - start
+        return self._n - start, nearest
 
     def _append(self, point: np.ndarray) -> None:
         if self._n == len(self._positions):

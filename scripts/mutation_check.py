@@ -19,7 +19,7 @@ TESTS = ["tests/test_graph.py", "tests/test_curriculum.py", "tests/test_delta.py
 
 SINGLE_PASS = """        added, previous = 0, None
         for point in used:
-            added += self._add_macros(point[None])
+            added += self._add_macros(point[None])[0]
             current = int(self._nearest(point[None], self._positions[: self._n])[0][0])
             if previous is not None and previous != current:
                 self._adjacency[previous, current] = self._adjacency[current, previous] = True
@@ -65,14 +65,21 @@ MUTANTS = {
     ),
     "one pass: positions assigned while walking, before later macro-states exist": (
         "sb3_hacl/graph.py",
-        "        added = self._add_macros(used)\n"
+        "        added, nearest = self._add_macros(used)\n"
         "        if len(used) > 1:\n"
-        "            indices, _ = self._nearest(used, self._positions[: self._n])\n"
+        "            indices = nearest  # without new macro-states, the first pass's nearest are the final ones\n"
+        "            if indices is None or added:\n"
+        "                indices = self._nearest(used, self._positions[: self._n])[0]\n"
         "            src, dst = indices[:-1], indices[1:]\n"
         "            moved = src != dst\n"
         "            self._adjacency[src[moved], dst[moved]] = True\n"
         "            self._adjacency[dst[moved], src[moved]] = True\n",
         SINGLE_PASS,
+    ),
+    "edge pass reuses the first pass's nearest macro-states after adding new ones": (
+        "sb3_hacl/graph.py",
+        "            if indices is None or added:\n",
+        "            if indices is None:\n",
     ),
     "new macro-state at distance >= delta instead of > delta": (
         "sb3_hacl/graph.py",
@@ -81,8 +88,8 @@ MUTANTS = {
     ),
     "clip length ignored by the edge pass": (
         "sb3_hacl/graph.py",
-        "            indices, _ = self._nearest(used, self._positions[: self._n])",
-        "            used = points\n            indices, _ = self._nearest(used, self._positions[: self._n])",
+        "            if indices is None or added:\n",
+        "            used = points\n            if True:\n",
     ),
 }
 
