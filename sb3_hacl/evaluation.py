@@ -59,7 +59,10 @@ class SolvedCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.n_calls % self.check_freq != 0 or not self.hacl_callback.learner.ready:
             return True
-        result = is_solved(HierarchicalPolicy(self.model, self.hacl_callback.learner), self.task_env)
+        policy = HierarchicalPolicy(
+            self.model, self.hacl_callback.learner, task_observation_space=self.task_env.observation_space
+        )
+        result = is_solved(policy, self.task_env)
         if result is None:
             return True
         frames = self.hacl_callback.frames

@@ -240,3 +240,16 @@ def test_her_refuses_the_flat_layout_and_auto_picks_the_dict():
     agent = HACL("HACL/Maze15-v0", algo="dqn", config=config, n_envs=2, algo_kwargs=her)
     assert agent.config.observation_layout == "dict" and isinstance(agent.env.observation_space, gym.spaces.Dict)
     agent.close()
+
+
+@pytest.mark.parametrize("layout", ["auto", "dict"])
+def test_solved_callback_checks_the_policy_in_either_layout(layout):
+    from sb3_hacl.evaluation import SolvedCallback
+
+    config = get_preset("chain").replace(n_explore=1, observation_layout=layout, **FAST)
+    agent = HACL("HACL/StochasticChain-v0", config=config, n_envs=2, seed=0, algo_kwargs=TINY_PPO)
+    solved = SolvedCallback(agent.callback, gym.make("HACL/StochasticChain-v0"), check_freq=200, stop_on_solve=False)
+    agent.learn(agent.seed_graph() + 1200, callback=solved)
+    assert len(solved.checks) == 3  # at 400, 800 and 1200 executor steps (2 envs)
+    assert all(isinstance(optimal, bool) for _, optimal in solved.checks)
+    agent.close()
