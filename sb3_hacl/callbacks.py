@@ -10,6 +10,8 @@ every ``sync_interval`` steps.
 
 from __future__ import annotations
 
+import os
+import warnings
 from collections import deque
 from typing import Any, Optional, Union
 
@@ -18,7 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_hacl.config import HACLConfig, resolve_config
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner, set_active_learner
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
@@ -31,10 +33,14 @@ class HACLCallback(BaseCallback):
     target set, keep the envs in sync, and log under ``hacl/``.
 
     :param config: HACL hyperparameters (config, dict of fields, or preset name); must match the
-        envs' (checked at training start)
+        envs' (checked at training start). ``None`` (and no ``learner``): the envs' config, read at
+        training start, so a YAML file states it once, in the wrapper
     :param learner: an existing learner to continue (e.g. seeded by :class:`~sb3_hacl.HACL`)
     :param seed: seed of the random-walk seeding
-    :param log_interval: steps between ``hacl/`` log records
+    :param log_interval: steps between ``hacl/`` log records (they are also recorded at every rollout end)
+    :param save_path: where to write the trained agent (a :class:`~sb3_hacl.policy.HierarchicalPolicy`
+        zip) at training end; ``"auto"``: ``hacl_agent.zip`` in the folder of the first training
+        env's ``Monitor`` file (rl-zoo3's run folder); ``None``: not written
     :param verbose: 1 prints each curriculum expansion
     """
 
@@ -44,13 +50,21 @@ class HACLCallback(BaseCallback):
         learner: Optional[HACLLearner] = None,
         seed: Optional[int] = None,
         log_interval: int = 64,
+        save_path: Optional[str] = None,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
+        if learner is not None and config is not None:
+            raise ValueError("give HACLCallback a config or a learner, not both (a learner carries its config)")
+        self._config_from_envs = learner is None and config is None
         self.learner = learner if learner is not None else HACLLearner(resolve_config(config))
         self.config = self.learner.config
         self.seed = seed
         self.log_interval = check_int("log_interval", log_interval, minimum=1)
+        if save_path is not None and not isinstance(save_path, str):
+            raise TypeError(f"save_path must be None, 'auto' or a file path, got {type(save_path).__name__}")
+        self.save_path = save_path
+        self.saved_to: Optional[str] = None
         self._shared = False
         self._dirty = False
         self._steps_since_sync = 0
@@ -70,6 +84,9 @@ class HACLCallback(BaseCallback):
             raise ValueError(
                 "HACLCallback needs envs wrapped by HACLOptionWrapper (see sb3_hacl.wrappers.make_hacl_env)"
             ) from None
+        if self._config_from_envs and not self.learner.ready:
+            self.learner = HACLLearner(HACLConfig.from_dict(configs[0]))
+            self.config = self.learner.config
         for index, values in enumerate(configs):
             difference = HACLConfig.from_dict(values).mismatch(self.config)
             if difference is not None:
@@ -85,6 +102,7 @@ class HACLCallback(BaseCallback):
         self._shared = isinstance(_innermost(venv), DummyVecEnv)
         if self._shared:
             venv.env_method("hacl_attach", self.learner)
+        set_active_learner(self.learner)
 
     def _on_training_start(self) -> None:
         seeded = False
@@ -134,8 +152,40 @@ class HACLCallback(BaseCallback):
             self._log()
         return True
 
+    def _on_rollout_end(self) -> None:
+        self._log()  # before SB3 trains and dumps its logs, so every dump carries hacl/
+
     def _on_training_end(self) -> None:
+        if getattr(self, "model", None) is None:  # rl-zoo3 calls this after a failed start, too
+            return
+        if active_learner() is self.learner:
+            set_active_learner(None)
         self._log()
+        if self.save_path is not None and self.learner.ready:
+            self.saved_to = self._save_agent(self.save_path)
+            if self.verbose and self.saved_to is not None:
+                print(f"HACL: saved the agent to {self.saved_to}")
+
+    def _save_agent(self, save_path: str) -> Optional[str]:
+        from sb3_hacl.policy import HierarchicalPolicy  # the policy module needs the wrappers, not this one
+
+        venv = self.training_env
+        if save_path == "auto":
+            folder = venv.env_method("hacl_monitor_folder", indices=[0])[0]
+            if folder is None:  # e.g. rl-zoo3's optimisation trials, which log no Monitor files
+                warnings.warn(
+                    "HACLCallback(save_path='auto'): the training envs write no Monitor file, so there is no "
+                    "run folder; the agent is not saved (give a path to save it)",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                return None
+            save_path = os.path.join(folder, "hacl_agent.zip")
+        task_space = venv.get_attr("layout", indices=[0])[0].task_space
+        spec = venv.get_attr("spec", indices=[0])[0]
+        metadata = {"env_id": spec.id if spec is not None else None, "frames": self.frames, "seed": self.seed}
+        HierarchicalPolicy(self.model, self.learner, metadata, task_space).save(save_path)
+        return save_path
 
     # --- internals ------------------------------------------------------------------------------------------
     def _sync(self, force: bool = False) -> None:

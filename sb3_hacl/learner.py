@@ -10,6 +10,7 @@ target slots are the owner's, so every env agrees on them.
 from __future__ import annotations
 
 import warnings
+import weakref
 from collections import deque
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any, Optional
@@ -26,6 +27,23 @@ if TYPE_CHECKING:
     from sb3_hacl.options import OptionReport
 
 EXPLORE, EXPLOIT = "explore", "exploit"
+
+_active: Optional[weakref.ReferenceType[HACLLearner]] = None
+
+
+def set_active_learner(learner: Optional[HACLLearner]) -> None:
+    """
+    Make ``learner`` the one that wrappers with ``follow_active_learner`` use in this process
+    (``None`` clears it). :class:`~sb3_hacl.callbacks.HACLCallback` calls it at training start, so
+    that an evaluation env built like the training envs (rl-zoo3's) sees the live learner.
+    """
+    global _active
+    _active = weakref.ref(learner) if learner is not None else None
+
+
+def active_learner() -> Optional[HACLLearner]:
+    """The learner of the HACL callback that started training last in this process, if alive."""
+    return _active() if _active is not None else None
 
 
 class HACLLearner:

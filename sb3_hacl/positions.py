@@ -12,6 +12,7 @@ position as a 1-d float array; the graph measures Euclidean distances between po
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from typing import Optional, Union
 
@@ -88,9 +89,11 @@ def resolve_position_fn(env: gym.Env, position_fn: Union[str, PositionFn, None] 
     if callable(position_fn):
         return position_fn
     if isinstance(position_fn, str):
-        if position_fn not in _NAMED:
-            raise ValueError(f"position_fn must be a callable or one of {sorted(_NAMED)}, got {position_fn!r}")
-        return _NAMED[position_fn]
+        if position_fn in _NAMED:
+            return _NAMED[position_fn]
+        if ":" in position_fn:  # "package.module:function", as YAML configs name it
+            return _import_position_fn(position_fn)
+        raise ValueError(f"position_fn must be a callable, one of {sorted(_NAMED)} or 'module:function', got {position_fn!r}")
     if position_fn is not None:
         raise TypeError(f"position_fn must be None, a name or a callable, got {type(position_fn).__name__}")
     detected = _detect(env.unwrapped)
@@ -100,6 +103,17 @@ def resolve_position_fn(env: gym.Env, position_fn: Union[str, PositionFn, None] 
             "Pass position_fn=callable(env) -> np.ndarray, or give the env an agent_position() method."
         )
     return _NAMED[detected]
+
+
+def _import_position_fn(path: str) -> PositionFn:
+    module_name, _, name = path.partition(":")
+    try:
+        function = getattr(importlib.import_module(module_name), name)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"position_fn {path!r} cannot be imported: {error}") from None
+    if not callable(function):
+        raise ValueError(f"position_fn {path!r} is not callable")
+    return function  # type: ignore[no-any-return]
 
 
 def _detect(unwrapped: gym.Env) -> Optional[str]:

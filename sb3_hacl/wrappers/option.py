@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any, Optional, Union
 
 import gymnasium as gym
@@ -9,7 +10,7 @@ import numpy as np
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner
 from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionReport, OptionState, advance, decide, new_episode
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
@@ -87,6 +88,11 @@ class HACLOptionWrapper(gym.Wrapper):
         self._nearest = -1
         self._state = OptionState(previous=self.config.max_targets)
         self._decision_n_live = 0
+        #: an unattached wrapper adopts the active learner of this process at reset (rl-zoo3's eval env)
+        self.follow_active_learner = False
+        #: set once it follows: HC-exploit decides greedily and ``info["is_success"]`` is the task's,
+        #: at real episode ends only (what an evaluation callback expects)
+        self.evaluation_mode = False
 
     # --- gymnasium API ---------------------------------------------------------------------------------
     def reset(
@@ -96,6 +102,8 @@ class HACLOptionWrapper(gym.Wrapper):
             self._rng = np.random.default_rng(seed)
             self._needs_reset = True
         info: dict[str, Any] = {}
+        if self.follow_active_learner and self.owns_learner:
+            self._follow_active_learner()
         if self._needs_reset:
             self._obs, info = self.env.reset(seed=seed, options=options)
             self._position = info.pop(POSITION_KEY)
@@ -104,7 +112,7 @@ class HACLOptionWrapper(gym.Wrapper):
             self._state = new_episode(self.learner, self.role, self._rng)
             self._needs_reset = False
         self._nearest = self._nearest_macro(self._position)
-        decide(self.learner, self.role, self._state, self._rng, deterministic=False)
+        decide(self.learner, self.role, self._state, self._rng, deterministic=self.evaluation_mode)
         self._decision_n_live = self.learner.n_live
         return self._observation(), info
 
@@ -127,7 +135,12 @@ class HACLOptionWrapper(gym.Wrapper):
             info[REPORT_KEY] = report
             if self.owns_learner:
                 self.learner.apply_option(0, report)
-        info["is_success"] = bool(reached)
+        if self.evaluation_mode:
+            task_success = info.pop("is_success", None)
+            if episode_end and task_success is not None:
+                info["is_success"] = task_success
+        else:
+            info["is_success"] = bool(reached)
         option_terminated = bool(reached or terminated)
         option_truncated = not option_terminated and bool(exceeded or truncated)
         return self._observation(), reward, option_terminated, option_truncated, info
@@ -139,6 +152,14 @@ class HACLOptionWrapper(gym.Wrapper):
         return np.asarray(executor_reward(reached, False, 0.0, config.alpha, config.c2, config.c3), dtype=np.float32)
 
     # --- internals ---------------------------------------------------------------------------------------
+    def _follow_active_learner(self) -> None:
+        active = active_learner()
+        # an incompatible learner belongs to another run in this process (an earlier optuna trial)
+        if active is not None and active is not self.learner and self.config.mismatch(active.config) is None:
+            self.hacl_attach(active)
+            self.evaluation_mode = True
+            self._needs_reset = True
+
     def _nearest_macro(self, position: np.ndarray) -> int:
         return self.learner.graph.nearest_index(position)
 
@@ -182,6 +203,7 @@ class HACLOptionWrapper(gym.Wrapper):
         self._check_compatible(learner.config)
         self.learner = learner
         self.owns_learner = False
+        self.evaluation_mode = False  # the callback drives this env: it trains
 
     def hacl_sync(self, snapshot: dict[str, Any]) -> None:
         """Refresh a replica of the owner's learner (another process)."""
@@ -205,6 +227,15 @@ class HACLOptionWrapper(gym.Wrapper):
         )
         self._needs_reset = True
         return walks
+
+    def hacl_monitor_folder(self) -> Optional[str]:
+        """The folder of the ``Monitor`` file below this wrapper (rl-zoo3's run folder), if any."""
+        env: gym.Env = self.env
+        while isinstance(env, gym.Wrapper):
+            if isinstance(env, Monitor) and env.results_writer is not None:
+                return os.path.dirname(os.path.abspath(env.results_writer.file_handler.name))
+            env = env.env
+        return None
 
     def hacl_summary(self) -> dict[str, Any]:
         """What this env believes (for consistency checks across processes)."""

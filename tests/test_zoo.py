@@ -1,0 +1,130 @@
+"""The rl-zoo3 configs: every entry trains a few hundred steps through rl-zoo3's own entry point."""
+
+import os
+import subprocess
+import sys
+
+import gymnasium as gym
+import pytest
+import yaml
+
+import sb3_hacl  # noqa: F401
+from sb3_hacl.config import HACLConfig, get_preset
+from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.zoo import HACLZooWrapper
+
+rl_zoo3_train = pytest.importorskip("rl_zoo3.train")
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CONFIGS = os.path.join(ROOT, "zoo_configs")
+ALGOS = ("ppo", "a2c", "dqn", "qrdqn")
+ENTRIES = ("HACL/StochasticChain-v0", "HACL/Maze15-v0", "HACL/Maze20-v0", "MiniGrid-FourRooms-v0", "MontezumaRevengeNoFrameskip-v4")
+# small rollouts and buffers, so that a few hundred steps reach training updates
+SMALL = {
+    "ppo": ["n_steps:16", "batch_size:32"],
+    "a2c": ["n_steps:5"],
+    "dqn": ["learning_starts:100", "buffer_size:2000"],
+    "qrdqn": ["learning_starts:100", "buffer_size:2000"],
+}
+
+
+def load_config(algo):
+    with open(os.path.join(CONFIGS, f"{algo}.yml")) as stream:
+        return yaml.safe_load(stream)
+
+
+def hacl_wrapper_kwargs(entry):
+    for wrapper in entry["env_wrapper"]:
+        if isinstance(wrapper, dict) and "sb3_hacl.zoo.HACLZooWrapper" in wrapper:
+            return wrapper["sb3_hacl.zoo.HACLZooWrapper"]
+    raise AssertionError("the entry has no HACLZooWrapper")
+
+
+def write_fast_copy(algo, tmp_path, env_id, **wrapper_changes):
+    """The config with fewer seeding episodes (the random walks dominate a run this short)."""
+    config = load_config(algo)
+    hacl_wrapper_kwargs(config[env_id]).update({"seed_episodes": 2, **wrapper_changes})
+    path = tmp_path / f"{algo}.yml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+def zoo_train(monkeypatch, args):
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *args])
+    rl_zoo3_train.train()
+
+
+def run_folder(log_folder, algo, env_id):
+    folder = log_folder / algo
+    (run,) = [name for name in os.listdir(folder) if name.startswith(env_id.replace("/", "-"))]
+    return folder / run
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_every_config_file_has_every_task(algo):
+    config = load_config(algo)
+    assert set(ENTRIES) <= set(config)
+    for env_id in ENTRIES:
+        entry = config[env_id]
+        kwargs = hacl_wrapper_kwargs(entry)
+        assert any(
+            isinstance(callback, dict) and "sb3_hacl.callbacks.HACLCallback" in callback for callback in entry["callback"]
+        )
+        assert isinstance(entry["n_timesteps"], float)  # !!float: a bare 1e6 would be a string
+        assert isinstance(entry.get("learning_rate", 0.0), float)
+        # the HACL kwargs are plain YAML values that build a valid config
+        fields = {k: v for k, v in kwargs.items() if k not in ("config", "position_fn", "seed")}
+        base = get_preset(kwargs["config"]) if "config" in kwargs else HACLConfig()
+        base.replace(**fields)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+@pytest.mark.parametrize("env_id", ENTRIES)
+def test_config_entry_trains_through_rl_zoo3(algo, env_id, tmp_path, monkeypatch, capsys):
+    conf = write_fast_copy(algo, tmp_path, env_id)
+    params = list(SMALL[algo])
+    if "Montezuma" in env_id:
+        params.append("n_envs:2")
+    args = ["--algo", algo, "--env", env_id, "--gym-packages", "sb3_hacl", "minigrid", "-conf", str(conf)]
+    args += ["-n", "300", "--eval-freq", "-1", "--log-interval", "1", "--log-folder", str(tmp_path / "logs"), "--seed", "0"]
+    args += ["-params", *params]
+    zoo_train(monkeypatch, args)
+    printed = capsys.readouterr().out
+    assert "hacl/" in printed and "n_macros" in printed  # the hacl/ metrics reach rl-zoo3's logger
+    folder = run_folder(tmp_path / "logs", algo, env_id)
+    agent = HierarchicalPolicy.load(folder / "hacl_agent.zip")  # save_path: auto
+    assert agent.learner.ready and agent.metadata["env_id"] == env_id
+
+
+def test_rl_zoo3_evaluation_follows_the_live_learner(tmp_path, monkeypatch):
+    import numpy as np
+
+    conf = write_fast_copy("ppo", tmp_path, "HACL/Maze15-v0")
+    args = ["--algo", "ppo", "--env", "HACL/Maze15-v0", "--gym-packages", "sb3_hacl", "-conf", str(conf), "-n", "1200"]
+    args += ["--eval-freq", "600", "--eval-episodes", "2", "--log-folder", str(tmp_path / "logs"), "--seed", "0"]
+    args += ["-params", "n_envs:2", "n_steps:16", "batch_size:32"]
+    zoo_train(monkeypatch, args)
+    evaluations = np.load(run_folder(tmp_path / "logs", "ppo", "HACL/Maze15-v0") / "evaluations.npz")
+    # per evaluation: two real task episodes (not options), each 500 steps unless the goal is reached
+    assert evaluations["results"].shape == (2, 2) and evaluations["successes"].shape == (2, 2)
+    assert np.all((evaluations["ep_lengths"] == 500) | evaluations["successes"].astype(bool))
+
+
+def test_misspelt_hacl_kwarg_fails_naming_it(tmp_path, monkeypatch):
+    with pytest.raises(TypeError, match="detla"):
+        HACLZooWrapper(gym.make("HACL/Maze15-v0"), config="maze15", detla=2.0)
+    conf = write_fast_copy("ppo", tmp_path, "HACL/Maze15-v0", detla=2.0)
+    args = ["--algo", "ppo", "--env", "HACL/Maze15-v0", "--gym-packages", "sb3_hacl", "-conf", str(conf), "-n", "100"]
+    with pytest.raises(TypeError, match="detla"):
+        zoo_train(monkeypatch, [*args, "--log-folder", str(tmp_path / "logs")])
+
+
+def test_rl_zoo3_optuna_search_runs_on_a_hacl_config(tmp_path):
+    conf = write_fast_copy("ppo", tmp_path, "HACL/Maze15-v0")
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "HACL/Maze15-v0"]
+    command += ["--gym-packages", "sb3_hacl", "-conf", str(conf), "-n", "600", "-optimize", "--n-trials", "2"]
+    command += ["--n-jobs", "1", "--sampler", "random", "--pruner", "none", "--n-evaluations", "1"]
+    command += ["--eval-episodes", "1", "--log-folder", str(tmp_path / "logs"), "-params", "n_envs:2"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stderr.count("finished with value") == 2  # optuna logs to stderr

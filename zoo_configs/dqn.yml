@@ -1,0 +1,83 @@
+# rl-zoo3 hyperparameters: HACL with DQN as the executor.
+#   python -m rl_zoo3.train --algo dqn --env HACL/Maze15-v0 --gym-packages sb3_hacl -conf zoo_configs/ppo.yml
+# The HACL settings live in the wrapper (a preset name, then any HACLConfig field); the callback
+# reads them from the envs at training start. n_timesteps counts executor steps; the graph's
+# random-walk seeding (seed_episodes) comes on top. See docs/zoo.md.
+
+# The paper's tasks: the executor settings of `sb3-hacl train` (sb3_hacl.hacl.EXECUTOR_DEFAULTS).
+HACL/StochasticChain-v0: &hacl-task
+  env_wrapper:
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: chain            # our preset; chain-paper is Table B.4 as printed
+  callback:
+    - sb3_hacl.callbacks.HACLCallback:
+        seed: 0
+        save_path: auto          # hacl_agent.zip in the run folder, for `sb3-hacl evaluate`
+  n_envs: 6
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy              # the default observation layout is flat for these tasks
+  learning_rate: !!float 5e-4    # a bare 5e-4 would be read as a string
+  buffer_size: 100000
+  learning_starts: 5000
+  batch_size: 128
+  train_freq: 4
+  target_update_interval: 2000
+  exploration_fraction: 0.2
+  exploration_final_eps: 0.05
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+HACL/Maze15-v0:
+  <<: *hacl-task
+  env_wrapper:
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: maze15
+  n_timesteps: !!float 2e6
+
+HACL/Maze20-v0:
+  <<: *hacl-task
+  env_wrapper:
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: maze20
+  n_timesteps: !!float 4e6
+
+# MiniGrid: FlatObsWrapper (as rl-zoo3's own MiniGrid entries) gives a vector observation; the
+# agent position is MiniGrid's agent_pos (detected). No paper preset: our defaults, one cell apart.
+MiniGrid-FourRooms-v0:
+  <<: *hacl-task
+  env_wrapper:
+    - minigrid.wrappers.FlatObsWrapper
+    - sb3_hacl.zoo.HACLZooWrapper:
+        delta: 1.0
+        option_steps: 30
+        n_explore: 2
+  n_envs: 8
+  n_timesteps: !!float 2e6
+
+# Montezuma's Revenge: SB3's AtariWrapper (84x84 grey, frame skip 4, no sticky actions with the
+# NoFrameskip-v4 id, a life loss ends the episode), 4 stacked frames. Image observations make the
+# default layout Dict: MultiInputPolicy runs NatureCNN on the frames beside the goal vectors.
+# Table B.4: 10 envs, 1 HC-explore, executor step limit 300.
+MontezumaRevengeNoFrameskip-v4:
+  env_wrapper:
+    - stable_baselines3.common.atari_wrappers.AtariWrapper
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: montezuma        # montezuma-paper is Table B.4 as printed
+  callback:
+    - sb3_hacl.callbacks.HACLCallback:
+        seed: 0
+        save_path: auto
+  frame_stack: 4
+  n_envs: 10
+  n_timesteps: !!float 4e6
+  policy: MultiInputPolicy
+  # SB3 zoo's Atari DQN settings (the paper's executor rate 5e-6 was for its actor-critic);
+  # Dict observations rule out optimize_memory_usage: 100k transitions take about 6 GB
+  learning_rate: !!float 1e-4
+  buffer_size: 100000
+  learning_starts: 100000
+  batch_size: 32
+  train_freq: 4
+  gradient_steps: 1
+  target_update_interval: 1000
+  exploration_fraction: 0.1
+  exploration_final_eps: 0.01

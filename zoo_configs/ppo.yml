@@ -1,0 +1,76 @@
+# rl-zoo3 hyperparameters: HACL with PPO as the executor.
+#   python -m rl_zoo3.train --algo ppo --env HACL/Maze15-v0 --gym-packages sb3_hacl -conf zoo_configs/ppo.yml
+# The HACL settings live in the wrapper (a preset name, then any HACLConfig field); the callback
+# reads them from the envs at training start. n_timesteps counts executor steps; the graph's
+# random-walk seeding (seed_episodes) comes on top. See docs/zoo.md.
+
+# The paper's tasks: the executor settings of `sb3-hacl train` (sb3_hacl.hacl.EXECUTOR_DEFAULTS).
+HACL/StochasticChain-v0: &hacl-task
+  env_wrapper:
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: chain            # our preset; chain-paper is Table B.4 as printed
+  callback:
+    - sb3_hacl.callbacks.HACLCallback:
+        seed: 0
+        save_path: auto          # hacl_agent.zip in the run folder, for `sb3-hacl evaluate`
+  n_envs: 6
+  n_timesteps: !!float 1e6
+  policy: MlpPolicy              # the default observation layout is flat for these tasks
+  n_steps: 128
+  batch_size: 256
+  n_epochs: 4
+  learning_rate: !!float 1e-3    # a bare 1e-3 would be read as a string
+  ent_coef: 0.01
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+HACL/Maze15-v0:
+  <<: *hacl-task
+  env_wrapper:
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: maze15
+  n_timesteps: !!float 2e6
+
+HACL/Maze20-v0:
+  <<: *hacl-task
+  env_wrapper:
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: maze20
+  n_timesteps: !!float 4e6
+
+# MiniGrid: FlatObsWrapper (as rl-zoo3's own MiniGrid entries) gives a vector observation; the
+# agent position is MiniGrid's agent_pos (detected). No paper preset: our defaults, one cell apart.
+MiniGrid-FourRooms-v0:
+  <<: *hacl-task
+  env_wrapper:
+    - minigrid.wrappers.FlatObsWrapper
+    - sb3_hacl.zoo.HACLZooWrapper:
+        delta: 1.0
+        option_steps: 30
+        n_explore: 2
+  n_envs: 8
+  n_timesteps: !!float 2e6
+
+# Montezuma's Revenge: SB3's AtariWrapper (84x84 grey, frame skip 4, no sticky actions with the
+# NoFrameskip-v4 id, a life loss ends the episode), 4 stacked frames. Image observations make the
+# default layout Dict: MultiInputPolicy runs NatureCNN on the frames beside the goal vectors.
+# Table B.4: 10 envs, 1 HC-explore, executor step limit 300, executor learning rate 5e-6.
+MontezumaRevengeNoFrameskip-v4:
+  env_wrapper:
+    - stable_baselines3.common.atari_wrappers.AtariWrapper
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: montezuma        # montezuma-paper is Table B.4 as printed
+  callback:
+    - sb3_hacl.callbacks.HACLCallback:
+        seed: 0
+        save_path: auto
+  frame_stack: 4
+  n_envs: 10
+  n_timesteps: !!float 4e6
+  policy: MultiInputPolicy
+  n_steps: 128
+  n_epochs: 4
+  batch_size: 256
+  learning_rate: !!float 5e-6
+  clip_range: 0.1
+  vf_coef: 0.5
+  ent_coef: 0.01
