@@ -7,6 +7,7 @@ import sys
 import gymnasium as gym
 import pytest
 import yaml
+from stable_baselines3.common.monitor import Monitor
 
 import sb3_hacl  # noqa: F401
 from sb3_hacl.config import HACLConfig, get_preset
@@ -18,7 +19,13 @@ rl_zoo3_train = pytest.importorskip("rl_zoo3.train")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = os.path.join(ROOT, "zoo_configs")
 ALGOS = ("ppo", "a2c", "dqn", "qrdqn")
-ENTRIES = ("HACL/StochasticChain-v0", "HACL/Maze15-v0", "HACL/Maze20-v0", "MiniGrid-FourRooms-v0", "MontezumaRevengeNoFrameskip-v4")
+ENTRIES = (
+    "HACL/StochasticChain-v0",
+    "HACL/Maze15-v0",
+    "HACL/Maze20-v0",
+    "MiniGrid-FourRooms-v0",
+    "MontezumaRevengeNoFrameskip-v4",
+)
 # small rollouts and buffers, so that a few hundred steps reach training updates
 SMALL = {
     "ppo": ["n_steps:16", "batch_size:32"],
@@ -128,3 +135,38 @@ def test_rl_zoo3_optuna_search_runs_on_a_hacl_config(tmp_path):
     result = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stderr.count("finished with value") == 2  # optuna logs to stderr
+
+
+def test_an_unattached_zoo_wrapper_follows_the_active_compatible_learner():
+    from sb3_hacl.learner import HACLLearner, set_active_learner
+
+    config = get_preset("maze15").replace(seed_episodes=5)
+    learner = HACLLearner(config)
+    walker = HACLZooWrapper(gym.make("HACL/Maze15-v0"), config="maze15", seed_episodes=5)
+    learner.seed(*_walks(walker))
+    other = HACLLearner(config.replace(goal_scale=0.25))  # another run's, incompatible
+    try:
+        set_active_learner(other)
+        env = HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=5)
+        env.reset(seed=0)
+        assert env.learner is not other and not env.evaluation_mode
+        set_active_learner(learner)
+        env.reset(seed=0)
+        assert env.learner is learner and env.evaluation_mode
+        successes, ends = [], 0
+        for _ in range(600):
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            if "is_success" in info:
+                successes.append(info["is_success"])
+            if terminated or truncated:
+                ends += bool("episode" in info)
+                env.reset()
+        # in evaluation mode is_success is the task's, at real episode ends only (500 steps each)
+        assert successes == [False] and ends == 1
+    finally:
+        set_active_learner(None)
+
+
+def _walks(wrapper):
+    walks = wrapper.hacl_random_walks(5, seed=0)
+    return walks.trajectories, walks.frames
