@@ -80,7 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--algo", default="ppo", choices=["ppo", "a2c", "dqn"], help="executor (default: ppo)")
     train.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
     train.add_argument(
-        "--timesteps", type=_positive_int, default=1_000_000, help="frame budget, graph seeding included (default: 1,000,000)"
+        "--timesteps",
+        type=_positive_int,
+        default=None,
+        help="frame budget, graph seeding included (default: 1,000,000; with --resume: the interrupted run's)",
     )
     train.add_argument("--preset", default=None, help="HACL preset (default: the task's; see sb3_hacl.config.PRESETS)")
     train.add_argument("--ablation", default="none", choices=["none", "noabs", "no2hl", "random"], help="paper ablation")
@@ -92,12 +95,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="override one HACL parameter, e.g. --set conductor_lr=0.3 (repeatable; values are JSON)",
     )
     train.add_argument("--n-envs", type=_positive_int, default=6, help="parallel envs (default: 6)")
-    train.add_argument("--vec-env", default="dummy", choices=["dummy", "subproc"], help="vectorisation (default: dummy)")
+    train.add_argument("--vec-env", default=None, choices=["dummy", "subproc"], help="vectorisation (default: dummy)")
     train.add_argument("--stop-on-solve", action="store_true", help="stop at the first exactly optimal policy (chain, mazes)")
     train.add_argument("--check-freq", type=_positive_int, default=2000, help="steps between optimality checks")
     train.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     train.add_argument("--eval-episodes", type=_positive_int, default=20, help="final evaluation episodes (default: 20)")
     train.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: torch's choice)")
+    train.add_argument(
+        "--checkpoint-freq",
+        type=_non_negative_int,
+        default=None,
+        help="executor steps between checkpoints of the whole run in --out/checkpoint.zip; 0: none (default: 50,000)",
+    )
+    train.add_argument(
+        "--resume",
+        default=None,
+        metavar="DIR",
+        help="continue the run whose --out was DIR from its last checkpoint (its own arguments are reused)",
+    )
     train.add_argument("--out", default=None, help="output folder (default: runs/<env>-<algo>-<seed>)")
 
     evaluate = commands.add_parser("evaluate", help="evaluate a saved agent with SB3's evaluate_policy")
@@ -111,6 +126,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command == "train" and not args.resume:
+        args.timesteps = 1_000_000 if args.timesteps is None else args.timesteps
+        args.vec_env = args.vec_env or "dummy"
+        args.checkpoint_freq = 50_000 if args.checkpoint_freq is None else args.checkpoint_freq
     if args.command == "train":
         from sb3_hacl.training import train_command
 

@@ -85,6 +85,19 @@ class HACL:
         verbose: int = 0,
         tensorboard_log: Optional[str] = None,
     ) -> None:
+        #: what a checkpoint needs to rebuild this run (see :mod:`sb3_hacl.checkpoint`)
+        self.init_args: dict[str, Any] = {
+            "env": env if isinstance(env, str) else None,
+            "algo": algo if isinstance(algo, str) else f"{algo.__module__}:{algo.__qualname__}",
+            "n_envs": n_envs,
+            "vec_env": vec_env,
+            "seed": seed,
+            "algo_kwargs": algo_kwargs,
+            "env_kwargs": env_kwargs,
+            "position_fn": position_fn if position_fn is None or isinstance(position_fn, str) else None,
+            "verbose": verbose,
+            "tensorboard_log": tensorboard_log,
+        }
         check_int("n_envs", n_envs, minimum=1)
         if vec_env not in ("dummy", "subproc"):
             raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
@@ -109,8 +122,16 @@ class HACL:
         self.env.seed(seed)
         defaults = EXECUTOR_DEFAULTS.get(self.algo_class.__name__.lower(), {})
         kwargs = {**defaults, **(algo_kwargs or {})}
+        layout = self.env.get_attr("layout", indices=[0])[0].layout
+        policy_name = "MultiInputPolicy" if layout == "dict" else "MlpPolicy"
+        if policy_name not in getattr(self.algo_class, "policy_aliases", {}):
+            self.env.close()
+            raise ValueError(
+                f"{self.algo_class.__name__} has no {policy_name}, which the {layout!r} observation layout needs; "
+                f"pick another executor or set config.observation_layout to {'flat' if layout == 'dict' else 'dict'!r}"
+            )
         self.model = self.algo_class(
-            "MultiInputPolicy" if self.env.get_attr("layout", indices=[0])[0].layout == "dict" else "MlpPolicy",
+            policy_name,
             self.env,
             seed=seed,
             verbose=verbose,
@@ -140,6 +161,9 @@ class HACL:
         callback: Optional[BaseCallback] = None,
         progress_bar: bool = False,
         log_interval: int = 1,
+        checkpoint_path: Optional[str] = None,
+        checkpoint_freq: int = 50_000,
+        checkpoint_replay_buffer: bool = False,
     ) -> HACL:
         """
         Train until ``total_frames`` environment steps in all, seeding included (repeated calls
@@ -149,13 +173,26 @@ class HACL:
         :param callback: more SB3 callbacks (e.g. an ``EvalCallback``)
         :param progress_bar: SB3's progress bar
         :param log_interval: SB3's log interval
+        :param checkpoint_path: write a checkpoint of the whole run there (atomically) every
+            ``checkpoint_freq`` executor steps and at the end; :meth:`resume` continues it
+        :param checkpoint_freq: executor steps between checkpoints
+        :param checkpoint_replay_buffer: include an off-policy executor's replay buffer
         """
         check_int("total_frames", total_frames, minimum=1)
+        if checkpoint_path is not None:
+            check_int("checkpoint_freq", checkpoint_freq, minimum=1)
+            if self.init_args["env"] is None:
+                raise ValueError("checkpoint_path: only runs on a gymnasium id can be checkpointed (not an env factory)")
         self.seed_graph()
         remaining = total_frames - self.frames
         if remaining <= 0:
             return self
-        callbacks: BaseCallback = self.callback if callback is None else CallbackList([self.callback, callback])
+        extra: list[BaseCallback] = [] if callback is None else [callback]
+        if checkpoint_path is not None:
+            from sb3_hacl.checkpoint import HACLCheckpointCallback
+
+            extra.append(HACLCheckpointCallback(self, checkpoint_path, checkpoint_freq, checkpoint_replay_buffer))
+        callbacks: BaseCallback = CallbackList([self.callback, *extra]) if extra else self.callback
         self.model.learn(
             remaining,
             callback=callbacks,
@@ -164,6 +201,17 @@ class HACL:
             reset_num_timesteps=False,
         )
         return self
+
+    @classmethod
+    def resume(cls, checkpoint_path: str, **overrides: Any) -> HACL:
+        """
+        The run saved in a checkpoint (see :meth:`learn`'s ``checkpoint_path``), ready to
+        ``learn`` on to a larger total. ``overrides``: ``HACL`` arguments to give again or change.
+        """
+        from sb3_hacl.checkpoint import load_checkpoint
+
+        agent, _ = load_checkpoint(checkpoint_path, **overrides)
+        return agent  # type: ignore[no-any-return]
 
     def policy(self) -> HierarchicalPolicy:
         """The trained agent: HC-exploit plus the executor."""

@@ -9,6 +9,7 @@ target slots are the owner's, so every env agrees on them.
 
 from __future__ import annotations
 
+import math
 import warnings
 import weakref
 from collections import deque
@@ -136,6 +137,7 @@ class HACLLearner:
 
         :return: macro-states added to the target set (usually none)
         """
+        self._check_report(report)
         self._option_stats.append((bool(report.reached), int(report.steps)))
         if report.action is None:  # no target set yet: nothing was decided
             return ()
@@ -159,6 +161,31 @@ class HACLLearner:
         elif role == EXPLOIT and report.hl_end and not self.fixed_targets and self.config.n_explore == 0:
             added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
         return added
+
+    def _check_report(self, report: OptionReport) -> None:
+        """Reports come from our wrappers; one that cannot be theirs is refused, naming the field."""
+        max_targets = self.config.max_targets
+        problem = None
+        if report.role not in (EXPLORE, EXPLOIT):
+            problem = f"role {report.role!r}"
+        elif not 0 <= report.previous <= max_targets or not 0 <= report.next_previous <= max_targets:
+            problem = f"previous {report.previous} / next_previous {report.next_previous} outside 0..{max_targets}"
+        elif report.steps < 1:
+            problem = f"steps {report.steps}"
+        elif not math.isfinite(report.extrinsic):
+            problem = f"extrinsic {report.extrinsic}"
+        elif report.action is not None:
+            n_live = len(self.targets)
+            if not 1 <= report.n_live <= n_live:
+                problem = f"n_live {report.n_live} outside 1..{n_live} (the target-set size)"
+            elif not 0 <= report.action < report.n_live:
+                problem = f"action {report.action} outside 0..{report.n_live - 1}"
+            elif report.role == EXPLORE and not 0 <= report.target < n_live:
+                problem = f"target {report.target} outside 0..{n_live - 1}"
+            elif report.role == EXPLOIT and report.target != 0:
+                problem = f"target {report.target} for HC-exploit, which has no target (0)"
+        if problem is not None:
+            raise ValueError(f"invalid option report: {problem}")
 
     def _maybe_expand(self, frames: Optional[int]) -> tuple[int, ...]:
         if len(self.targets) >= self.config.max_targets:

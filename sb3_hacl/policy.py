@@ -204,8 +204,11 @@ class HierarchicalPolicy:
         return step
 
     # --- save / load ---------------------------------------------------------------------------------------
-    def save(self, path: PathLike) -> None:
-        """One zip file: the executor (SB3's own format), the graph, the conductors, the target set, the config."""
+    def save(self, path: Union[PathLike, io.IOBase]) -> None:
+        """
+        One zip file: the executor (SB3's own format, optimizer state included), the graph, the
+        conductors, the target set, the config. Written atomically to a path, or to a binary stream.
+        """
         executor_bytes = io.BytesIO()
         self.executor.save(executor_bytes)
         state = self.learner.state_dict()
@@ -239,10 +242,15 @@ class HierarchicalPolicy:
                 archive.writestr("tables.npz", tables.getvalue())
                 archive.writestr("executor.zip", executor_bytes.getvalue())
 
-        atomic_write(path, write)
+        if isinstance(path, io.IOBase):  # a stream (a checkpoint embeds the policy)
+            write(path)
+        else:
+            atomic_write(path, write)
 
     @classmethod
-    def load(cls, path: PathLike, device: str = "auto", custom_objects: Optional[dict[str, Any]] = None) -> HierarchicalPolicy:
+    def load(
+        cls, path: Union[PathLike, io.IOBase], device: str = "auto", custom_objects: Optional[dict[str, Any]] = None
+    ) -> HierarchicalPolicy:
         """
         Load a policy written by :meth:`save`.
 

@@ -10,9 +10,11 @@ import time
 from typing import Any, Optional
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger
 
+from sb3_hacl.checkpoint import HACLCheckpointCallback, load_checkpoint
 from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
 from sb3_hacl.delta import make_task_env
 from sb3_hacl.evaluation import SolvedCallback, is_solved
@@ -66,7 +68,13 @@ def evaluate_agent(
     }
 
 
+TRAIN_ARGS_FILE = "train_args.json"
+CHECKPOINT_FILE = "checkpoint.zip"
+
+
 def train_command(args: argparse.Namespace) -> int:
+    if args.resume:
+        args = _resumed_args(args)
     if args.threads:
         import torch
 
@@ -78,13 +86,38 @@ def train_command(args: argparse.Namespace) -> int:
     config = apply_ablation(config.replace(**parse_overrides(args.set)), args.ablation)
     out = args.out or os.path.join("runs", f"{args.env.replace('/', '_')}-{args.algo}-{args.seed}")
     os.makedirs(out, exist_ok=True)
-    agent = HACL(args.env, algo=args.algo, config=config, n_envs=args.n_envs, vec_env=args.vec_env, seed=args.seed)
+    checkpoint = os.path.join(out, CHECKPOINT_FILE)
+    solved_state: dict[str, Any] = {}
+    if args.resume:
+        agent, extra = load_checkpoint(checkpoint, vec_env=args.vec_env)
+        solved_state = extra.get("solved", {})
+        learner = agent.learner
+        print(
+            f"resumed from {checkpoint} at {agent.frames} frames: {learner.graph.n_macros} macro-states, "
+            f"targets {learner.targets.targets}, stage {learner.targets.stage}"
+        )
+        _keep_previous_metrics(out)
+    else:
+        agent = HACL(args.env, algo=args.algo, config=config, n_envs=args.n_envs, vec_env=args.vec_env, seed=args.seed)
+        atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(vars(args), indent=1) + "\n")
     agent.model.set_logger(Logger(out, [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]))
     solved = SolvedCallback(
         agent.callback, make_task_env(args.env), check_freq=args.check_freq, stop_on_solve=args.stop_on_solve
     )
+    solved.solved_at = solved_state.get("solved_at")
+    solved.checks = [(int(frames), bool(optimal)) for frames, optimal in solved_state.get("checks", [])]
+    callbacks: list[BaseCallback] = [solved]
+    if args.checkpoint_freq:
+        callbacks.append(
+            HACLCheckpointCallback(
+                agent,
+                checkpoint,
+                args.checkpoint_freq,
+                extra=lambda: {"solved": {"solved_at": solved.solved_at, "checks": solved.checks}},
+            )
+        )
     start = time.time()
-    agent.learn(args.timesteps, callback=solved, progress_bar=not args.no_progress_bar)
+    agent.learn(args.timesteps, callback=CallbackList(callbacks), progress_bar=not args.no_progress_bar)
     wall = time.time() - start
     agent.save(os.path.join(out, "agent.zip"))
     graph = agent.learner.graph
@@ -123,6 +156,33 @@ def train_command(args: argparse.Namespace) -> int:
         f"success rate {evaluation['success_rate']:.2f}, return {evaluation['mean_return']:.3f}; saved to {out}/"
     )
     return 0
+
+
+def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:
+    """The interrupted run's arguments; ``--timesteps`` and the runtime options may change."""
+    folder = args.resume
+    path = os.path.join(folder, TRAIN_ARGS_FILE)
+    if not os.path.exists(path) or not os.path.exists(os.path.join(folder, CHECKPOINT_FILE)):
+        raise SystemExit(f"sb3-hacl: --resume {folder}: no {TRAIN_ARGS_FILE} and {CHECKPOINT_FILE} there")
+    with open(path) as stream:
+        saved = json.load(stream)
+    for runtime in ("timesteps", "threads", "no_progress_bar", "vec_env", "checkpoint_freq"):
+        if getattr(args, runtime) is not None and runtime != "no_progress_bar":
+            saved[runtime] = getattr(args, runtime)
+    saved["no_progress_bar"] = saved.get("no_progress_bar", False) or args.no_progress_bar
+    saved.update(out=folder, resume=folder)
+    return argparse.Namespace(**saved)
+
+
+def _keep_previous_metrics(out: str) -> None:
+    """A resumed run writes a new metrics.csv; the earlier one becomes metrics-part<k>.csv."""
+    current = os.path.join(out, "metrics.csv")
+    if not os.path.exists(current):
+        return
+    part = 1
+    while os.path.exists(os.path.join(out, f"metrics-part{part}.csv")):
+        part += 1
+    os.replace(current, os.path.join(out, f"metrics-part{part}.csv"))
 
 
 def evaluate_command(args: argparse.Namespace) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, Optional, Union
 
@@ -125,10 +126,13 @@ class HACLOptionWrapper(gym.Wrapper):
         if self.owns_learner and TRAJECTORY_KEY in info:
             self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
         self._nearest = self._nearest_macro(self._position)
-        reached, exceeded = advance(self.learner, self._state, self._nearest, float(extrinsic))
+        extrinsic = float(extrinsic)
+        if not math.isfinite(extrinsic):
+            raise ValueError(f"the task env returned a non-finite reward {extrinsic!r}; HACL's rewards need finite ones")
+        reached, exceeded = advance(self.learner, self._state, self._nearest, extrinsic)
         config = self.config
         failed = exceeded or (config.penalize_termination and terminated and not reached)
-        reward = executor_step_reward(reached, failed, float(extrinsic), config.alpha, config.c2, config.c3)
+        reward = executor_step_reward(reached, failed, extrinsic, config.alpha, config.c2, config.c3)
         episode_end = terminated or truncated
         if reached or exceeded or episode_end:
             report = self._finish_option(reached, terminated, episode_end)
@@ -227,6 +231,14 @@ class HACLOptionWrapper(gym.Wrapper):
         )
         self._needs_reset = True
         return walks
+
+    def hacl_rng_state(self) -> dict[str, Any]:
+        """The subgoal sampler's state and the task env's ``np_random`` state (for checkpoints)."""
+        return {"subgoals": self._rng.bit_generator.state, "task": self.unwrapped.np_random.bit_generator.state}
+
+    def hacl_set_rng_state(self, state: dict[str, Any]) -> None:
+        self._rng.bit_generator.state = state["subgoals"]
+        self.unwrapped.np_random.bit_generator.state = state["task"]
 
     def hacl_monitor_folder(self) -> Optional[str]:
         """The folder of the ``Monitor`` file below this wrapper (rl-zoo3's run folder), if any."""
