@@ -9,6 +9,7 @@ target slots are the owner's, so every env agrees on them.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
 import weakref
@@ -227,6 +228,19 @@ class HACLLearner:
         self.targets.targets = list(snapshot["targets"])
         for role, state in snapshot["conductors"].items():
             self.conductors[role].load_live_state(state)
+
+    def fingerprint(self) -> str:
+        """A short digest of the graph, the target set and the conductor tables (to compare two learners)."""
+        digest = hashlib.sha256()
+        graph = self.graph.state_dict()
+        digest.update(np.ascontiguousarray(graph["positions"], dtype=float).tobytes())
+        digest.update(np.ascontiguousarray(graph["edges"], dtype=np.int64).tobytes())
+        digest.update(repr((self.targets.targets, self.targets.stage, self.targets.decisions_since_expansion)).encode())
+        for role in sorted(self.conductors):
+            for table in self.conductors[role].state_dict().values():
+                if isinstance(table, np.ndarray):
+                    digest.update(np.ascontiguousarray(table, dtype=float).tobytes())
+        return digest.hexdigest()[:16]
 
     def state_dict(self) -> dict[str, Any]:
         """Everything, for saving (graph and tables in full)."""

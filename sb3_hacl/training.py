@@ -94,7 +94,7 @@ def train_command(args: argparse.Namespace) -> int:
         learner = agent.learner
         print(
             f"resumed from {checkpoint} at {agent.frames} frames: {learner.graph.n_macros} macro-states, "
-            f"targets {learner.targets.targets}, stage {learner.targets.stage}"
+            f"targets {learner.targets.targets}, stage {learner.targets.stage}, state {learner.fingerprint()}"
         )
         _keep_previous_metrics(out)
     else:

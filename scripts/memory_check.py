@@ -1,8 +1,9 @@
 """
 Memory over a long run: HACL+PPO on Maze20, the resident set size (current and peak) and the
-size of every growing container at given frame counts, as JSON.
+size of every growing container when the executor has taken the given numbers of steps (the
+graph's seeding frames come on top), as JSON.
 
-    .venv/bin/python scripts/memory_check.py --frames 100000 1000000 --seed 0
+    .venv/bin/python scripts/memory_check.py --steps 100000 1000000 --seed 0
 """
 
 from __future__ import annotations
@@ -34,14 +35,14 @@ def peak_rss_mib() -> float:
 
 
 class Probe(BaseCallback):
-    """Record memory and container sizes when the run's frame count passes each mark."""
+    """Record memory and container sizes when the executor's step count passes each mark."""
 
     def __init__(self, agent: HACL, marks: list[int]) -> None:
         super().__init__()
         self.agent, self.marks, self.records = agent, sorted(marks), []
 
     def _on_step(self) -> bool:
-        if self.marks and self.agent.frames >= self.marks[0]:
+        if self.marks and self.num_timesteps >= self.marks[0]:
             self.marks.pop(0)
             self.records.append(self.snapshot())
         return True
@@ -51,6 +52,7 @@ class Probe(BaseCallback):
         env = self.agent.env
         recorders = [len(e.env._buffer) for e in env.envs]  # GraphRecorder below each option wrapper
         return {
+            "executor_steps": self.num_timesteps,
             "frames": self.agent.frames,
             "rss_mib": round(current_rss_mib(), 1),
             "peak_rss_mib": round(peak_rss_mib(), 1),
@@ -69,18 +71,18 @@ class Probe(BaseCallback):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="HACL/Maze20-v0")
-    parser.add_argument("--frames", type=int, nargs="+", default=[100_000, 1_000_000])
+    parser.add_argument("--steps", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "memory.json"))
     args = parser.parse_args()
     torch.set_num_threads(1)
     agent = HACL(args.env, algo="ppo", seed=args.seed)
-    probe = Probe(agent, args.frames)
+    probe = Probe(agent, args.steps)
     start = time.time()
-    agent.learn(max(args.frames), callback=probe)
-    frames = " ".join(map(str, args.frames))
+    agent.learn(agent.seed_graph() + max(args.steps), callback=probe)
+    steps = " ".join(map(str, args.steps))
     result = {
-        "command": f"python scripts/memory_check.py --env {args.env} --frames {frames} --seed {args.seed}",
+        "command": f"python scripts/memory_check.py --env {args.env} --steps {steps} --seed {args.seed}",
         "env": args.env,
         "executor": "PPO (sb3_hacl.hacl.EXECUTOR_DEFAULTS), 6 DummyVecEnv envs, the task's preset",
         "records": probe.records,

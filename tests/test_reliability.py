@@ -47,6 +47,7 @@ def learner_state(agent):
         "edges": learner.graph.state_dict()["edges"].tolist(),
         "history": [(r.stage, r.reason, r.targets, r.added) for r in learner.targets.history],
         "frames": agent.frames,
+        "fingerprint": learner.fingerprint(),  # conductor tables too
     }
 
 
@@ -131,7 +132,8 @@ def test_sigkill_mid_run_then_resume_starts_from_the_last_checkpoint(tmp_path):
     assert meta["frames"] < 400_000
     expected = (
         f"resumed from {checkpoint} at {meta['frames']} frames: {policy.learner.graph.n_macros} macro-states, "
-        f"targets {policy.learner.targets.targets}, stage {policy.learner.targets.stage}"
+        f"targets {policy.learner.targets.targets}, stage {policy.learner.targets.stage}, "
+        f"state {policy.learner.fingerprint()}"  # graph, targets and conductor tables, exactly
     )
     target = meta["frames"] + 5000
     resumed = subprocess.run(
