@@ -115,6 +115,37 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--out", default=None, help="output folder (default: runs/<env>-<algo>-<seed>)")
 
+    bench = commands.add_parser("bench", help="the benchmark grid (Table 1 and ablations) and its report")
+    bench_commands = bench.add_subparsers(dest="bench_command", required=True)
+    run = bench_commands.add_parser(
+        "run",
+        help="run the grid's unfinished cells (resumable), on Ray when it is installed",
+        description="Run (task x method x seed) cells until the exactly optimal policy or the budget; "
+        "one JSON per cell under --out; finished cells are skipped, crashed ones rerun.",
+    )
+    run.add_argument("--out", default="bench_out", help="results folder (default: bench_out)")
+    run.add_argument("--tasks", nargs="+", default=["chain", "maze15", "maze20"], help="tasks (default: all three)")
+    run.add_argument(
+        "--methods",
+        nargs="+",
+        default=["hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random", "ppo", "a2c", "dqn"],
+        help="methods (default: all)",
+    )
+    run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="HACL seeds (default: 0-4)")
+    run.add_argument("--flat-seeds", nargs="+", type=int, default=[0, 1, 2], help="flat baseline seeds (default: 0-2)")
+    run.add_argument("--budget", type=_positive_int, default=2_000_000, help="HACL frame budget (default: 2M)")
+    run.add_argument("--flat-budget", type=_positive_int, default=4_000_000, help="flat baselines' budget (default: 4M)")
+    run.add_argument("--check-freq", type=_positive_int, default=12_000, help="executor steps between checks")
+    run.add_argument("--address", default=None, help="an existing Ray cluster (default: a local Ray in this process)")
+    run.add_argument("--max-parallel", type=_positive_int, default=None, help="most cells at once (default: CPUs)")
+    run.add_argument("--no-ray", action="store_true", help="run the cells one by one in this process")
+    run.add_argument("--dry-run", action="store_true", help="list the unfinished cells and stop")
+    report = bench_commands.add_parser("report", help="write the benchmark page and plots from a results folder")
+    report.add_argument("dir", help="results folder of 'sb3-hacl bench run'")
+    report.add_argument("--markdown", default="docs/benchmarks.md", help="page to write (default: docs/benchmarks.md)")
+    report.add_argument("--img", default="docs/img", help="folder of the plots (default: docs/img)")
+    report.add_argument("--run-command", default="", help="the run command to state on the page")
+
     evaluate = commands.add_parser("evaluate", help="evaluate a saved agent with SB3's evaluate_policy")
     evaluate.add_argument("path", help="agent file written by 'sb3-hacl train' (agent.zip)")
     evaluate.add_argument("--episodes", type=_positive_int, default=20, help="episodes (default: 20)")
@@ -130,6 +161,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         args.timesteps = 1_000_000 if args.timesteps is None else args.timesteps
         args.vec_env = args.vec_env or "dummy"
         args.checkpoint_freq = 50_000 if args.checkpoint_freq is None else args.checkpoint_freq
+    if args.command == "bench":
+        from sb3_hacl.bench.commands import bench_command
+
+        return bench_command(args)
     if args.command == "train":
         from sb3_hacl.training import train_command
 

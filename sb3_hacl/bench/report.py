@@ -1,0 +1,226 @@
+"""
+The benchmark report: a markdown table in the shape of the paper's Table 1, IQMs with bootstrap
+confidence intervals, and plots, all regenerated from the per-cell JSON files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import defaultdict
+from typing import Any, Optional
+
+import numpy as np
+
+from sb3_hacl.bench.cells import METHODS, TASKS, load_cell_result
+from sb3_hacl.io_utils import atomic_write_text
+
+#: the paper's Table 1 (frames to the optimal policy, mean of 5 runs); None: not reported
+PAPER_TABLE1: dict[str, dict[str, Optional[str]]] = {
+    "chain": {"hacl": "7M", "hacl-noabs": "5M", "hacl-no2hl": "inf", "hacl-nocl": "inf (HACL*: 7M)", "flat": "inf"},
+    "maze15": {"hacl": "6.4M", "hacl-noabs": "13.1M", "hacl-no2hl": "6.8M", "hacl-nocl": "7.1M (HACL*: 5.9M)", "flat": "40M+"},
+    "maze20": {
+        "hacl": "15.2M",
+        "hacl-noabs": None,
+        "hacl-no2hl": "16.3M",
+        "hacl-nocl": "14.8M (HACL*: 12.2M)",
+        "flat": "60M+",
+    },
+}
+METHOD_LABELS = {
+    "hacl": "HACL (our preset)",
+    "hacl-paper": "HACL (Table B.4 preset)",
+    "hacl-noabs": "HACL-NoAbs",
+    "hacl-no2hl": "HACL-No2hl",
+    "hacl-nocl": "HACL*-NoCL",
+    "hacl-random": "HACL-random",
+    "ppo": "PPO",
+    "a2c": "A2C",
+    "dqn": "DQN",
+}
+
+
+def load_results(out: str) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """Finished cells under ``out``, grouped by (task, method), in seed order."""
+    grouped: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for task in TASKS:
+        for method in METHODS:
+            folder = os.path.join(out, task, method)
+            if not os.path.isdir(folder):
+                continue
+            for name in sorted(os.listdir(folder)):
+                if name.endswith(".json"):
+                    result = load_cell_result(os.path.join(folder, name))
+                    if result is not None:
+                        grouped[(task, method)].append(result)
+    for results in grouped.values():
+        results.sort(key=lambda r: r["seed"])
+    return grouped
+
+
+def censored_frames(results: list[dict[str, Any]]) -> np.ndarray:
+    """Frames to solve per run; an unsolved run counts as ``inf``."""
+    return np.array([np.inf if r["frames_to_solve"] is None else float(r["frames_to_solve"]) for r in results])
+
+
+def interquartile_mean(values: np.ndarray) -> float:
+    """The mean of the middle 50% (rliable's IQM), with ``inf`` allowed in the tails."""
+    ordered = np.sort(values)
+    n = len(ordered)
+    low, high = int(np.floor(0.25 * n)), int(np.ceil(0.75 * n))
+    middle = ordered[low:high] if high > low else ordered
+    return float(np.mean(middle))
+
+
+def iqm_interval(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> tuple[float, float]:
+    """95% percentile-bootstrap interval of the IQM (scipy's ``bootstrap``; infinite bounds stay infinite)."""
+    from scipy.stats import bootstrap
+
+    if len(values) < 2:
+        return (float("nan"), float("nan"))
+    finite_cap = np.where(np.isinf(values), np.finfo(float).max, values)  # scipy needs finite data
+    result = bootstrap(
+        (finite_cap,),
+        interquartile_mean,
+        n_resamples=resamples,
+        confidence_level=0.95,
+        method="percentile",
+        random_state=np.random.default_rng(seed),
+        vectorized=False,
+    )
+    low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
+    cap = np.finfo(float).max / 2
+    return (np.inf if low > cap else low, np.inf if high > cap else high)
+
+
+def _millions(value: float) -> str:
+    return "never" if np.isinf(value) else f"{value / 1e6:.2f}M"
+
+
+def summary_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    rows = []
+    for task in TASKS:
+        for method in METHODS:
+            results = grouped.get((task, method))
+            if not results:
+                continue
+            frames = censored_frames(results)
+            solved = int(np.isfinite(frames).sum())
+            median = float(np.median(frames))  # unsolved runs count as never (inf)
+            low, high = iqm_interval(frames)
+            paper_key = {"ppo": "flat", "a2c": "flat", "dqn": "flat", "hacl-paper": "hacl"}.get(method, method)
+            paper = PAPER_TABLE1[task].get(paper_key)
+            rows.append(
+                {
+                    "task": task,
+                    "method": method,
+                    "seeds": [r["seed"] for r in results],
+                    "solved": solved,
+                    "runs": len(results),
+                    "budget": max(r["budget"] for r in results),
+                    "median": median,
+                    "q1": float(np.percentile(frames, 25, method="lower")),
+                    "q3": float(np.percentile(frames, 75, method="higher")),
+                    "iqm": interquartile_mean(frames),
+                    "iqm_ci": [low, high],
+                    "paper": paper,
+                    "wall_seconds": float(sum(r["wall_seconds"] for r in results)),
+                }
+            )
+    return rows
+
+
+def markdown_table(rows: list[dict[str, Any]]) -> str:
+    lines = [
+        "| task | method | solved | frames to solve: median [IQR] | IQM [95% CI] | budget | paper (Table 1) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
+            f"{_millions(row['median'])} [{_millions(row['q1'])}, {_millions(row['q3'])}] | "
+            f"{_millions(row['iqm'])} [{_millions(row['iqm_ci'][0])}, {_millions(row['iqm_ci'][1])}] | "
+            f"{row['budget'] / 1e6:g}M | {row['paper'] or '-'} |"
+        )
+    return "\n".join(lines)
+
+
+def plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> list[str]:
+    """Per task: the fraction of runs whose policy is optimal by frames (learning curves), and frames to solve per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    os.makedirs(img_dir, exist_ok=True)
+    written = []
+    for task in TASKS:
+        methods = [m for m in METHODS if grouped.get((task, m))]
+        if not methods:
+            continue
+        figure, (curves, strips) = plt.subplots(1, 2, figsize=(12, 4.2))
+        for method in methods:
+            results = grouped[(task, method)]
+            budget = max(r["budget"] for r in results)
+            grid = np.linspace(0, budget, 200)
+            solved_by = censored_frames(results)
+            fraction = [(solved_by <= x).mean() for x in grid]
+            curves.step(grid / 1e6, fraction, where="post", label=f"{METHOD_LABELS[method]} ({len(results)} runs)")
+        curves.set_xlabel("frames (millions, graph seeding included)")
+        curves.set_ylabel("fraction of runs with the optimal policy")
+        curves.set_ylim(-0.02, 1.02)
+        curves.set_title(f"{task}: learning curves")
+        curves.legend(fontsize=7)
+        for position, method in enumerate(methods):
+            frames = censored_frames(grouped[(task, method)])
+            budget = max(r["budget"] for r in grouped[(task, method)])
+            shown = np.where(np.isinf(frames), budget * 1.05, frames) / 1e6
+            jitter = np.linspace(-0.15, 0.15, len(shown)) if len(shown) > 1 else np.zeros(1)
+            colours = ["tab:blue" if np.isfinite(f) else "tab:red" for f in frames]
+            strips.scatter(np.full(len(shown), position) + jitter, shown, c=colours, s=18)
+        strips.set_xticks(range(len(methods)), [METHOD_LABELS[m] for m in methods], rotation=30, ha="right", fontsize=7)
+        strips.set_ylabel("frames to solve (millions; red: unsolved, at the budget)")
+        strips.set_title(f"{task}: frames to solve per run")
+        figure.tight_layout()
+        path = os.path.join(img_dir, f"bench_{task}.png")
+        figure.savefig(path, dpi=110)
+        plt.close(figure)
+        written.append(path)
+    return written
+
+
+def write_report(out: str, markdown_path: str, img_dir: str, command: str = "") -> str:
+    """Write the markdown page (and its plots) from the cells under ``out``; returns the page."""
+    grouped = load_results(out)
+    if not grouped:
+        raise ValueError(f"no finished benchmark cells under {out}")
+    rows = summary_rows(grouped)
+    images = plot(grouped, img_dir)
+    versions = next(iter(grouped.values()))[0]["versions"]
+    machines = sorted({r["machine"] for results in grouped.values() for r in results})
+    dates = sorted(r["date"] for results in grouped.values() for r in results)
+    relative = os.path.relpath(img_dir, os.path.dirname(os.path.abspath(markdown_path)))
+    page = [
+        "# Benchmarks",
+        "",
+        "Generated by `sb3-hacl bench report` from the per-cell JSON files in "
+        f"`{os.path.relpath(out, os.path.dirname(os.path.abspath(markdown_path)))}`; do not edit by hand.",
+        "",
+        f"- Cells run with: `{command}`" if command else "- Cells: see each JSON's `command`",
+        f"- Machines: {', '.join(machines)}",
+        f"- Dates: {dates[0]} to {dates[-1]}",
+        f"- Software: {', '.join(f'{k} {v}' for k, v in versions.items())}",
+        "- Frames count every environment step, graph seeding included. A run is solved when the exact",
+        "  optimality check passes (checked every `check_freq` executor steps); unsolved runs count as",
+        "  never (infinite) in medians, IQRs and IQMs. IQM: mean of the middle 50% of runs; its 95%",
+        "  interval is a percentile bootstrap (scipy, 2,000 resamples).",
+        "",
+        markdown_table(rows),
+        "",
+    ]
+    for image in images:
+        page += [f"![{os.path.basename(image)}]({os.path.join(relative, os.path.basename(image))})", ""]
+    text = "\n".join(page)
+    atomic_write_text(markdown_path, text)
+    atomic_write_text(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float) + "\n")
+    return text
