@@ -2,9 +2,11 @@
 
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -72,9 +74,20 @@ def test_grid_command_joins_a_cluster_started_with_ray_start(tmp_path):
     pytest.importorskip("ray")
     ray_cli = os.path.join(os.path.dirname(sys.executable), "ray")
     port = _free_port()
-    start = [ray_cli, "start", "--head", "--port", str(port), "--num-cpus", "2", "--include-dashboard", "false"]
-    subprocess.run([*start, "--disable-usage-stats"], check=True, capture_output=True, timeout=120)
+    # --block: the cluster lives as long as this process, so stopping it stops only this cluster
+    # (`ray stop` would stop every Ray on the machine)
+    head = [ray_cli, "start", "--head", "--block", "--port", str(port), "--num-cpus", "2"]
+    cluster = subprocess.Popen(
+        [*head, "--include-dashboard", "false", "--disable-usage-stats"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     try:
+        deadline = time.time() + 120
+        while not _listening(port):
+            assert cluster.poll() is None and time.time() < deadline, "ray start --head did not come up"
+            time.sleep(0.5)
         out = tmp_path / "bench"
         command = [sys.executable, "-m", "sb3_hacl.bench", "run", "--out", str(out), "--tasks", "chain"]
         command += ["--methods", "ppo", "--flat-seeds", "0", "1", "--flat-budget", "3000", "--check-freq", "1500"]
@@ -83,7 +96,13 @@ def test_grid_command_joins_a_cluster_started_with_ray_start(tmp_path):
         assert "Connected to Ray cluster" in result.stderr + result.stdout
         assert sorted(os.listdir(out / "chain" / "ppo")) == ["seed0.json", "seed1.json"]
     finally:
-        subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=120)
+        os.killpg(cluster.pid, signal.SIGTERM)
+        cluster.wait(timeout=120)
+
+
+def _listening(port):
+    with socket.socket() as sock:
+        return sock.connect_ex(("127.0.0.1", port)) == 0
 
 
 def test_report_writes_the_table_plots_and_summary(tmp_path):

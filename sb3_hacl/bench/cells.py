@@ -221,8 +221,12 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
         final = {}
         greedy = _greedy_return(lambda obs, state: (int(model.predict(obs, deterministic=True)[0]), None), task_env)
         model.get_env().close()  # type: ignore[union-attr]
+    seeds_flag = "--flat-seeds" if cell.method in FLAT_METHODS else "--seeds"
+    budget_flag = "--flat-budget" if cell.method in FLAT_METHODS else "--budget"
     result = {
         "format": CELL_FORMAT,
+        "command": f"sb3-hacl bench run --tasks {cell.task} --methods {cell.method} {seeds_flag} {cell.seed} "
+        f"{budget_flag} {cell.budget} --check-freq {cell.check_freq}",
         **asdict(cell),
         "env_id": env_id,
         "frames_to_solve": checks.solved_at,
