@@ -170,3 +170,19 @@ def test_an_unattached_zoo_wrapper_follows_the_active_compatible_learner():
 def _walks(wrapper):
     walks = wrapper.hacl_random_walks(5, seed=0)
     return walks.trajectories, walks.frames
+
+
+def test_a_following_env_without_a_learner_warns_once():
+    env = HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=5, option_steps=3)
+    env.reset(seed=0)
+    with pytest.warns(RuntimeWarning, match="without one"):
+        for _ in range(3):
+            env.step(0)
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for _ in range(6):  # two more options: no second warning
+            _, _, terminated, truncated, _ = env.step(0)
+            if terminated or truncated:
+                env.reset()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from typing import Any, Optional, Union
 
 import gymnasium as gym
@@ -94,6 +95,7 @@ class HACLOptionWrapper(gym.Wrapper):
         #: set once it follows: HC-exploit decides greedily and ``info["is_success"]`` is the task's,
         #: at real episode ends only (what an evaluation callback expects)
         self.evaluation_mode = False
+        self._warned_alone = False
 
     # --- gymnasium API ---------------------------------------------------------------------------------
     def reset(
@@ -171,6 +173,14 @@ class HACLOptionWrapper(gym.Wrapper):
         return self.layout.build(self._obs, self.encoder, self.learner, self._state.subgoal, self._position, self._nearest)
 
     def _finish_option(self, reached: bool, terminated: bool, episode_end: bool) -> OptionReport:
+        if self.follow_active_learner and self.owns_learner and not self._warned_alone:
+            self._warned_alone = True
+            warnings.warn(
+                "a HACL env that follows the active learner runs without one (an evaluation env in another "
+                "process than the HACLCallback?): it has no graph and no subgoals. Use a DummyVecEnv for it.",
+                RuntimeWarning,
+                stacklevel=2,
+            )
         state = self._state
         previous = state.previous
         if reached:
