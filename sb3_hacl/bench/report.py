@@ -158,7 +158,7 @@ def plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> 
         methods = [m for m in METHODS if grouped.get((task, m))]
         if not methods:
             continue
-        figure, (curves, strips) = plt.subplots(1, 2, figsize=(12, 4.2))
+        figure, (curves, targets_axis, strips) = plt.subplots(1, 3, figsize=(17, 4.4))
         for method in methods:
             results = grouped[(task, method)]
             budget = max(r["budget"] for r in results)
@@ -171,6 +171,23 @@ def plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> 
         curves.set_ylim(-0.02, 1.02)
         curves.set_title(f"{task}: learning curves")
         curves.legend(fontsize=7)
+        for method in methods:  # curriculum progress: target-set size, median and IQR over runs
+            runs = [r for r in grouped[(task, method)] if r["curve"] and "n_targets" in r["curve"][0]]
+            if not runs:
+                continue
+            budget = max(r["budget"] for r in runs)
+            grid = np.linspace(0, budget, 100)
+            sizes = np.array([_step_values(r["curve"], "n_targets", grid) for r in runs])
+            median = np.nanmedian(sizes, axis=0)
+            line = targets_axis.plot(grid / 1e6, median, label=METHOD_LABELS[method])[0]
+            if len(runs) > 1:
+                low, high = np.nanpercentile(sizes, 25, axis=0), np.nanpercentile(sizes, 75, axis=0)
+                targets_axis.fill_between(grid / 1e6, low, high, color=line.get_color(), alpha=0.2)
+        targets_axis.set_xlabel("frames (millions)")
+        targets_axis.set_ylabel("target-set size (median, IQR band)")
+        targets_axis.set_title(f"{task}: curriculum progress")
+        if targets_axis.lines:
+            targets_axis.legend(fontsize=7)
         for position, method in enumerate(methods):
             frames = censored_frames(grouped[(task, method)])
             budget = max(r["budget"] for r in grouped[(task, method)])
@@ -179,6 +196,8 @@ def plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> 
             colours = ["tab:blue" if np.isfinite(f) else "tab:red" for f in frames]
             strips.scatter(np.full(len(shown), position) + jitter, shown, c=colours, s=18)
         strips.set_xticks(range(len(methods)), [METHOD_LABELS[m] for m in methods], rotation=30, ha="right", fontsize=7)
+        strips.set_xlim(-0.5, len(methods) - 0.5)
+        strips.set_ylim(bottom=0)
         strips.set_ylabel("frames to solve (millions; red: unsolved, at the budget)")
         strips.set_title(f"{task}: frames to solve per run")
         figure.tight_layout()
@@ -212,6 +231,14 @@ def throughput_section(paths: list[str]) -> list[str]:
     return [*lines, ""] if found else []
 
 
+def _step_values(curve: list[dict[str, Any]], key: str, grid: np.ndarray) -> np.ndarray:
+    """A run's ``key`` at each grid frame count: the last check at or before it (nan before the first)."""
+    frames = np.array([point["frames"] for point in curve], dtype=float)
+    values = np.array([point[key] for point in curve], dtype=float)
+    index = np.searchsorted(frames, grid, side="right") - 1
+    return np.where(index >= 0, values[np.clip(index, 0, None)], np.nan)
+
+
 def write_report(out: str, markdown_path: str, img_dir: str, command: str = "", throughput: Optional[list[str]] = None) -> str:
     """Write the markdown page (and its plots) from the cells under ``out``; returns the page."""
     grouped = load_results(out)
@@ -238,7 +265,9 @@ def write_report(out: str, markdown_path: str, img_dir: str, command: str = "", 
         "- Frames count every environment step, graph seeding included. A run is solved when the exact",
         "  optimality check passes (checked every `check_freq` executor steps); unsolved runs count as",
         "  never (infinite) in medians, IQRs and IQMs. IQM: mean of the middle 50% of runs; its 95%",
-        "  interval is a percentile bootstrap (scipy, 2,000 resamples).",
+        "  interval is a percentile bootstrap (scipy, 2,000 resamples). Plots: the fraction of runs",
+        "  solved by each frame count; the target-set size (median and IQR band over runs; a run that",
+        "  stopped, solved, keeps its last value); each run's frames to solve.",
         "",
         markdown_table(rows),
         "",
