@@ -21,6 +21,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner, set_active_learner
+from sb3_hacl.montezuma import KEYPOINTS_KEY
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
@@ -69,6 +70,7 @@ class HACLCallback(BaseCallback):
         self._dirty = False
         self._steps_since_sync = 0
         self._returns: deque[float] = deque(maxlen=100)
+        self._keypoints: deque[dict[str, Any]] = deque(maxlen=100)
 
     @property
     def frames(self) -> int:
@@ -145,6 +147,9 @@ class HACLCallback(BaseCallback):
             episode = info.get("episode")
             if episode is not None:
                 self._returns.append(float(episode["r"]))
+            keypoints = info.get(KEYPOINTS_KEY)
+            if keypoints is not None:
+                self._keypoints.append(keypoints)
         self._steps_since_sync += 1
         if not self._shared and self._dirty and self._steps_since_sync >= self.config.sync_interval:
             self._sync()
@@ -209,6 +214,10 @@ class HACLCallback(BaseCallback):
         record("hacl/option_length", option_length)
         if self._returns:
             record("hacl/ep_return", float(np.mean(self._returns)))
+        if self._keypoints:  # Montezuma's key points (MontezumaKeyPoints), over the last 100 games
+            for name in self._keypoints[-1]:
+                values = [float(game[name]) for game in self._keypoints if name in game]
+                record(f"hacl/keypoint/{name}" if name != "rooms" else "hacl/rooms_visited", float(np.mean(values)))
 
 
 def _innermost(venv: VecEnv) -> VecEnv:

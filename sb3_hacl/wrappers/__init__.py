@@ -32,7 +32,11 @@ def make_hacl_env(
 ) -> HACLOptionWrapper:
     """
     Wrap a task env for HACL training: ``Monitor`` (real episode statistics), the agent position,
-    graph recording (with the config's clip length), and the option wrapper.
+    graph recording (with the config's clip length), and the option wrapper. Montezuma's Revenge
+    also gets its key-point tracker and :class:`~sb3_hacl.montezuma.LifeLossEndsEpisode` above the ``Monitor`` (a lost
+    life ends the option episode, so the clip length drops the positions before a death), and the
+    executor's 80x80 view with the painted subgoal on top
+    (:class:`~sb3_hacl.montezuma.MontezumaExecutorObservation`).
 
     :param env: the task env
     :param config: HACL hyperparameters (a config, a dict of fields, or a preset name)
@@ -43,11 +47,26 @@ def make_hacl_env(
     :param seed: seed of the subgoal sampling
     """
     resolved = resolve_config(config)
+    montezuma = getattr(env.unwrapped, "_game", None) == "montezuma_revenge"
     if monitor:
         env = Monitor(env, filename=monitor_file)
+    if montezuma:
+        env = _montezuma_task_stack(env)
     env = AgentPositionWrapper(env, position_fn)
     env = GraphRecorder(env, clip_length=resolved.clip_length)
-    return HACLOptionWrapper(env, resolved, role=role, seed=seed)
+    wrapped = HACLOptionWrapper(env, resolved, role=role, seed=seed)
+    if montezuma and wrapped.layout.layout == "dict":
+        from sb3_hacl.montezuma import MontezumaExecutorObservation
+
+        return MontezumaExecutorObservation(wrapped)  # type: ignore[return-value]
+    return wrapped
+
+
+def _montezuma_task_stack(env: gym.Env) -> gym.Env:
+    """Per-game key points above the Monitor, then a lost life ends the episode (the clip's deaths)."""
+    from sb3_hacl.montezuma import LifeLossEndsEpisode, MontezumaKeyPoints
+
+    return LifeLossEndsEpisode(MontezumaKeyPoints(env))
 
 
 __all__ = [

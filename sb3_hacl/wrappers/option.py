@@ -209,6 +209,12 @@ class HACLOptionWrapper(gym.Wrapper):
         return report
 
     # --- the learner connection (called through VecEnv.env_method) -----------------------------------------
+    def subgoal_position(self) -> Optional[np.ndarray]:
+        """Position of the current option's subgoal macro-state (``None`` without one)."""
+        if self._state.subgoal is None or not self.learner.ready:
+            return None
+        return self.learner.graph.position_of(self.learner.macro_of_slot(self._state.subgoal))
+
     def hacl_config(self) -> dict[str, Any]:
         return self.config.to_dict()
 

@@ -1,0 +1,199 @@
+"""
+Montezuma's Revenge specifics: where Panama Joe is on the screen, and the four key points of the
+paper's Fig. 5 as per-game success flags.
+
+Screen calibration (checked by writing RAM x = RAM[42] and y = RAM[43] and rendering, see
+``tests/test_montezuma.py``): the 8x20-pixel sprite spans columns ``x - 1 .. x + 6`` and rows
+``308 - y .. 327 - y`` of the 210x160 frame.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_hacl.positions import MONTEZUMA_ROOM_PITCH, MONTEZUMA_ROOMS, montezuma_room_and_xy
+
+#: ``info`` key of the per-game key-point flags (at the end of each real game)
+KEYPOINTS_KEY = "hacl_keypoints"
+KEYPOINTS = ("ladders", "key", "door", "sword")
+START_ROOM = 1
+#: Panama Joe's RAM y on room 1's bottom floor, below both ladders
+FLOOR_Y = 148
+KEY_BIT = 2  # RAM[65], the inventory
+_SPRITE_LEFT, _SPRITE_TOP = -1, 308
+SPRITE_WIDTH, SPRITE_HEIGHT = 8, 20
+#: steps Joe must survive on the floor for "down the ladders" (a fall to the floor kills him)
+_FLOOR_SURVIVAL_STEPS = 8
+
+
+def agent_pixel_box(x: int, y: int) -> tuple[int, int, int, int]:
+    """``(left, top, right, bottom)`` pixels (inclusive) of Panama Joe at RAM ``(x, y)``."""
+    left, top = x + _SPRITE_LEFT, _SPRITE_TOP - y
+    return left, top, left + SPRITE_WIDTH - 1, top + SPRITE_HEIGHT - 1
+
+
+def global_to_room(position: np.ndarray) -> Optional[tuple[int, float, float]]:
+    """Inverse of :func:`~sb3_hacl.positions.montezuma_global_position`: ``(room, x, y)`` or ``None``."""
+    column, x = divmod(float(position[0]), MONTEZUMA_ROOM_PITCH)
+    floor, flipped = divmod(float(position[1]), MONTEZUMA_ROOM_PITCH)
+    for room, place in MONTEZUMA_ROOMS.items():
+        if place == (int(column), int(floor)):
+            return room, x, 255.0 - flipped
+    return None
+
+
+class MontezumaKeyPoints(gym.Wrapper):
+    """
+    Track the paper's four key points (Fig. 5) over each real game and report them at its end in
+    ``info["hacl_keypoints"]``, with the number of rooms visited. Put it directly above the
+    ``Monitor`` (below any life-loss wrapper), so that a game is an episode here.
+
+    - ``ladders``: down both ladders to room 1's floor (alive there for a few steps);
+    - ``key``: the key picked up (the inventory's key bit set);
+    - ``door``: a door opened (a +300 reward);
+    - ``sword``: the first +100 outside room 1, the sword in the room below in the paper's run.
+
+    :param env: an ALE Montezuma's Revenge env
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        if not hasattr(env.unwrapped, "ale"):
+            raise ValueError("MontezumaKeyPoints needs an ALE env (ALE/MontezumaRevenge-v5)")
+        self._reset_game()
+
+    def _reset_game(self) -> None:
+        self.reached = dict.fromkeys(KEYPOINTS, False)
+        self.rooms: set[int] = set()
+        self._on_floor_for = 0
+
+    def _observe(self, reward: float) -> None:
+        ram = self.env.unwrapped.ale.getRAM()  # type: ignore[attr-defined]
+        room, _, y = montezuma_room_and_xy(ram)
+        self.rooms.add(room)
+        if room == START_ROOM and y == FLOOR_Y:
+            self._on_floor_for += 1
+            if self._on_floor_for >= _FLOOR_SURVIVAL_STEPS:
+                self.reached["ladders"] = True
+        else:
+            self._on_floor_for = 0
+        if int(ram[65]) & KEY_BIT:
+            self.reached["key"] = True
+        if reward >= 300:
+            self.reached["door"] = True
+        elif reward >= 100 and room != START_ROOM:
+            self.reached["sword"] = True
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._reset_game()
+        self._observe(0.0)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._observe(float(reward))
+        if terminated or truncated:
+            info[KEYPOINTS_KEY] = {**self.reached, "rooms": len(self.rooms)}
+        return obs, float(reward), terminated, truncated, info
+
+
+class MontezumaExecutorObservation(gym.ObservationWrapper):
+    """
+    The executor's view of Montezuma's Revenge (the paper's Appendix B.3): the subgoal painted as a
+    white square at its place on the screen (when it is in the agent's room), the top 30 rows (the
+    score) cropped, the remaining 180x160 frame turned grey and scaled to 80x80. It goes on top of
+    a Dict-layout :class:`~sb3_hacl.wrappers.HACLOptionWrapper` and replaces the Dict's
+    ``observation`` (the raw RGB frame) by that 80x80x1 image, so ``MultiInputPolicy`` runs
+    NatureCNN on it beside the goal vectors. SB3 scales images by 1/255 where the paper normalised
+    them by a running mean and standard deviation (``VecNormalize`` on the ``observation`` key does
+    that, if wanted).
+
+    :param env: a Dict-layout HACL option wrapper over an ALE Montezuma's Revenge env
+    :param size: side of the square image
+    :param square: side of the painted subgoal square, in screen pixels
+    """
+
+    CROP_TOP = 30
+
+    def __init__(self, env: gym.Env, size: int = 80, square: int = 6) -> None:
+        super().__init__(env)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Dict) or "observation" not in space.spaces:
+            raise ValueError("MontezumaExecutorObservation needs the option wrapper's Dict layout (observation_layout='dict')")
+        if not hasattr(env.unwrapped, "ale"):
+            raise ValueError("MontezumaExecutorObservation needs an ALE env (ALE/MontezumaRevenge-v5)")
+        try:
+            import cv2  # noqa: F401
+        except ImportError:
+            raise ImportError("MontezumaExecutorObservation needs OpenCV: pip install opencv-python-headless") from None
+        self.size, self.square = int(size), int(square)
+        image = gym.spaces.Box(0, 255, (self.size, self.size, 1), dtype=np.uint8)
+        self.observation_space = gym.spaces.Dict({**space.spaces, "observation": image})
+
+    def paint_subgoal(self, frame: np.ndarray) -> np.ndarray:
+        """The RGB frame with the current subgoal's white square, if the subgoal is in this room."""
+        goal = self.env.get_wrapper_attr("subgoal_position")()
+        if goal is None:
+            return frame
+        place = global_to_room(goal)
+        room = int(self.env.unwrapped.ale.getRAM()[3])  # type: ignore[attr-defined]
+        if place is None or place[0] != room:
+            return frame
+        left, top, right, bottom = agent_pixel_box(round(place[1]), round(place[2]))
+        centre_x, centre_y = (left + right) // 2, (top + bottom) // 2
+        half = self.square // 2
+        painted = frame.copy()
+        rows = slice(max(centre_y - half, 0), max(centre_y - half + self.square, 0))
+        columns = slice(max(centre_x - half, 0), max(centre_x - half + self.square, 0))
+        painted[rows, columns] = 255
+        return painted
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        import cv2
+
+        frame = self.paint_subgoal(observation["observation"])[self.CROP_TOP : self.CROP_TOP + 180]
+        grey = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+        small = cv2.resize(grey, (self.size, self.size), interpolation=cv2.INTER_AREA)
+        return {**observation, "observation": small[:, :, None]}
+
+
+class LifeLossEndsEpisode(gym.Wrapper):
+    """
+    A lost life ends the episode (``terminated``), as SB3's ``EpisodicLifeEnv`` does, so that the
+    option ends and the graph recorder's clip length drops the positions before the death; the
+    next ``reset()`` continues the game with a no-op step, unless the game is over or a seed is
+    given (then the game restarts: gymnasium's reset semantics, which ``EpisodicLifeEnv`` ignores).
+
+    :param env: an ALE env
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        if not hasattr(env.unwrapped, "ale"):
+            raise ValueError("LifeLossEndsEpisode needs an ALE env")
+        self._lives = 0
+        self._game_over = True
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._game_over = bool(terminated or truncated)
+        lives = int(self.env.unwrapped.ale.lives())  # type: ignore[attr-defined]
+        if 0 < lives < self._lives:
+            terminated = True
+        self._lives = lives
+        return obs, float(reward), terminated, truncated, info
+
+    def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None) -> tuple[Any, dict[str, Any]]:
+        if self._game_over or seed is not None:
+            obs, info = self.env.reset(seed=seed, options=options)
+        else:
+            obs, _, terminated, truncated, info = self.env.step(0)
+            if terminated or truncated:
+                obs, info = self.env.reset(options=options)
+        self._lives = int(self.env.unwrapped.ale.lives())  # type: ignore[attr-defined]
+        self._game_over = False
+        return obs, info

@@ -1,0 +1,203 @@
+"""Montezuma's Revenge: RAM positions, the screen calibration, life-loss clipping and the key points."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+ale_py = pytest.importorskip("ale_py")
+gym.register_envs(ale_py)
+
+from stable_baselines3.common.monitor import Monitor  # noqa: E402
+
+from sb3_hacl.montezuma import (  # noqa: E402
+    FLOOR_Y,
+    KEY_BIT,
+    KEYPOINTS_KEY,
+    LifeLossEndsEpisode,
+    MontezumaKeyPoints,
+    agent_pixel_box,
+    global_to_room,
+)
+from sb3_hacl.positions import montezuma_global_position, montezuma_position  # noqa: E402
+from sb3_hacl.wrappers import TRAJECTORY_KEY, AgentPositionWrapper, GraphRecorder  # noqa: E402
+
+NOOP, RIGHT, LEFT = 0, 3, 4
+
+
+def make_mr(frameskip=4):
+    return gym.make("ALE/MontezumaRevenge-v5", repeat_action_probability=0.0, frameskip=frameskip)
+
+
+def ram(env):
+    return env.unwrapped.ale.getRAM()
+
+
+def test_moving_right_increases_x_and_leaving_room_1_changes_the_room():
+    env = make_mr()
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(NOOP)
+    start = ram(env)
+    assert (start[3], start[42]) == (1, 77)
+    env.step(RIGHT)
+    env.step(RIGHT)
+    assert ram(env)[42] > start[42]
+    position = montezuma_position(env)
+    assert np.array_equal(position, montezuma_global_position(1, int(ram(env)[42]), int(ram(env)[43])))
+    ale = env.unwrapped.ale
+    ale.setRAM(3, 0)  # into room 0 (the left neighbour): the position jumps by a room pitch
+    assert montezuma_position(env)[0] < position[0] - 144
+
+
+def test_screen_calibration_of_panama_joe():
+    env = make_mr(frameskip=1)
+    env.reset(seed=0)
+    for _ in range(60):
+        env.step(NOOP)
+    ale = env.unwrapped.ale
+    base = ale.cloneState()
+
+    def frame(x, y):
+        ale.restoreState(base)
+        ale.setRAM(42, x)
+        ale.setRAM(43, y)
+        env.step(NOOP)
+        return ale.getScreenRGB().copy()
+
+    away = frame(20, 100)
+    for x, y in [(77, 235), (97, 215), (120, FLOOR_Y)]:
+        changed = np.any(frame(x, y) != away, axis=2)
+        changed[:45] = False  # the score and inventory band
+        rows, columns = np.nonzero(changed)
+        assert (columns.min(), rows.min(), columns.max(), rows.max()) == agent_pixel_box(x, y)
+
+
+def test_global_to_room_inverts_the_global_position():
+    for room, x, y in [(1, 77, 235), (0, 3, 148), (21, 250, 10)]:
+        assert global_to_room(montezuma_global_position(room, x, y)) == (room, x, y)
+    assert global_to_room(np.array([-500.0, 0.0])) is None
+
+
+def test_a_lost_life_ends_the_episode_and_the_clip_drops_the_dead_positions():
+    env = GraphRecorder(AgentPositionWrapper(LifeLossEndsEpisode(Monitor(make_mr()))), clip_length=30, chunk_size=10_000)
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(NOOP)
+    steps, info, terminated = 10, {}, False
+    while not terminated:  # walk right off the ledge: a fatal fall
+        _, _, terminated, truncated, info = env.step(RIGHT)
+        steps += 1
+        assert steps < 400 and not truncated
+    positions, clip = info[TRAJECTORY_KEY]
+    assert clip == 30 and len(positions) == steps + 1  # the recorder reports all, the graph drops 30
+    lives = env.unwrapped.ale.lives()
+    env.reset()  # the game goes on (one life fewer), from the respawn point
+    assert env.unwrapped.ale.lives() == lives and not info.get("episode")
+    env.reset(seed=0)  # a seed restarts the game
+    assert env.unwrapped.ale.lives() == 6
+
+
+class FakeALE:
+    def __init__(self):
+        self.ram = np.zeros(128, dtype=np.uint8)
+        self.ram[3], self.ram[42], self.ram[43] = 1, 77, 235
+
+    def getRAM(self):
+        return self.ram
+
+
+class ScriptedMontezuma(gym.Env):
+    """Replays (ram changes, reward) steps through a fake ALE."""
+
+    observation_space = gym.spaces.Discrete(1)
+    action_space = gym.spaces.Discrete(1)
+
+    def __init__(self, script):
+        self.ale, self.script = FakeALE(), script
+
+    def reset(self, seed=None, options=None):
+        self.ale, self.index = FakeALE(), 0
+        return 0, {}
+
+    def step(self, action):
+        changes, reward = self.script[self.index]
+        for address, value in changes.items():
+            self.ale.ram[address] = value
+        self.index += 1
+        return 0, reward, self.index == len(self.script), False, {}
+
+
+def test_key_points_of_a_scripted_game():
+    script = [({43: FLOOR_Y}, 0.0)] * 8  # on the floor, alive for 8 steps: down the ladders
+    script += [({65: KEY_BIT}, 100.0), ({65: 0}, 300.0), ({3: 5}, 0.0), ({}, 100.0)]
+    env = MontezumaKeyPoints(ScriptedMontezuma(script))
+    env.reset()
+    info = {}
+    for _ in script:
+        _, _, _, _, info = env.step(0)
+    assert info[KEYPOINTS_KEY] == {"ladders": True, "key": True, "door": True, "sword": True, "rooms": 2}
+    short = MontezumaKeyPoints(ScriptedMontezuma([({43: FLOOR_Y}, 0.0)] * 3 + [({}, 100.0)]))  # a fall, and room 1's key
+    short.reset()
+    for _ in range(4):
+        _, _, _, _, info = short.step(0)
+    assert info[KEYPOINTS_KEY] == {"ladders": False, "key": False, "door": False, "sword": False, "rooms": 1}
+
+
+def test_key_points_need_an_ale_env():
+    with pytest.raises(ValueError, match="ALE"):
+        MontezumaKeyPoints(gym.make("HACL/Maze15-v0"))
+
+
+def test_the_hacl_stack_on_montezuma_passes_the_env_checkers_and_paints_the_subgoal():
+    from gymnasium.utils.env_checker import check_env as gym_check
+    from stable_baselines3.common.env_checker import check_env as sb3_check
+
+    from sb3_hacl.config import get_preset
+    from sb3_hacl.montezuma import MontezumaExecutorObservation
+    from sb3_hacl.wrappers import make_hacl_env
+
+    # the raw AtariEnv, without gym.make's spec: gymnasium's checker cannot rebuild a spec whose
+    # wrappers (SB3's Monitor) do not record their arguments
+    task = ale_py.AtariEnv(game="montezuma_revenge", frameskip=4, repeat_action_probability=0.0)
+    env = make_hacl_env(task, get_preset("montezuma").replace(seed_episodes=1))
+    assert isinstance(env, MontezumaExecutorObservation)
+    assert env.observation_space["observation"].shape == (80, 80, 1)
+    env.get_wrapper_attr("seed_graph")(seed=0)
+    gym_check(env, skip_render_check=True)
+    sb3_check(env, warn=False)
+    obs, _ = env.reset(seed=0)
+    assert obs["observation"].dtype == np.uint8 and obs["observation"].shape == (80, 80, 1)
+    frame = env.unwrapped.ale.getScreenRGB()
+    goal = env.get_wrapper_attr("subgoal_position")()
+    painted = env.paint_subgoal(frame)
+    same_room = goal is not None and global_to_room(goal)[0] == int(env.unwrapped.ale.getRAM()[3])
+    assert same_room  # seed 0: the first subgoal is in room 1, where the agent starts
+    changed = np.any(painted != frame, axis=2)
+    rows, columns = np.nonzero(changed)
+    assert changed.sum() <= 36 and np.all(painted[changed] == 255)  # a white square of at most 6x6
+    _, x, y = global_to_room(goal)
+    left, top, right, bottom = agent_pixel_box(round(x), round(y))
+    assert left <= columns.mean() <= right and top <= rows.mean() <= bottom  # where Joe would stand
+
+
+def test_a_short_hacl_ppo_run_on_montezuma_logs_the_key_points(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    from sb3_hacl import HACL
+    from sb3_hacl.config import get_preset
+
+    config = get_preset("montezuma").replace(seed_episodes=2, n_explore=1)
+    agent = HACL(
+        "ALE/MontezumaRevenge-v5",
+        config=config,
+        n_envs=2,
+        seed=0,
+        env_kwargs={"repeat_action_probability": 0.0},
+        algo_kwargs={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
+    )
+    agent.model.set_logger(configure(str(tmp_path), ["csv"]))
+    agent.learn(agent.seed_graph() + 3000)
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    assert {"hacl/keypoint/ladders", "hacl/keypoint/key", "hacl/keypoint/door", "hacl/keypoint/sword"} <= set(header)
+    assert "hacl/rooms_visited" in header and "hacl/n_macros" in header
+    agent.close()
