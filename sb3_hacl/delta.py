@@ -92,9 +92,17 @@ def choose_delta(
     check_int("n_episodes", n_episodes, minimum=1)
     task = make_task_env(env) if isinstance(env, str) else env
     name = env if isinstance(env, str) else type(task.unwrapped).__name__
+    if getattr(task.unwrapped, "_game", None) == "montezuma_revenge":
+        from sb3_hacl.montezuma import LifeLossEndsEpisode
+
+        task = LifeLossEndsEpisode(task)  # an episode is a life: a death ends it, and the clip applies
     walks = collect_random_walks(task, n_episodes, seed=seed)
     unwrapped = task.unwrapped
     background = unwrapped.background_image() if hasattr(unwrapped, "background_image") else None
+    if background is None and getattr(unwrapped, "_game", None) == "montezuma_revenge":
+        from sb3_hacl.montezuma import room_background
+
+        background = room_background(task)
     truth = unwrapped.position_adjacency() if hasattr(unwrapped, "position_adjacency") else None
     os.makedirs(out_dir, exist_ok=True)
     reports = []

@@ -197,3 +197,29 @@ class LifeLossEndsEpisode(gym.Wrapper):
         self._lives = int(self.env.unwrapped.ale.lives())  # type: ignore[attr-defined]
         self._game_over = False
         return obs, info
+
+
+def room_background(env: gym.Env, room: int = START_ROOM) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """
+    A frame of ``room`` (Panama Joe moved to the left edge) and the ``imshow`` extent that puts it
+    under global positions (:func:`~sb3_hacl.positions.montezuma_global_position`): a pixel's centre
+    is where Joe's sprite centre is when he stands at that global position.
+
+    :param env: an ALE Montezuma's Revenge env (it is reset)
+    :param room: the room to show (only the starting room can be shown without playing there)
+    """
+    if room != START_ROOM:
+        raise ValueError(f"room_background shows the starting room {START_ROOM} only, got {room}")
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(0)
+    ale = env.unwrapped.ale  # type: ignore[attr-defined]
+    ale.setRAM(42, 0)
+    env.step(0)
+    frame = ale.getScreenRGB().copy()
+    column, floor = MONTEZUMA_ROOMS[room]
+    left, top, right, bottom = agent_pixel_box(0, 255)  # global (column * pitch, floor * pitch)
+    centre_x, centre_y = (left + right + 1) / 2, (top + bottom + 1) / 2
+    x0, y0 = column * MONTEZUMA_ROOM_PITCH - centre_x, floor * MONTEZUMA_ROOM_PITCH - centre_y
+    height, width = frame.shape[:2]
+    return frame, (x0, x0 + width, y0 + height, y0)

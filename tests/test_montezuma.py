@@ -159,7 +159,7 @@ def test_the_hacl_stack_on_montezuma_passes_the_env_checkers_and_paints_the_subg
     # the raw AtariEnv, without gym.make's spec: gymnasium's checker cannot rebuild a spec whose
     # wrappers (SB3's Monitor) do not record their arguments
     task = ale_py.AtariEnv(game="montezuma_revenge", frameskip=4, repeat_action_probability=0.0)
-    env = make_hacl_env(task, get_preset("montezuma").replace(seed_episodes=1))
+    env = make_hacl_env(task, get_preset("montezuma").replace(seed_episodes=10))
     assert isinstance(env, MontezumaExecutorObservation)
     assert env.observation_space["observation"].shape == (80, 80, 1)
     env.get_wrapper_attr("seed_graph")(seed=0)
@@ -186,7 +186,7 @@ def test_a_short_hacl_ppo_run_on_montezuma_logs_the_key_points(tmp_path):
     from sb3_hacl import HACL
     from sb3_hacl.config import get_preset
 
-    config = get_preset("montezuma").replace(seed_episodes=2, n_explore=1)
+    config = get_preset("montezuma").replace(seed_episodes=10, n_explore=1)
     agent = HACL(
         "ALE/MontezumaRevenge-v5",
         config=config,
@@ -201,3 +201,16 @@ def test_a_short_hacl_ppo_run_on_montezuma_logs_the_key_points(tmp_path):
     assert {"hacl/keypoint/ladders", "hacl/keypoint/key", "hacl/keypoint/door", "hacl/keypoint/sword"} <= set(header)
     assert "hacl/rooms_visited" in header and "hacl/n_macros" in header
     agent.close()
+
+
+def test_room_background_places_positions_over_the_sprite():
+    from sb3_hacl.montezuma import room_background
+
+    frame, (x0, x1, y1, y0) = room_background(make_mr())
+    assert frame.shape == (210, 160, 3) and (x1 - x0, y1 - y0) == (160, 210)
+    for x, y in [(77, 235), (20, FLOOR_Y), (140, 200)]:
+        X, Y = montezuma_global_position(1, x, y)
+        column, row = X - x0, Y - y0  # pixel-edge coordinates in the frame
+        left, top, right, bottom = agent_pixel_box(x, y)
+        assert left <= column <= right + 1 and top <= row <= bottom + 1
+        assert (column, row) == ((left + right + 1) / 2, (top + bottom + 1) / 2)  # the sprite's centre

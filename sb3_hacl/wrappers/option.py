@@ -293,12 +293,21 @@ class HACLOptionWrapper(gym.Wrapper):
 
 
 def _find_walk_env(env: gym.Env) -> tuple[AgentPositionWrapper, gym.Env]:
-    """The position wrapper, and the env random walks should run on (below any Monitor)."""
+    """
+    The position wrapper, and the env random walks should run on: below any Monitor (they are not
+    training episodes), with a life-loss wrapper again if the training envs have one (a walk's
+    episode ends at a death there too, so the clip length drops the dead positions and no edge
+    joins a death to the respawn point).
+    """
+    from sb3_hacl.montezuma import LifeLossEndsEpisode
+
     position_wrapper: Optional[AgentPositionWrapper] = None
+    life_loss = False
     current: gym.Env = env
     while True:
         if isinstance(current, AgentPositionWrapper) and position_wrapper is None:
             position_wrapper = current
+        life_loss = life_loss or isinstance(current, LifeLossEndsEpisode)
         if isinstance(current, Monitor):
             current = current.env
             break
@@ -308,4 +317,4 @@ def _find_walk_env(env: gym.Env) -> tuple[AgentPositionWrapper, gym.Env]:
     if position_wrapper is None:
         raise ValueError("no AgentPositionWrapper below the HACL wrapper")
     walk_env = current if isinstance(current, gym.Env) else position_wrapper.env
-    return position_wrapper, walk_env
+    return position_wrapper, LifeLossEndsEpisode(walk_env) if life_loss else walk_env
