@@ -58,6 +58,18 @@ def make_task_env(env_id: str, **kwargs: Any) -> gym.Env:
     return gym.make(env_id, **kwargs)
 
 
+def task_background(task: gym.Env) -> Optional[Any]:
+    """The picture to draw a task's graph over: the task's ``background_image()``, Montezuma's room 1, or ``None``."""
+    unwrapped = task.unwrapped
+    if hasattr(unwrapped, "background_image"):
+        return unwrapped.background_image()
+    if getattr(unwrapped, "_game", None) == "montezuma_revenge":
+        from sb3_hacl.montezuma import room_background
+
+        return room_background(task)
+    return None
+
+
 def choose_delta(
     env: Union[str, gym.Env],
     deltas: list[float],
@@ -98,11 +110,7 @@ def choose_delta(
         task = LifeLossEndsEpisode(task)  # an episode is a life: a death ends it, and the clip applies
     walks = collect_random_walks(task, n_episodes, seed=seed)
     unwrapped = task.unwrapped
-    background = unwrapped.background_image() if hasattr(unwrapped, "background_image") else None
-    if background is None and getattr(unwrapped, "_game", None) == "montezuma_revenge":
-        from sb3_hacl.montezuma import room_background
-
-        background = room_background(task)
+    background = task_background(task)
     truth = unwrapped.position_adjacency() if hasattr(unwrapped, "position_adjacency") else None
     os.makedirs(out_dir, exist_ok=True)
     reports = []

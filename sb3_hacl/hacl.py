@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable
 from typing import Any, Optional, Union
 
@@ -216,6 +217,8 @@ class HACL:
     def policy(self) -> HierarchicalPolicy:
         """The trained agent: HC-exploit plus the executor."""
         metadata = {"env_id": self.env_id, "env_kwargs": self.env_kwargs, "frames": self.frames, "seed": self.seed}
+        with contextlib.suppress(AttributeError):  # otherwise the executor sees the option wrapper's own observation
+            metadata["executor_view"] = self.env.get_attr("executor_view_name", indices=[0])[0]
         task_space = self.env.get_attr("layout")[0].task_space
         return HierarchicalPolicy(self.model, self.learner, metadata, task_space)
 

@@ -27,6 +27,7 @@ _SPRITE_LEFT, _SPRITE_TOP = -1, 308
 SPRITE_WIDTH, SPRITE_HEIGHT = 8, 20
 #: steps Joe must survive on the floor for "down the ladders" (a fall to the floor kills him)
 _FLOOR_SURVIVAL_STEPS = 8
+_RESPAWN_WAIT_STEPS = 60
 
 
 def agent_pixel_box(x: int, y: int) -> tuple[int, int, int, int]:
@@ -69,12 +70,21 @@ class MontezumaKeyPoints(gym.Wrapper):
         self.reached = dict.fromkeys(KEYPOINTS, False)
         self.rooms: set[int] = set()
         self._on_floor_for = 0
+        self._lives = -1
+        self._dead_at: Optional[tuple[int, int, int]] = None
 
     def _observe(self, reward: float) -> None:
-        ram = self.env.unwrapped.ale.getRAM()  # type: ignore[attr-defined]
-        room, _, y = montezuma_room_and_xy(ram)
+        ale = self.env.unwrapped.ale  # type: ignore[attr-defined]
+        ram = ale.getRAM()
+        room, x, y = montezuma_room_and_xy(ram)
+        lives = int(ale.lives())
+        if 0 <= lives < self._lives:
+            self._dead_at = (room, x, y)  # Joe lies there until he respawns: not a place he reached
+        self._lives = lives
+        if self._dead_at is not None and self._dead_at != (room, x, y):
+            self._dead_at = None
         self.rooms.add(room)
-        if room == START_ROOM and y == FLOOR_Y:
+        if self._dead_at is None and room == START_ROOM and y == FLOOR_Y:
             self._on_floor_for += 1
             if self._on_floor_for >= _FLOOR_SURVIVAL_STEPS:
                 self.reached["ladders"] = True
@@ -118,6 +128,8 @@ class MontezumaExecutorObservation(gym.ObservationWrapper):
     """
 
     CROP_TOP = 30
+    #: how a saved :class:`~sb3_hacl.policy.HierarchicalPolicy` knows to rebuild this view
+    executor_view_name = "montezuma"
 
     def __init__(self, env: gym.Env, size: int = 80, square: int = 6) -> None:
         super().__init__(env)
@@ -136,39 +148,53 @@ class MontezumaExecutorObservation(gym.ObservationWrapper):
 
     def paint_subgoal(self, frame: np.ndarray) -> np.ndarray:
         """The RGB frame with the current subgoal's white square, if the subgoal is in this room."""
-        goal = self.env.get_wrapper_attr("subgoal_position")()
-        if goal is None:
-            return frame
-        place = global_to_room(goal)
         room = int(self.env.unwrapped.ale.getRAM()[3])  # type: ignore[attr-defined]
-        if place is None or place[0] != room:
-            return frame
-        left, top, right, bottom = agent_pixel_box(round(place[1]), round(place[2]))
-        centre_x, centre_y = (left + right) // 2, (top + bottom) // 2
-        half = self.square // 2
-        painted = frame.copy()
-        rows = slice(max(centre_y - half, 0), max(centre_y - half + self.square, 0))
-        columns = slice(max(centre_x - half, 0), max(centre_x - half + self.square, 0))
-        painted[rows, columns] = 255
-        return painted
+        return paint_subgoal(frame, self.env.get_wrapper_attr("subgoal_position")(), room, self.square)
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
-        import cv2
+        room = int(self.env.unwrapped.ale.getRAM()[3])  # type: ignore[attr-defined]
+        goal = self.env.get_wrapper_attr("subgoal_position")()
+        return {**observation, "observation": executor_view(observation["observation"], goal, room, self.size, self.square)}
 
-        frame = self.paint_subgoal(observation["observation"])[self.CROP_TOP : self.CROP_TOP + 180]
-        grey = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
-        small = cv2.resize(grey, (self.size, self.size), interpolation=cv2.INTER_AREA)
-        return {**observation, "observation": small[:, :, None]}
+
+def paint_subgoal(frame: np.ndarray, goal: Optional[np.ndarray], room: int, square: int = 6) -> np.ndarray:
+    """``frame`` with a white ``square`` where Joe would stand at global position ``goal``, if that is in ``room``."""
+    place = None if goal is None else global_to_room(goal)
+    if place is None or place[0] != room:
+        return frame
+    left, top, right, bottom = agent_pixel_box(round(place[1]), round(place[2]))
+    centre_x, centre_y = (left + right) // 2, (top + bottom) // 2
+    half = square // 2
+    painted = frame.copy()
+    rows = slice(max(centre_y - half, 0), max(centre_y - half + square, 0))
+    columns = slice(max(centre_x - half, 0), max(centre_x - half + square, 0))
+    painted[rows, columns] = 255
+    return painted
+
+
+def executor_view(frame: np.ndarray, goal: Optional[np.ndarray], room: int, size: int = 80, square: int = 6) -> np.ndarray:
+    """Appendix B.3's executor image: subgoal painted, score cropped, grey, ``size`` x ``size`` x 1 (uint8)."""
+    import cv2
+
+    top = MontezumaExecutorObservation.CROP_TOP
+    cropped = paint_subgoal(frame, goal, room, square)[top : top + 180]
+    grey = cv2.cvtColor(cropped, cv2.COLOR_RGB2GRAY)
+    return cv2.resize(grey, (size, size), interpolation=cv2.INTER_AREA)[:, :, None]  # type: ignore[no-any-return]
 
 
 class LifeLossEndsEpisode(gym.Wrapper):
     """
     A lost life ends the episode (``terminated``), as SB3's ``EpisodicLifeEnv`` does, so that the
-    option ends and the graph recorder's clip length drops the positions before the death; the
-    next ``reset()`` continues the game with a no-op step, unless the game is over or a seed is
-    given (then the game restarts: gymnasium's reset semantics, which ``EpisodicLifeEnv`` ignores).
+    option ends and the graph recorder's clip length drops the positions before the death.
 
-    :param env: an ALE env
+    After a death Joe lies where he died for a dozen steps, then reappears at the respawn point.
+    The episode ends at that reappearance (or 60 steps after the death), not at the death: the
+    steps in between are ordinary, counted steps (no hidden no-ops), they fall within the clip
+    length, and the next episode starts where Joe plays from. ``reset()`` then continues the game
+    without a step, unless the game is over or a seed is given (then the game restarts:
+    gymnasium's reset semantics, which ``EpisodicLifeEnv`` ignores).
+
+    :param env: an ALE Montezuma's Revenge env (Joe's position is read from its RAM)
     """
 
     def __init__(self, env: gym.Env) -> None:
@@ -177,25 +203,35 @@ class LifeLossEndsEpisode(gym.Wrapper):
             raise ValueError("LifeLossEndsEpisode needs an ALE env")
         self._lives = 0
         self._game_over = True
+        self._dead_at: Optional[tuple[int, int, int]] = None
+        self._since_death = 0
+        self._last_obs: Any = None
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self._last_obs = obs
         self._game_over = bool(terminated or truncated)
-        lives = int(self.env.unwrapped.ale.lives())  # type: ignore[attr-defined]
+        ale = self.env.unwrapped.ale  # type: ignore[attr-defined]
+        lives = int(ale.lives())
+        place = montezuma_room_and_xy(ale.getRAM())
         if 0 < lives < self._lives:
-            terminated = True
+            self._dead_at, self._since_death = place, 0
         self._lives = lives
+        if self._dead_at is not None and not self._game_over:
+            self._since_death += 1
+            if place != self._dead_at or self._since_death >= _RESPAWN_WAIT_STEPS:
+                terminated = True
+                self._dead_at = None
         return obs, float(reward), terminated, truncated, info
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict[str, Any]] = None) -> tuple[Any, dict[str, Any]]:
-        if self._game_over or seed is not None:
+        if self._game_over or seed is not None or self._last_obs is None:
             obs, info = self.env.reset(seed=seed, options=options)
+            self._lives = int(self.env.unwrapped.ale.lives())  # type: ignore[attr-defined]
         else:
-            obs, _, terminated, truncated, info = self.env.step(0)
-            if terminated or truncated:
-                obs, info = self.env.reset(options=options)
-        self._lives = int(self.env.unwrapped.ale.lives())  # type: ignore[attr-defined]
+            obs, info = self._last_obs, {}  # the game goes on from the respawn point
         self._game_over = False
+        self._dead_at = None
         return obs, info
 
 

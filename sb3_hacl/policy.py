@@ -115,6 +115,7 @@ class HierarchicalPolicy:
             )
         self.task_observation_space = task_space
         self._layout = ExecutorObservation(layout, task_space, self.encoder.spaces())
+        self._montezuma_view = self.metadata.get("executor_view") == "montezuma"
         self._rng = np.random.default_rng(0)
 
     @property
@@ -179,11 +180,26 @@ class HierarchicalPolicy:
             desired.append(goal)
             achieved.append(agent)
             new_state[i] = (option.previous, -1 if option.subgoal is None else option.subgoal, option.steps + 1)
+        if self._montezuma_view:  # the executor saw the painted, scaled frame of MontezumaExecutorObservation
+            raw_batch = np.stack(
+                [
+                    self._montezuma_image(frame, option_row, position)
+                    for frame, option_row, position in zip(raw_batch, new_state, positions, strict=True)
+                ]
+            )
         executor_obs = self._layout.make_batch(raw_batch, np.stack(desired), np.stack(achieved))
         actions, _ = self.executor.predict(executor_obs, deterministic=deterministic)
         if single:
             return actions[0], (new_state,)
         return actions, (new_state,)
+
+    def _montezuma_image(self, frame: np.ndarray, option_row: np.ndarray, position: np.ndarray) -> np.ndarray:
+        from sb3_hacl.montezuma import executor_view, global_to_room
+
+        slot = int(option_row[1])
+        goal = None if slot < 0 else self.learner.graph.position_of(self.learner.macro_of_slot(slot))
+        place = global_to_room(position)
+        return executor_view(frame, goal, -1 if place is None else place[0])
 
     def step_fn(self, to_observation: Any = None):
         """

@@ -16,7 +16,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_hacl.checkpoint import HACLCheckpointCallback, load_checkpoint
 from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
-from sb3_hacl.delta import make_task_env
+from sb3_hacl.delta import make_task_env, task_background
 from sb3_hacl.evaluation import SolvedCallback, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
@@ -121,8 +121,7 @@ def train_command(args: argparse.Namespace) -> int:
     wall = time.time() - start
     agent.save(os.path.join(out, "agent.zip"))
     graph = agent.learner.graph
-    task = make_task_env(args.env).unwrapped
-    background = task.background_image() if hasattr(task, "background_image") else None
+    background = task_background(make_task_env(args.env))
     plot_state_graph(
         graph,
         os.path.join(out, "graph.png"),

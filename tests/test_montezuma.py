@@ -90,9 +90,12 @@ def test_a_lost_life_ends_the_episode_and_the_clip_drops_the_dead_positions():
         assert steps < 400 and not truncated
     positions, clip = info[TRAJECTORY_KEY]
     assert clip == 30 and len(positions) == steps + 1  # the recorder reports all, the graph drops 30
+    # the episode ended when Joe reappeared at the respawn point, a jump the clip drops
+    assert np.abs(positions[-1] - positions[-2]).sum() > 15
     lives = env.unwrapped.ale.lives()
-    env.reset()  # the game goes on (one life fewer), from the respawn point
+    _, reset_info = env.reset()  # the game goes on (one life fewer) from the respawn point, without a step
     assert env.unwrapped.ale.lives() == lives and not info.get("episode")
+    assert np.array_equal(reset_info["agent_position"], positions[-1])
     env.reset(seed=0)  # a seed restarts the game
     assert env.unwrapped.ale.lives() == 6
 
@@ -104,6 +107,9 @@ class FakeALE:
 
     def getRAM(self):
         return self.ram
+
+    def lives(self):
+        return int(self.ram[58]) + 1
 
 
 class ScriptedMontezuma(gym.Env):
@@ -136,11 +142,18 @@ def test_key_points_of_a_scripted_game():
     for _ in script:
         _, _, _, _, info = env.step(0)
     assert info[KEYPOINTS_KEY] == {"ladders": True, "key": True, "door": True, "sword": True, "rooms": 2}
-    short = MontezumaKeyPoints(ScriptedMontezuma([({43: FLOOR_Y}, 0.0)] * 3 + [({}, 100.0)]))  # a fall, and room 1's key
+    short = MontezumaKeyPoints(ScriptedMontezuma([({43: FLOOR_Y}, 0.0)] * 3 + [({}, 100.0)]))  # too short; room 1's key
     short.reset()
     for _ in range(4):
         _, _, _, _, info = short.step(0)
     assert info[KEYPOINTS_KEY] == {"ladders": False, "key": False, "door": False, "sword": False, "rooms": 1}
+    # a fatal fall to the floor: Joe lies there (lives drop: RAM[58] 5 -> 4) before he respawns on top
+    fall = [({58: 5}, 0.0), ({43: FLOOR_Y, 58: 4}, 0.0)] + [({}, 0.0)] * 12 + [({43: 235}, 0.0)]
+    fallen = MontezumaKeyPoints(ScriptedMontezuma(fall))
+    fallen.reset()
+    for _ in fall:
+        _, _, _, _, info = fallen.step(0)
+    assert info[KEYPOINTS_KEY]["ladders"] is False
 
 
 def test_key_points_need_an_ale_env():
@@ -214,3 +227,32 @@ def test_room_background_places_positions_over_the_sprite():
         left, top, right, bottom = agent_pixel_box(x, y)
         assert left <= column <= right + 1 and top <= row <= bottom + 1
         assert (column, row) == ((left + right + 1) / 2, (top + bottom + 1) / 2)  # the sprite's centre
+
+
+def test_a_saved_montezuma_agent_reloads_and_plays_with_sb3_evaluate_policy(tmp_path):
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from sb3_hacl import HACL
+    from sb3_hacl.config import get_preset
+    from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+
+    kwargs = {"repeat_action_probability": 0.0}
+    config = get_preset("montezuma").replace(seed_episodes=10, n_explore=1)
+    agent = HACL(
+        "ALE/MontezumaRevenge-v5",
+        config=config,
+        n_envs=2,
+        seed=0,
+        env_kwargs=kwargs,
+        algo_kwargs={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
+    )
+    agent.learn(agent.seed_graph() + 256)
+    agent.save(tmp_path / "mr.zip")
+    loaded = HierarchicalPolicy.load(tmp_path / "mr.zip")
+    assert loaded.metadata["executor_view"] == "montezuma"
+    env = make_eval_env(make_mr())
+    obs, _ = env.reset(seed=0)
+    assert loaded.predict(obs)[0] == agent.policy().predict(obs)[0]
+    returns, lengths = evaluate_policy(loaded, env, n_eval_episodes=1, return_episode_rewards=True)
+    assert lengths[0] > 0 and returns[0] >= 0.0
+    agent.close()

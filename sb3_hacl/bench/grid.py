@@ -107,7 +107,8 @@ def _run_ray(
         raise ValueError("use_ray=True needs Ray: install the bench extra (pip install 'sb3-hacl[bench]')") from None
     started_here = not ray.is_initialized()
     if started_here:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+        # "local": a new Ray in this process, even if an earlier `ray start` left its address behind
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
     try:
         limit = max_parallel or max(1, int(ray.cluster_resources().get("CPU", 1)))
         remote_run = ray.remote(num_cpus=1, max_retries=0)(run_cell)
