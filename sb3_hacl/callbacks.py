@@ -10,6 +10,7 @@ every ``sync_interval`` steps.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import warnings
 from collections import deque
@@ -189,6 +190,8 @@ class HACLCallback(BaseCallback):
         task_space = venv.get_attr("layout", indices=[0])[0].task_space
         spec = venv.get_attr("spec", indices=[0])[0]
         metadata = {"env_id": spec.id if spec is not None else None, "frames": self.frames, "seed": self.seed}
+        with contextlib.suppress(AttributeError):  # Montezuma: the saved agent rebuilds the executor's view
+            metadata["executor_view"] = venv.get_attr("executor_view_name", indices=[0])[0]
         HierarchicalPolicy(self.model, self.learner, metadata, task_space).save(save_path)
         return save_path
 

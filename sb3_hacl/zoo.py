@@ -63,6 +63,10 @@ class HACLZooWrapper(HACLOptionWrapper):
         **overrides: Any,
     ) -> None:
         resolved = zoo_config(config, **overrides)
+        if getattr(env.unwrapped, "_game", None) == "montezuma_revenge":
+            from sb3_hacl.montezuma import LifeLossEndsEpisode, MontezumaKeyPoints
+
+            env = LifeLossEndsEpisode(MontezumaKeyPoints(env))  # above rl-zoo3's Monitor, as make_hacl_env does
         inner = GraphRecorder(AgentPositionWrapper(env, position_fn), clip_length=resolved.clip_length)
         super().__init__(inner, resolved, role=EXPLOIT, seed=seed)
         self.follow_active_learner = True

@@ -24,7 +24,7 @@ ENTRIES = (
     "HACL/Maze15-v0",
     "HACL/Maze20-v0",
     "MiniGrid-FourRooms-v0",
-    "MontezumaRevengeNoFrameskip-v4",
+    "ALE/MontezumaRevenge-v5",
 )
 # small rollouts and buffers, so that a few hundred steps reach training updates
 SMALL = {
@@ -101,6 +101,9 @@ def test_config_entry_trains_through_rl_zoo3(algo, env_id, tmp_path, monkeypatch
     folder = run_folder(tmp_path / "logs", algo, env_id)
     agent = HierarchicalPolicy.load(folder / "hacl_agent.zip")  # save_path: auto
     assert agent.learner.ready and agent.metadata["env_id"] == env_id
+    if "Montezuma" in env_id:  # the painted 80x80 view, rebuilt by the saved agent
+        assert agent.metadata["executor_view"] == "montezuma"
+        assert agent.executor.observation_space["observation"].shape in ((80, 80, 1), (1, 80, 80))
 
 
 def test_rl_zoo3_evaluation_follows_the_live_learner(tmp_path, monkeypatch):

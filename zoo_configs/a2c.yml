@@ -48,20 +48,21 @@ MiniGrid-FourRooms-v0:
   n_envs: 8
   n_timesteps: !!float 2e6
 
-# Montezuma's Revenge: SB3's AtariWrapper (84x84 grey, frame skip 4, no sticky actions with the
-# NoFrameskip-v4 id, a life loss ends the episode), 4 stacked frames. Image observations make the
-# default layout Dict: MultiInputPolicy runs NatureCNN on the frames beside the goal vectors.
+# Montezuma's Revenge with the paper's stack (docs/montezuma.md): HACLZooWrapper adds the key
+# points (hacl/keypoint/...) and ends an episode at each lost life; MontezumaExecutorObservation
+# paints the subgoal on the frame and scales it to 80x80 grey (Appendix B.3). v5: frame skip 4,
+# sticky actions 0.25 by default (env_kwargs can set repeat_action_probability: 0.0).
+# Image observations make the layout Dict: MultiInputPolicy runs NatureCNN beside the goal vectors.
 # Table B.4: 10 envs, 1 HC-explore, executor step limit 300, executor learning rate 5e-6.
-MontezumaRevengeNoFrameskip-v4:
+ALE/MontezumaRevenge-v5:
   env_wrapper:
-    - stable_baselines3.common.atari_wrappers.AtariWrapper
     - sb3_hacl.zoo.HACLZooWrapper:
         config: montezuma        # montezuma-paper is Table B.4 as printed
+    - sb3_hacl.montezuma.MontezumaExecutorObservation
   callback:
     - sb3_hacl.callbacks.HACLCallback:
         seed: 0
         save_path: auto
-  frame_stack: 4
   n_envs: 10
   n_timesteps: !!float 4e6
   policy: MultiInputPolicy
