@@ -18,6 +18,7 @@ import gymnasium as gym
 from sb3_hacl.analysis import false_transitions, full_curriculum
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.montezuma import LifeLossEndsEpisode, is_montezuma, room_background
 from sb3_hacl.plotting import plot_state_graph
 from sb3_hacl.random_walk import collect_random_walks
 from sb3_hacl.validation import check_float, check_int
@@ -63,9 +64,7 @@ def task_background(task: gym.Env) -> Optional[Any]:
     unwrapped = task.unwrapped
     if hasattr(unwrapped, "background_image"):
         return unwrapped.background_image()
-    if getattr(unwrapped, "_game", None) == "montezuma_revenge":
-        from sb3_hacl.montezuma import room_background
-
+    if is_montezuma(task):
         return room_background(task)
     return None
 
@@ -104,9 +103,7 @@ def choose_delta(
     check_int("n_episodes", n_episodes, minimum=1)
     task = make_task_env(env) if isinstance(env, str) else env
     name = env if isinstance(env, str) else type(task.unwrapped).__name__
-    if getattr(task.unwrapped, "_game", None) == "montezuma_revenge":
-        from sb3_hacl.montezuma import LifeLossEndsEpisode
-
+    if is_montezuma(task):
         task = LifeLossEndsEpisode(task)  # an episode is a life: a death ends it, and the clip applies
     walks = collect_random_walks(task, n_episodes, seed=seed)
     unwrapped = task.unwrapped

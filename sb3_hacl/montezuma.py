@@ -30,6 +30,11 @@ _FLOOR_SURVIVAL_STEPS = 8
 _RESPAWN_WAIT_STEPS = 60
 
 
+def is_montezuma(env: gym.Env) -> bool:
+    """Whether ``env`` wraps ALE's Montezuma's Revenge."""
+    return getattr(env.unwrapped, "_game", None) == "montezuma_revenge"
+
+
 def agent_pixel_box(x: int, y: int) -> tuple[int, int, int, int]:
     """``(left, top, right, bottom)`` pixels (inclusive) of Panama Joe at RAM ``(x, y)``."""
     left, top = x + _SPRITE_LEFT, _SPRITE_TOP - y

@@ -28,6 +28,7 @@ import gymnasium as gym
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.learner import EXPLOIT
+from sb3_hacl.montezuma import LifeLossEndsEpisode, MontezumaKeyPoints, is_montezuma
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 
@@ -63,9 +64,7 @@ class HACLZooWrapper(HACLOptionWrapper):
         **overrides: Any,
     ) -> None:
         resolved = zoo_config(config, **overrides)
-        if getattr(env.unwrapped, "_game", None) == "montezuma_revenge":
-            from sb3_hacl.montezuma import LifeLossEndsEpisode, MontezumaKeyPoints
-
+        if is_montezuma(env):
             env = LifeLossEndsEpisode(MontezumaKeyPoints(env))  # above rl-zoo3's Monitor, as make_hacl_env does
         inner = GraphRecorder(AgentPositionWrapper(env, position_fn), clip_length=resolved.clip_length)
         super().__init__(inner, resolved, role=EXPLOIT, seed=seed)

@@ -20,6 +20,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl
 from sb3_hacl import HACL
+from sb3_hacl.io_utils import atomic_write_text
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -93,8 +94,7 @@ def main() -> None:
         "date": time.strftime("%Y-%m-%d %H:%M"),
     }
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, "w") as stream:
-        json.dump(result, stream, indent=1)
+    atomic_write_text(args.out, json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 
 

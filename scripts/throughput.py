@@ -24,6 +24,7 @@ from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_hacl
 from sb3_hacl.hacl import EXECUTOR_DEFAULTS, HACL
+from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.wrappers import make_hacl_env
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -107,8 +108,7 @@ def main() -> None:
         + " ".join(f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if k != "out"),
     }
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    with open(args.out, "w") as stream:
-        json.dump(result, stream, indent=1)
+    atomic_write_text(args.out, json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 
 

@@ -24,6 +24,21 @@ from sb3_hacl.wrappers import TRAJECTORY_KEY, AgentPositionWrapper, GraphRecorde
 NOOP, RIGHT, LEFT = 0, 3, 4
 
 
+def small_montezuma_agent(n_steps):
+    from sb3_hacl import HACL
+    from sb3_hacl.config import get_preset
+
+    config = get_preset("montezuma").replace(seed_episodes=10, n_explore=1)
+    return HACL(
+        "ALE/MontezumaRevenge-v5",
+        config=config,
+        n_envs=2,
+        seed=0,
+        env_kwargs={"repeat_action_probability": 0.0},
+        algo_kwargs={"n_steps": n_steps, "batch_size": 64, "n_epochs": 1},
+    )
+
+
 def make_mr(frameskip=4):
     return gym.make("ALE/MontezumaRevenge-v5", repeat_action_probability=0.0, frameskip=frameskip)
 
@@ -196,18 +211,7 @@ def test_the_hacl_stack_on_montezuma_passes_the_env_checkers_and_paints_the_subg
 def test_a_short_hacl_ppo_run_on_montezuma_logs_the_key_points(tmp_path):
     from stable_baselines3.common.logger import configure
 
-    from sb3_hacl import HACL
-    from sb3_hacl.config import get_preset
-
-    config = get_preset("montezuma").replace(seed_episodes=10, n_explore=1)
-    agent = HACL(
-        "ALE/MontezumaRevenge-v5",
-        config=config,
-        n_envs=2,
-        seed=0,
-        env_kwargs={"repeat_action_probability": 0.0},
-        algo_kwargs={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
-    )
+    agent = small_montezuma_agent(n_steps=64)
     agent.model.set_logger(configure(str(tmp_path), ["csv"]))
     agent.learn(agent.seed_graph() + 3000)
     header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
@@ -232,20 +236,9 @@ def test_room_background_places_positions_over_the_sprite():
 def test_a_saved_montezuma_agent_reloads_and_plays_with_sb3_evaluate_policy(tmp_path):
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from sb3_hacl import HACL
-    from sb3_hacl.config import get_preset
     from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
 
-    kwargs = {"repeat_action_probability": 0.0}
-    config = get_preset("montezuma").replace(seed_episodes=10, n_explore=1)
-    agent = HACL(
-        "ALE/MontezumaRevenge-v5",
-        config=config,
-        n_envs=2,
-        seed=0,
-        env_kwargs=kwargs,
-        algo_kwargs={"n_steps": 32, "batch_size": 64, "n_epochs": 1},
-    )
+    agent = small_montezuma_agent(n_steps=32)
     agent.learn(agent.seed_graph() + 256)
     agent.save(tmp_path / "mr.zip")
     loaded = HierarchicalPolicy.load(tmp_path / "mr.zip")

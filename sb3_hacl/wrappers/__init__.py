@@ -47,7 +47,9 @@ def make_hacl_env(
     :param seed: seed of the subgoal sampling
     """
     resolved = resolve_config(config)
-    montezuma = getattr(env.unwrapped, "_game", None) == "montezuma_revenge"
+    from sb3_hacl.montezuma import is_montezuma
+
+    montezuma = is_montezuma(env)
     if monitor:
         env = Monitor(env, filename=monitor_file)
     if montezuma:
