@@ -108,12 +108,14 @@ def _listening(port):
 def test_report_writes_the_table_plots_and_summary(tmp_path):
     out = tmp_path / "bench"
     run_grid(tiny_cells(methods=("hacl", "ppo")), str(out), use_ray=False)
+    (out / "analysis.md").write_text("## Findings\n\nHand-written, kept beside the raw results.\n")
     markdown, img = tmp_path / "benchmarks.md", tmp_path / "img"
     assert main(["bench", "report", str(out), "--markdown", str(markdown), "--img", str(img), "--run-command", "X"]) == 0
     page = markdown.read_text()
     assert "| chain | HACL (our preset) | " in page and "| chain | PPO | " in page
     assert "7M" in page and "inf" in page  # the paper's Table 1 figures beside ours
     assert (img / "bench_chain.png").exists() and "bench_chain.png" in page
+    assert "Hand-written, kept beside the raw results." in page
     summary = json.loads((out / "summary.json").read_text())
     assert {row["method"] for row in summary} == {"hacl", "ppo"}
 

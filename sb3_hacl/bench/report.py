@@ -292,6 +292,10 @@ def write_report(out: str, markdown_path: str, img_dir: str, command: str = "", 
         "macro-states), so it waits until those runs have finished.",
         "",
     ]
+    analysis = os.path.join(out, "analysis.md")  # hand-written findings, kept beside the raw results
+    if os.path.exists(analysis):
+        with open(analysis) as stream:
+            page += [stream.read().strip(), ""]
     for image in images:
         page += [f"![{os.path.basename(image)}]({os.path.join(relative, os.path.basename(image))})", ""]
     default_throughput = ["docs/results/throughput.json", "docs/results/throughput-chain.json"]
