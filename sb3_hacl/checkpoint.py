@@ -35,7 +35,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_hacl._version import package_version
 from sb3_hacl.config import HACLConfig
-from sb3_hacl.io_utils import PathLike, atomic_write
+from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
 from sb3_hacl.policy import HierarchicalPolicy, _import_class
 from sb3_hacl.validation import check_int
 
@@ -102,26 +102,9 @@ def read_checkpoint(path: PathLike) -> tuple[dict[str, Any], HierarchicalPolicy,
 
     :raises ValueError: on a truncated, corrupt or foreign file, or another format version
     """
-    try:
-        with zipfile.ZipFile(path) as archive:
-            names = set(archive.namelist())
-            missing = {"checkpoint.json", "agent.zip"} - names
-            if missing:
-                raise ValueError(f"missing {sorted(missing)}")
-            meta = json.loads(archive.read("checkpoint.json"))
-            agent_bytes = archive.read("agent.zip")
-            buffer_bytes = archive.read("replay_buffer.pkl") if "replay_buffer.pkl" in names else None
-    except FileNotFoundError:
-        raise
-    except (zipfile.BadZipFile, ValueError, KeyError, OSError, EOFError, json.JSONDecodeError) as error:
-        raise ValueError(f"{path} is not a readable sb3-hacl checkpoint: {error}") from error
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        found = meta.get("format") if isinstance(meta, dict) else None
-        raise ValueError(f"{path} is not an sb3-hacl checkpoint (format {found!r})")
-    if meta.get("format_version") != FORMAT_VERSION:
-        raise ValueError(
-            f"{path} has checkpoint format version {meta.get('format_version')}, this sb3-hacl reads {FORMAT_VERSION}"
-        )
+    meta, members = read_archive(path, "checkpoint", "checkpoint.json", ("agent.zip",), ("replay_buffer.pkl",))
+    check_format(meta, path, "checkpoint", FORMAT, FORMAT_VERSION)
+    agent_bytes, buffer_bytes = members["agent.zip"], members.get("replay_buffer.pkl")
     policy = HierarchicalPolicy.load(io.BytesIO(agent_bytes))
     return meta, policy, buffer_bytes
 

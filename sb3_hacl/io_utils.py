@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import io
+import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable
-from typing import IO, Union
+from typing import IO, Any, Union
 
 PathLike = Union[str, "os.PathLike[str]"]
 
@@ -36,3 +39,45 @@ def atomic_write(path: PathLike, write: Callable[[IO[bytes]], object]) -> None:
 def atomic_write_text(path: PathLike, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write(path, lambda stream: stream.write(text.encode("utf-8")))
+
+
+def read_archive(
+    path: Union[PathLike, IO[bytes], io.IOBase],
+    kind: str,
+    meta_name: str,
+    required: tuple[str, ...],
+    optional: tuple[str, ...] = (),
+) -> tuple[dict[str, Any], dict[str, bytes]]:
+    """
+    Read one of our zip files whole: its JSON metadata and the bytes of its other members.
+
+    :param path: the file (or a binary stream)
+    :param kind: what it is, for the errors ("policy", "checkpoint")
+    :param meta_name: the JSON member
+    :param required: the other members it must have
+    :param optional: members read when present
+    :raises FileNotFoundError: if it does not exist
+    :raises ValueError: if it is truncated, corrupt, foreign, or lacks a member
+    """
+    try:
+        with zipfile.ZipFile(path) as archive:
+            names = set(archive.namelist())
+            missing = {meta_name, *required} - names
+            if missing:
+                raise ValueError(f"missing {sorted(missing)}")
+            meta = json.loads(archive.read(meta_name))
+            members = {name: archive.read(name) for name in (*required, *optional) if name in names}
+    except FileNotFoundError:
+        raise
+    except (zipfile.BadZipFile, ValueError, KeyError, OSError, EOFError) as error:  # JSONDecodeError is a ValueError
+        raise ValueError(f"{path} is not a readable sb3-hacl {kind}: {error}") from error
+    return meta, members
+
+
+def check_format(meta: Any, path: object, kind: str, expected: str, version: int) -> None:
+    """Refuse metadata of another format or format version, naming what was found."""
+    found = meta.get("format") if isinstance(meta, dict) else None
+    if found != expected:
+        raise ValueError(f"{path} is not an sb3-hacl {kind} (format {found!r})")
+    if meta.get("format_version") != version:
+        raise ValueError(f"{path} has {kind} format version {meta.get('format_version')}, this sb3-hacl reads {version}")

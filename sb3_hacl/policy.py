@@ -15,7 +15,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_hacl._version import package_version
 from sb3_hacl.graph import StateGraph
-from sb3_hacl.io_utils import PathLike, atomic_write
+from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
 from sb3_hacl.learner import EXPLOIT, HACLLearner
 from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionState, advance, decide
 from sb3_hacl.positions import PositionFn
@@ -272,26 +272,14 @@ class HierarchicalPolicy:
 
         :raises ValueError: on a truncated, corrupt or foreign file, or another format version
         """
+        meta, members = read_archive(path, "policy", "hacl.json", ("tables.npz", "executor.zip"))
         try:
-            with zipfile.ZipFile(path) as archive:
-                names = set(archive.namelist())
-                missing = {"hacl.json", "tables.npz", "executor.zip"} - names
-                if missing:
-                    raise ValueError(f"missing {sorted(missing)}")
-                meta = json.loads(archive.read("hacl.json"))
-                with np.load(io.BytesIO(archive.read("tables.npz")), allow_pickle=False) as data:
-                    arrays = {key: data[key] for key in data.files}
-                executor_bytes = archive.read("executor.zip")
-        except FileNotFoundError:
-            raise
-        except (zipfile.BadZipFile, ValueError, KeyError, OSError, EOFError, json.JSONDecodeError) as error:
+            with np.load(io.BytesIO(members["tables.npz"]), allow_pickle=False) as data:
+                arrays = {key: data[key] for key in data.files}
+        except (ValueError, OSError, EOFError) as error:
             raise ValueError(f"{path} is not a readable sb3-hacl policy: {error}") from error
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"{path} is not an sb3-hacl policy (format {meta.get('format')!r})")
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise ValueError(
-                f"{path} has policy format version {meta.get('format_version')}, this sb3-hacl reads {FORMAT_VERSION}"
-            )
+        executor_bytes = members["executor.zip"]
+        check_format(meta, path, "policy", FORMAT, FORMAT_VERSION)
         graph_state = dict(meta["graph"], positions=arrays["graph_positions"], edges=arrays["graph_edges"])
         state = {
             "config": meta["config"],

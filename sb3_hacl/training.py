@@ -165,8 +165,8 @@ def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:
         raise SystemExit(f"sb3-hacl: --resume {folder}: no {TRAIN_ARGS_FILE} and {CHECKPOINT_FILE} there")
     with open(path) as stream:
         saved = json.load(stream)
-    for runtime in ("timesteps", "threads", "no_progress_bar", "vec_env", "checkpoint_freq"):
-        if getattr(args, runtime) is not None and runtime != "no_progress_bar":
+    for runtime in ("timesteps", "threads", "vec_env", "checkpoint_freq"):
+        if getattr(args, runtime) is not None:
             saved[runtime] = getattr(args, runtime)
     saved["no_progress_bar"] = saved.get("no_progress_bar", False) or args.no_progress_bar
     saved.update(out=folder, resume=folder)
