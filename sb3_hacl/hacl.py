@@ -10,6 +10,7 @@ import gymnasium as gym
 from stable_baselines3 import A2C, DQN, PPO, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_hacl.callbacks import HACLCallback
@@ -49,6 +50,33 @@ EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 
+#: Executor hyperparameters for image tasks (Montezuma's Revenge): rl-zoo3's tuned Atari values, with
+#: SB3's NatureCNN. Table B.4's executor learning rate, 5e-6, was for the paper's own optimiser and
+#: learns nothing within a CPU budget with Adam (docs/montezuma.md).
+IMAGE_EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "n_steps": 128,
+        "batch_size": 256,
+        "n_epochs": 4,
+        "learning_rate": 2.5e-4,
+        "clip_range": 0.1,
+        "ent_coef": 0.01,
+        "vf_coef": 0.5,
+    },
+    "a2c": {"ent_coef": 0.01, "vf_coef": 0.25},
+    "dqn": {
+        "buffer_size": 100_000,
+        "learning_rate": 1e-4,
+        "batch_size": 32,
+        "learning_starts": 100_000,
+        "target_update_interval": 1_000,
+        "train_freq": 4,
+        "exploration_fraction": 0.1,
+        "exploration_final_eps": 0.01,
+    },
+}
+
+
 class HACL:
     """
     Train HACL with any SB3 algorithm as the executor.
@@ -65,7 +93,8 @@ class HACL:
     :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
     :param vec_env: ``"dummy"`` (one process) or ``"subproc"``
     :param seed: seed of everything (envs, executor, seeding walks, subgoal sampling)
-    :param algo_kwargs: executor keyword arguments (override :data:`EXECUTOR_DEFAULTS`)
+    :param algo_kwargs: executor keyword arguments (override :data:`EXECUTOR_DEFAULTS`, or
+        :data:`IMAGE_EXECUTOR_DEFAULTS` when the observation holds an image)
     :param env_kwargs: keyword arguments of ``gym.make``
     :param position_fn: how to locate the agent (detected for known envs)
     :param verbose: 0 quiet, 1 curriculum events and SB3's logs
@@ -121,9 +150,9 @@ class HACL:
         ]
         self.env: VecEnv = SubprocVecEnv(factories) if vec_env == "subproc" else DummyVecEnv(factories)
         self.env.seed(seed)
-        defaults = EXECUTOR_DEFAULTS.get(self.algo_class.__name__.lower(), {})
-        kwargs = {**defaults, **(algo_kwargs or {})}
         layout = self.env.get_attr("layout", indices=[0])[0].layout
+        table = IMAGE_EXECUTOR_DEFAULTS if _has_image(self.env.observation_space) else EXECUTOR_DEFAULTS
+        kwargs = {**table.get(self.algo_class.__name__.lower(), {}), **(algo_kwargs or {})}
         policy_name = "MultiInputPolicy" if layout == "dict" else "MlpPolicy"
         if policy_name not in getattr(self.algo_class, "policy_aliases", {}):
             self.env.close()
@@ -245,6 +274,11 @@ class _EnvFactory:
 
     def __call__(self) -> gym.Env:
         return make_hacl_env(self.make_task(), self.config, role=self.role, position_fn=self.position_fn, seed=self.seed)
+
+
+def _has_image(space: gym.Space) -> bool:
+    spaces = space.spaces.values() if isinstance(space, gym.spaces.Dict) else [space]
+    return any(is_image_space(sub, check_channels=False) for sub in spaces)
 
 
 def _resolve_algo(algo: Union[str, type[BaseAlgorithm]]) -> type[BaseAlgorithm]:

@@ -25,8 +25,10 @@ FLOOR_Y = 148
 KEY_BIT = 2  # RAM[65], the inventory
 _SPRITE_LEFT, _SPRITE_TOP = -1, 308
 SPRITE_WIDTH, SPRITE_HEIGHT = 8, 20
-#: steps Joe must survive on the floor for "down the ladders" (a fall to the floor kills him)
-_FLOOR_SURVIVAL_STEPS = 8
+#: pixels Joe must walk on the floor, alive, for "down the ladders". A fall from the upper level
+#: to the floor kills him, and he lies still there for about 13 steps, often with the life counter
+#: unchanged until he respawns, so standing on the floor proves nothing; walking does.
+_FLOOR_WALK_PIXELS = 2
 _RESPAWN_WAIT_STEPS = 60
 
 
@@ -57,7 +59,8 @@ class MontezumaKeyPoints(gym.Wrapper):
     ``info["hacl_keypoints"]``, with the number of rooms visited. Put it directly above the
     ``Monitor`` (below any life-loss wrapper), so that a game is an episode here.
 
-    - ``ladders``: down both ladders to room 1's floor (alive there for a few steps);
+    - ``ladders``: down both ladders to room 1's floor (walking there, alive: a fall to the floor
+      kills Joe, who then lies still);
     - ``key``: the key picked up (the inventory's key bit set);
     - ``door``: a door opened (a +300 reward);
     - ``sword``: the first +100 outside room 1, the sword in the room below in the paper's run.
@@ -74,27 +77,26 @@ class MontezumaKeyPoints(gym.Wrapper):
     def _reset_game(self) -> None:
         self.reached = dict.fromkeys(KEYPOINTS, False)
         self.rooms: set[int] = set()
-        self._on_floor_for = 0
+        self._floor_x: Optional[int] = None  # where Joe set foot on the floor, while he is alive there
+        self._on_floor = False
         self._lives = -1
-        self._dead_at: Optional[tuple[int, int, int]] = None
 
     def _observe(self, reward: float) -> None:
         ale = self.env.unwrapped.ale  # type: ignore[attr-defined]
         ram = ale.getRAM()
         room, x, y = montezuma_room_and_xy(ram)
         lives = int(ale.lives())
-        if 0 <= lives < self._lives:
-            self._dead_at = (room, x, y)  # Joe lies there until he respawns: not a place he reached
+        died = 0 <= lives < self._lives
         self._lives = lives
-        if self._dead_at is not None and self._dead_at != (room, x, y):
-            self._dead_at = None
         self.rooms.add(room)
-        if self._dead_at is None and room == START_ROOM and y == FLOOR_Y:
-            self._on_floor_for += 1
-            if self._on_floor_for >= _FLOOR_SURVIVAL_STEPS:
-                self.reached["ladders"] = True
-        else:
-            self._on_floor_for = 0
+        on_floor = room == START_ROOM and y == FLOOR_Y
+        if not on_floor or died:
+            self._floor_x = None  # a death on the floor voids the visit until Joe leaves the floor
+        elif not self._on_floor:
+            self._floor_x = x
+        self._on_floor = on_floor
+        if self._floor_x is not None and abs(x - self._floor_x) >= _FLOOR_WALK_PIXELS:
+            self.reached["ladders"] = True
         if int(ram[65]) & KEY_BIT:
             self.reached["key"] = True
         if reward >= 300:

@@ -149,7 +149,7 @@ class ScriptedMontezuma(gym.Env):
 
 
 def test_key_points_of_a_scripted_game():
-    script = [({43: FLOOR_Y}, 0.0)] * 8  # on the floor, alive for 8 steps: down the ladders
+    script = [({43: FLOOR_Y, 42: 20}, 0.0), ({42: 22}, 0.0)]  # walking on the floor, alive: down the ladders
     script += [({65: KEY_BIT}, 100.0), ({65: 0}, 300.0), ({3: 5}, 0.0), ({}, 100.0)]
     env = MontezumaKeyPoints(ScriptedMontezuma(script))
     env.reset()
@@ -157,18 +157,49 @@ def test_key_points_of_a_scripted_game():
     for _ in script:
         _, _, _, _, info = env.step(0)
     assert info[KEYPOINTS_KEY] == {"ladders": True, "key": True, "door": True, "sword": True, "rooms": 2}
-    short = MontezumaKeyPoints(ScriptedMontezuma([({43: FLOOR_Y}, 0.0)] * 3 + [({}, 100.0)]))  # too short; room 1's key
+    # standing still on the floor (1 pixel is not a walk); room 1's +100 is the key, not the sword
+    short = MontezumaKeyPoints(ScriptedMontezuma([({43: FLOOR_Y, 42: 20}, 0.0), ({42: 21}, 0.0), ({}, 0.0), ({}, 100.0)]))
     short.reset()
     for _ in range(4):
         _, _, _, _, info = short.step(0)
     assert info[KEYPOINTS_KEY] == {"ladders": False, "key": False, "door": False, "sword": False, "rooms": 1}
-    # a fatal fall to the floor: Joe lies there (lives drop: RAM[58] 5 -> 4) before he respawns on top
-    fall = [({58: 5}, 0.0), ({43: FLOOR_Y, 58: 4}, 0.0)] + [({}, 0.0)] * 12 + [({43: 235}, 0.0)]
-    fallen = MontezumaKeyPoints(ScriptedMontezuma(fall))
-    fallen.reset()
-    for _ in fall:
-        _, _, _, _, info = fallen.step(0)
-    assert info[KEYPOINTS_KEY]["ladders"] is False
+    # fatal falls to the floor, as the game plays them (tests/test_montezuma.py's random games):
+    # Joe lies still for 13 steps, the life lost on landing or only at the respawn on top
+    lost_on_landing = [({58: 5}, 0.0), ({43: FLOOR_Y, 42: 37, 58: 4}, 0.0)] + [({}, 0.0)] * 12 + [({43: 235}, 0.0)]
+    lost_at_respawn = [({58: 5}, 0.0), ({43: FLOOR_Y, 42: 37}, 0.0)] + [({}, 0.0)] * 12 + [({43: 235, 58: 4}, 0.0)]
+    # a death on the floor voids the visit, even if the body is then moved (x changes while dead)
+    moved_after_death = [({43: FLOOR_Y, 42: 37, 58: 5}, 0.0), ({58: 4}, 0.0), ({42: 40}, 0.0)]
+    for fall in (lost_on_landing, lost_at_respawn, moved_after_death):
+        fallen = MontezumaKeyPoints(ScriptedMontezuma(fall))
+        fallen.reset()
+        for _ in fall:
+            _, _, _, _, info = fallen.step(0)
+        assert info[KEYPOINTS_KEY]["ladders"] is False
+
+
+def test_a_real_fatal_fall_to_the_floor_is_not_down_the_ladders_but_walking_there_is():
+    def placed(x, y):
+        env = LifeLossEndsEpisode(MontezumaKeyPoints(make_mr()))
+        env.reset(seed=0)
+        for _ in range(3):
+            env.step(NOOP)
+        env.unwrapped.ale.setRAM(42, x)
+        env.unwrapped.ale.setRAM(43, y)
+        return env
+
+    fall = placed(40, 192)  # on the left of the middle level: walking left drops Joe to the floor
+    ys, terminated, steps = [], False, 0
+    while not terminated:
+        _, _, terminated, _, _ = fall.step(LEFT)
+        ys.append(int(fall.unwrapped.ale.getRAM()[43]))
+        steps += 1
+        assert steps < 100
+    assert ys.count(FLOOR_Y) >= 10  # he lay on the floor, dead, before he respawned on top
+    assert fall.get_wrapper_attr("reached")["ladders"] is False
+    walk = placed(20, FLOOR_Y)  # alive on the floor: walking right there counts
+    for _ in range(3):
+        walk.step(RIGHT)
+    assert walk.get_wrapper_attr("reached")["ladders"] is True
 
 
 def test_key_points_need_an_ale_env():
@@ -249,3 +280,16 @@ def test_a_saved_montezuma_agent_reloads_and_plays_with_sb3_evaluate_policy(tmp_
     returns, lengths = evaluate_policy(loaded, env, n_eval_episodes=1, return_episode_rewards=True)
     assert lengths[0] > 0 and returns[0] >= 0.0
     agent.close()
+
+
+def test_image_tasks_get_the_atari_executor_defaults():
+    from sb3_hacl import HACL
+    from sb3_hacl.hacl import EXECUTOR_DEFAULTS, IMAGE_EXECUTOR_DEFAULTS
+
+    agent = small_montezuma_agent(n_steps=64)  # its own n_steps, batch_size and n_epochs win
+    assert agent.model.learning_rate == IMAGE_EXECUTOR_DEFAULTS["ppo"]["learning_rate"]
+    assert agent.model.clip_range(1.0) == 0.1 and agent.model.n_steps == 64
+    agent.close()
+    maze = HACL("HACL/Maze15-v0", n_envs=2, seed=0)
+    assert maze.model.learning_rate == EXECUTOR_DEFAULTS["ppo"]["learning_rate"]
+    maze.close()

@@ -231,6 +231,19 @@ def throughput_section(paths: list[str]) -> list[str]:
     return [*lines, ""] if found else []
 
 
+def montezuma_section(folder: str) -> list[str]:
+    """The Montezuma benchmark's generated table and plot, and its hand-written findings, if run."""
+    parts = [os.path.join(folder, name) for name in ("report.md", "analysis.md")]
+    if not os.path.exists(parts[0]):
+        return []
+    lines = ["## Montezuma's Revenge on this machine's CPUs", ""]
+    for part in parts:
+        if os.path.exists(part):
+            with open(part) as stream:
+                lines += [stream.read().strip(), ""]
+    return lines
+
+
 def _step_values(curve: list[dict[str, Any]], key: str, grid: np.ndarray) -> np.ndarray:
     """A run's ``key`` at each grid frame count: the last check at or before it (nan before the first)."""
     frames = np.array([point["frames"] for point in curve], dtype=float)
@@ -239,8 +252,22 @@ def _step_values(curve: list[dict[str, Any]], key: str, grid: np.ndarray) -> np.
     return np.where(index >= 0, values[np.clip(index, 0, None)], np.nan)
 
 
-def write_report(out: str, markdown_path: str, img_dir: str, command: str = "", throughput: Optional[list[str]] = None) -> str:
-    """Write the markdown page (and its plots) from the cells under ``out``; returns the page."""
+def write_report(
+    out: str,
+    markdown_path: str,
+    img_dir: str,
+    command: str = "",
+    throughput: Optional[list[str]] = None,
+    montezuma: Optional[str] = None,
+) -> str:
+    """
+    Write the markdown page (and its plots) from the cells under ``out``; returns the page.
+
+    :param throughput: result files of ``scripts/throughput.py`` (default: ours under docs/results)
+    :param montezuma: folder of the Montezuma benchmark (:mod:`sb3_hacl.bench.montezuma`), whose
+        ``report.md`` and hand-written ``analysis.md`` become the page's last section
+        (default: docs/results/montezuma, if it has a report)
+    """
     grouped = load_results(out)
     if not grouped:
         raise ValueError(f"no finished benchmark cells under {out}")
@@ -300,6 +327,7 @@ def write_report(out: str, markdown_path: str, img_dir: str, command: str = "", 
         page += [f"![{os.path.basename(image)}]({os.path.join(relative, os.path.basename(image))})", ""]
     default_throughput = ["docs/results/throughput.json", "docs/results/throughput-chain.json"]
     page += throughput_section(throughput if throughput is not None else default_throughput)
+    page += montezuma_section(montezuma if montezuma is not None else "docs/results/montezuma")
     text = "\n".join(page)
     atomic_write_text(markdown_path, text)
     atomic_write_text(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float) + "\n")
