@@ -134,7 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="HACL seeds (default: 0-4)")
     run.add_argument("--flat-seeds", nargs="+", type=int, default=[0, 1, 2], help="flat baseline seeds (default: 0-2)")
     run.add_argument("--budget", type=_positive_int, default=2_000_000, help="HACL frame budget (default: 2M)")
-    run.add_argument("--flat-budget", type=_positive_int, default=4_000_000, help="flat baselines' budget (default: 4M)")
+    run.add_argument(
+        "--flat-budget", type=_positive_int, default=None, help="flat baselines' budget (default: --budget, the same)"
+    )
     run.add_argument("--check-freq", type=_positive_int, default=12_000, help="executor steps between checks")
     run.add_argument("--address", default=None, help="an existing Ray cluster (default: a local Ray in this process)")
     run.add_argument("--max-parallel", type=_positive_int, default=None, help="most cells at once (default: CPUs)")

@@ -51,8 +51,8 @@ EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
 
 
 #: Executor hyperparameters for image tasks (Montezuma's Revenge): rl-zoo3's tuned Atari values, with
-#: SB3's NatureCNN. Table B.4's executor learning rate, 5e-6, was for the paper's own optimiser and
-#: learns nothing within a CPU budget with Adam (docs/montezuma.md).
+#: SB3's NatureCNN. The small tasks' learning rate (1e-3) suits a one-hot input, not a CNN; Table
+#: B.4's 5e-6 was for the paper's A3C, updated asynchronously by every worker (docs/montezuma.md).
 IMAGE_EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
     "ppo": {
         "n_steps": 128,

@@ -144,3 +144,14 @@ def test_bad_cells_are_refused_by_name(kwargs, match):
 def test_address_without_ray_is_refused(tmp_path):
     with pytest.raises(ValueError, match="Ray"):
         run_grid(tiny_cells(methods=("ppo",)), str(tmp_path), use_ray=False, address="127.0.0.1:1")
+
+
+def test_flat_baselines_get_the_hacl_budget_unless_told(tmp_path, capsys):
+    from sb3_hacl.cli import main
+
+    base = ["bench", "run", "--dry-run", "--tasks", "chain", "--methods", "ppo", "hacl", "--seeds", "0", "--flat-seeds", "0"]
+    assert main([*base, "--budget", "5000", "--out", str(tmp_path)]) == 0
+    assert "chain/ppo/seed0 (budget 5,000)" in capsys.readouterr().out
+    assert main([*base, "--budget", "5000", "--flat-budget", "7000", "--out", str(tmp_path)]) == 0
+    printed = capsys.readouterr().out
+    assert "chain/ppo/seed0 (budget 7,000)" in printed and "chain/hacl/seed0 (budget 5,000)" in printed

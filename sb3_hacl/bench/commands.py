@@ -15,7 +15,13 @@ def bench_command(args: argparse.Namespace) -> int:
         print(f"wrote {args.markdown} and its plots in {args.img}")
         return 0
     cells = make_cells(
-        args.tasks, args.methods, args.seeds, args.budget, args.flat_budget, args.flat_seeds, check_freq=args.check_freq
+        args.tasks,
+        args.methods,
+        args.seeds,
+        args.budget,
+        args.flat_budget or args.budget,
+        args.flat_seeds,
+        check_freq=args.check_freq,
     )
     todo = pending_cells(cells, args.out)
     print(f"{len(cells)} cells, {len(cells) - len(todo)} finished, {len(todo)} to run")
