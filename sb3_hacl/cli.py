@@ -95,7 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="override one HACL parameter, e.g. --set conductor_lr=0.3 (repeatable; values are JSON)",
     )
     train.add_argument("--n-envs", type=_positive_int, default=6, help="parallel envs (default: 6)")
-    train.add_argument("--vec-env", default=None, choices=["dummy", "subproc"], help="vectorisation (default: dummy)")
+    train.add_argument(
+        "--vec-env",
+        default=None,
+        choices=["auto", "dummy", "subproc"],
+        help="vectorisation (default: auto, i.e. subproc for ALE/ ids, else dummy)",
+    )
     train.add_argument("--stop-on-solve", action="store_true", help="stop at the first exactly optimal policy (chain, mazes)")
     train.add_argument("--check-freq", type=_positive_int, default=2000, help="steps between optimality checks")
     train.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
@@ -161,7 +166,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "train" and not args.resume:
         args.timesteps = 1_000_000 if args.timesteps is None else args.timesteps
-        args.vec_env = args.vec_env or "dummy"
+        args.vec_env = args.vec_env or "auto"
         args.checkpoint_freq = 50_000 if args.checkpoint_freq is None else args.checkpoint_freq
     if args.command == "bench":
         from sb3_hacl.bench.commands import bench_command

@@ -91,7 +91,9 @@ class HACL:
     :param config: HACL hyperparameters: a config, a dict of fields, or a preset name; ``None``
         uses the task's preset (:data:`~sb3_hacl.config.TASK_PRESETS`), else the defaults
     :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
-    :param vec_env: ``"dummy"`` (one process) or ``"subproc"``
+    :param vec_env: ``"dummy"`` (one process), ``"subproc"`` (one process per env), or ``"auto"``:
+        ``"subproc"`` for Atari ids (``ALE/...``), whose emulator dominates a step, else ``"dummy"``.
+        Runs are bitwise repeatable with ``"dummy"`` only (docs/reliability.md)
     :param seed: seed of everything (envs, executor, seeding walks, subgoal sampling)
     :param algo_kwargs: executor keyword arguments (override :data:`EXECUTOR_DEFAULTS`, or
         :data:`IMAGE_EXECUTOR_DEFAULTS` when the observation holds an image)
@@ -107,7 +109,7 @@ class HACL:
         algo: Union[str, type[BaseAlgorithm]] = "ppo",
         config: Union[HACLConfig, dict[str, Any], str, None] = None,
         n_envs: int = 6,
-        vec_env: str = "dummy",
+        vec_env: str = "auto",
         seed: int = 0,
         algo_kwargs: Optional[dict[str, Any]] = None,
         env_kwargs: Optional[dict[str, Any]] = None,
@@ -129,8 +131,11 @@ class HACL:
             "tensorboard_log": tensorboard_log,
         }
         check_int("n_envs", n_envs, minimum=1)
-        if vec_env not in ("dummy", "subproc"):
-            raise ValueError(f"vec_env must be 'dummy' or 'subproc', got {vec_env!r}")
+        if vec_env not in ("auto", "dummy", "subproc"):
+            raise ValueError(f"vec_env must be 'auto', 'dummy' or 'subproc', got {vec_env!r}")
+        if vec_env == "auto":
+            vec_env = "subproc" if isinstance(env, str) and env.startswith("ALE/") else "dummy"
+        self.vec_env = vec_env
         if config is None and isinstance(env, str) and env in TASK_PRESETS:
             config = TASK_PRESETS[env]
         self.config = _layout_for_replay_buffer(resolve_config(config), algo_kwargs or {})

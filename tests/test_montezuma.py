@@ -8,6 +8,7 @@ ale_py = pytest.importorskip("ale_py")
 gym.register_envs(ale_py)
 
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv  # noqa: E402
 
 from sb3_hacl.montezuma import (  # noqa: E402
     FLOOR_Y,
@@ -33,6 +34,7 @@ def small_montezuma_agent(n_steps):
         "ALE/MontezumaRevenge-v5",
         config=config,
         n_envs=2,
+        vec_env="dummy",
         seed=0,
         env_kwargs={"repeat_action_probability": 0.0},
         algo_kwargs={"n_steps": n_steps, "batch_size": 64, "n_epochs": 1},
@@ -292,4 +294,14 @@ def test_image_tasks_get_the_atari_executor_defaults():
     agent.close()
     maze = HACL("HACL/Maze15-v0", n_envs=2, seed=0)
     assert maze.model.learning_rate == EXECUTOR_DEFAULTS["ppo"]["learning_rate"]
+    assert isinstance(maze.env, DummyVecEnv) and maze.vec_env == "dummy"  # "auto" off Atari
     maze.close()
+
+
+def test_atari_ids_run_their_envs_in_subprocesses_by_default():
+    from sb3_hacl import HACL
+    from sb3_hacl.config import get_preset
+
+    agent = HACL("ALE/MontezumaRevenge-v5", config=get_preset("montezuma").replace(seed_episodes=2), n_envs=2, seed=0)
+    assert isinstance(agent.env, SubprocVecEnv) and agent.vec_env == "subproc"
+    agent.close()

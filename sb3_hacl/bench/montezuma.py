@@ -201,7 +201,8 @@ def run_montezuma(
     start = time.time()
     extra: dict[str, Any] = {}
     if method == "hacl":
-        agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, seed=seed)
+        # one process: two runs at a time already fill this machine's two cores
+        agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed)
         agent.seed_graph()
         curve = KeyPointCurve(lambda: agent.frames, record_every, agent.learner)
         agent.learn(frames, callback=curve)
