@@ -290,25 +290,28 @@ def plot_runs(runs: Sequence[dict[str, Any]], path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [*KEYPOINTS, "rooms", "n_macros"]
+    panels = [*KEYPOINTS, "score", "n_macros"]
     titles = {
         "ladders": "down both ladders",
         "key": "key (+100)",
         "door": "door opened (+300)",
         "sword": "sword (+100, room below)",
-        "rooms": "rooms visited per game",
+        "score": "game score (mean, last 100 games)",
         "n_macros": "HACL macro-states",
     }
     figure, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
-    colours = {"hacl": "tab:blue", "ppo": "tab:orange", "random": "tab:grey"}
+    hacl_colours = ["tab:blue", "tab:green", "tab:purple", "tab:red", "tab:brown"]
     for axis, panel in zip(axes.flat, panels, strict=True):
         for run in runs:
             xs = [p["frames"] / 1e6 for p in run["curve"] if panel in p]
             ys = [p[panel] for p in run["curve"] if panel in p]
-            if xs:
-                label = f"{LABELS[run['method']]} seed {run['seed']}"
-                style = {"hacl": "-", "ppo": "--", "random": ":"}[run["method"]]
-                axis.plot(xs, ys, style, color=colours[run["method"]], alpha=0.4 + 0.15 * (run["seed"] % 4), label=label)
+            if not xs:
+                continue
+            if run["method"] == "hacl":
+                colour, style = hacl_colours[run["seed"] % len(hacl_colours)], "-"
+            else:
+                colour, style = ("tab:orange", "--") if run["method"] == "ppo" else ("tab:grey", ":")
+            axis.plot(xs, ys, style, color=colour, label=f"{LABELS[run['method']]} seed {run['seed']}")
         axis.set_title(titles[panel])
         axis.grid(alpha=0.3)
         if panel in KEYPOINTS:
@@ -327,18 +330,19 @@ def plot_runs(runs: Sequence[dict[str, Any]], path: str) -> None:
 def report_markdown(runs: Sequence[dict[str, Any]], image: str) -> str:
     """The Montezuma section of docs/benchmarks.md."""
 
-    def millions(value: Optional[int]) -> str:
-        return "never" if value is None else f"{value / 1e6:.2f}M ({4 * value / 1e6:.1f}M)"
+    def steps(value: Optional[int]) -> str:
+        return "never" if value is None else f"{value / 1e3:,.0f}k"
 
     lines = [
-        "| run | agent steps (emulator frames) | games | ladders | key | door | sword | best score | rooms, best game | "
-        "macro-states | agent steps/s |",
+        "| run | agent steps (emulator frames) | games | ladders | key | door | sword | best score | most rooms in a game "
+        "| macro-states | agent steps/s |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for run in runs:
         last = run["curve"][-1]
+        peaks = {k: max(point[k] for point in run["curve"]) for k in KEYPOINTS}
         name = f"{LABELS[run['method']]}, seed {run['seed']}"
-        rates = " | ".join(f"{last[k]:.2f} (first at {millions(run['first_reached'][k])})" for k in KEYPOINTS)
+        rates = " | ".join(f"{last[k]:.2f} / {peaks[k]:.2f} / {steps(run['first_reached'][k])}" for k in KEYPOINTS)
         lines.append(
             f"| {name} | {run['frames']:,} ({run['emulator_frames']:,}) | {run['games']:,} | {rates} | "
             f"{run['best_score']:.0f} | {run['most_rooms_in_a_game']} | {run.get('n_macros', '-')} | "
@@ -348,9 +352,10 @@ def report_markdown(runs: Sequence[dict[str, Any]], image: str) -> str:
     machine = runs[0]["machine"] if runs else ""
     dates = sorted(run["date"] for run in runs)
     text = [
-        "Each key-point cell: the success rate over the last 100 games at the end of the run, and in brackets "
-        "the agent steps (emulator frames) at the end of the first game that reached it. Frames count every "
-        "env step, HACL's graph seeding included.",
+        "Each key-point cell: the success rate over the last 100 games at the end of the run / its highest "
+        "value during the run (measured every `record_every` agent steps) / the agent steps at the end of the "
+        "first game that reached it (x4 for emulator frames). Frames count every env step, HACL's graph "
+        "seeding included.",
         "",
         *lines,
         "",

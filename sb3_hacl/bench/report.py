@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from collections import defaultdict
 from typing import Any, Optional
 
@@ -63,6 +64,9 @@ def censored_frames(results: list[dict[str, Any]]) -> np.ndarray:
     return np.array([np.inf if r["frames_to_solve"] is None else float(r["frames_to_solve"]) for r in results])
 
 
+_NEVER = 1e150
+
+
 def interquartile_mean(values: np.ndarray) -> float:
     """The mean of the middle 50% (rliable's IQM), with ``inf`` allowed in the tails."""
     ordered = np.sort(values)
@@ -78,7 +82,9 @@ def iqm_interval(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> tu
 
     if len(values) < 2:
         return (float("nan"), float("nan"))
-    finite_cap = np.where(np.isinf(values), np.finfo(float).max, values)  # scipy needs finite data
+    # scipy needs finite data: never-solved runs become _NEVER, large enough to tell apart from any
+    # real frame count, small enough that bootstrap's means and variances do not overflow
+    finite_cap = np.where(np.isinf(values), _NEVER, values)
     result = bootstrap(
         (finite_cap,),
         interquartile_mean,
@@ -89,7 +95,7 @@ def iqm_interval(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> tu
         vectorized=False,
     )
     low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
-    cap = np.finfo(float).max / 2
+    cap = _NEVER / (2 * len(values))  # an IQM with any never-solved run in it
     return (np.inf if low > cap else low, np.inf if high > cap else high)
 
 
@@ -178,10 +184,12 @@ def plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> 
             budget = max(r["budget"] for r in runs)
             grid = np.linspace(0, budget, 100)
             sizes = np.array([_step_values(r["curve"], "n_targets", grid) for r in runs])
-            median = np.nanmedian(sizes, axis=0)
+            with warnings.catch_warnings():  # before the first check no run has a value: NaN there
+                warnings.simplefilter("ignore", RuntimeWarning)
+                median = np.nanmedian(sizes, axis=0)
+                low, high = np.nanpercentile(sizes, 25, axis=0), np.nanpercentile(sizes, 75, axis=0)
             line = targets_axis.plot(grid / 1e6, median, label=METHOD_LABELS[method])[0]
             if len(runs) > 1:
-                low, high = np.nanpercentile(sizes, 25, axis=0), np.nanpercentile(sizes, 75, axis=0)
                 targets_axis.fill_between(grid / 1e6, low, high, color=line.get_color(), alpha=0.2)
         targets_axis.set_xlabel("frames (millions)")
         targets_axis.set_ylabel("target-set size (median, IQR band)")
