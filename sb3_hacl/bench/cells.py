@@ -236,7 +236,7 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
         "final_greedy_return": greedy,
         "final": final,
         "curve": checks.curve,
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+        "machine": machine_description(),
         "versions": _versions(),
         "date": time.strftime("%Y-%m-%d %H:%M"),
         **extra,
@@ -265,6 +265,11 @@ def _eval_obs_fn(task_env: gym.Env):
         return {"observation": obs, "agent_position": task_env.unwrapped.agent_position()}  # type: ignore[attr-defined]
 
     return to_observation
+
+
+def machine_description() -> str:
+    """What a result file says about the machine that produced it."""
+    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def _versions() -> dict[str, str]:

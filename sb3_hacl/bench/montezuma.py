@@ -28,7 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_hacl.bench.cells import _versions
+from sb3_hacl.bench.cells import _versions, machine_description
 from sb3_hacl.delta import make_task_env
 from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
 from sb3_hacl.io_utils import atomic_write_text
@@ -249,7 +249,7 @@ def run_montezuma(
         "most_rooms_in_a_game": curve.most_rooms,
         "best_score": curve.best_score,
         "curve": curve.curve,
-        "machine": _machine(),
+        "machine": machine_description(),
         "threads": threads,
         "versions": _versions(),
         "date": time.strftime("%Y-%m-%d %H:%M"),
@@ -259,12 +259,6 @@ def run_montezuma(
     os.makedirs(os.path.dirname(path), exist_ok=True)
     atomic_write_text(path, json.dumps(result, indent=1) + "\n")
     return result
-
-
-def _machine() -> str:
-    import platform
-
-    return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
 def load_runs(out: str) -> list[dict[str, Any]]:
