@@ -16,13 +16,14 @@ import numpy as np
 from sb3_hacl.bench.cells import METHODS, TASKS, load_cell_result
 from sb3_hacl.io_utils import atomic_write_text
 
-#: the paper's Table 1 (frames to the optimal policy, mean of 5 runs); None: not reported
+#: the paper's Table 1 (frames to the optimal policy, mean of 5 runs), or its text where the table has no
+#: figure (Maze20 NoAbs: "fails in Maze20", Section 4.4.1); None: not reported
 PAPER_TABLE1: dict[str, dict[str, Optional[str]]] = {
     "chain": {"hacl": "7M", "hacl-noabs": "5M", "hacl-no2hl": "inf", "hacl-nocl": "inf (HACL*: 7M)", "flat": "inf"},
     "maze15": {"hacl": "6.4M", "hacl-noabs": "13.1M", "hacl-no2hl": "6.8M", "hacl-nocl": "7.1M (HACL*: 5.9M)", "flat": "40M+"},
     "maze20": {
         "hacl": "15.2M",
-        "hacl-noabs": None,
+        "hacl-noabs": "fails (Section 4.4.1)",
         "hacl-no2hl": "16.3M",
         "hacl-nocl": "14.8M (HACL*: 12.2M)",
         "flat": "60M+",
