@@ -157,7 +157,7 @@ def test_flat_baselines_get_the_hacl_budget_unless_told(tmp_path, capsys):
     assert "chain/ppo/seed0 (budget 7,000)" in printed and "chain/hacl/seed0 (budget 5,000)" in printed
 
 
-def test_grid_command_runs_in_process_when_ray_is_not_installed(tmp_path, monkeypatch, capsys):
+def test_grid_command_runs_in_process_when_ray_is_not_installed(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError, as without the bench extra
     command = ["bench", "run", "--out", str(tmp_path), "--tasks", "chain", "--methods", "ppo", "--flat-seeds", "0"]
     command += ["--flat-budget", str(TINY["flat_budget"]), "--check-freq", str(TINY["check_freq"])]
