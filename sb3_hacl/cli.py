@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import Optional
+from typing import Any, Optional
 
 import sb3_hacl
 from sb3_hacl.delta import choose_delta
@@ -42,6 +43,18 @@ def _int_at_least(minimum: int) -> Callable[[str], int]:
 
 _positive_int = _int_at_least(1)
 _non_negative_int = _int_at_least(0)
+
+
+def _param(text: str) -> tuple[str, Any]:
+    """``NAME=VALUE``: the value as JSON where it parses (numbers, true/false), else the string."""
+    name, sep, raw = text.partition("=")
+    if not sep or not name.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return name, value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--methods",
         nargs="+",
         default=["hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random", "ppo", "a2c", "dqn"],
-        help="methods (default: all)",
+        help="methods (default: the reproduction grid); the baselines: ppo-count, ppo-rnd, dqn-her, rppo-count",
     )
     run.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3, 4], help="HACL seeds (default: 0-4)")
     run.add_argument("--flat-seeds", nargs="+", type=int, default=[0, 1, 2], help="flat baseline seeds (default: 0-2)")
@@ -143,6 +156,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--flat-budget", type=_positive_int, default=None, help="flat baselines' budget (default: --budget, the same)"
     )
     run.add_argument("--check-freq", type=_positive_int, default=12_000, help="executor steps between checks")
+    run.add_argument(
+        "--rule",
+        choices=["stays-solved", "first-optimal"],
+        default="stays-solved",
+        help="stays-solved (default): optimal at a check and again max(200k, 50%%) frames later; "
+        "first-optimal: the reproduction grid's rule",
+    )
+    run.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a baseline setting over its default (repeatable), e.g. --param beta=0.03; such cells get their own folder",
+    )
     run.add_argument("--address", default=None, help="an existing Ray cluster (default: a local Ray in this process)")
     run.add_argument("--max-parallel", type=_positive_int, default=None, help="most cells at once (default: CPUs)")
     run.add_argument("--no-ray", action="store_true", help="run the cells one by one in this process")

@@ -166,3 +166,95 @@ def test_grid_command_runs_in_process_when_ray_is_not_installed(tmp_path, monkey
     assert cell["frames"] >= TINY["flat_budget"] and cell["curve"]
     with pytest.raises(ValueError, match="Ray"):
         main([*command, "--address", "127.0.0.1:1"])
+
+
+class _Clock:
+    """What a callback reads of its model: the executor steps so far."""
+
+    num_timesteps = 0
+
+
+def _drive(flags, stays_solved=True, every=100_000, confirm_frames=200_000):
+    from sb3_hacl.bench.cells import SolveChecks
+
+    answers = iter(flags)
+    checks = SolveChecks(lambda: {"optimal": next(answers)}, lambda: clock.num_timesteps, every, stays_solved, confirm_frames)
+    clock = _Clock()
+    checks.model = clock
+    going = True
+    for index in range(len(flags)):
+        clock.num_timesteps = (index + 1) * every
+        going = checks.on_step()
+        if not going:
+            break
+    return checks, going
+
+
+def test_a_solve_counts_only_if_it_is_still_optimal_after_the_confirmation_gap():
+    # optimal at 300k; the confirmation is the first check at >= 300k + max(200k, 150k) = 500k
+    checks, going = _drive([False, False, True, False, True])
+    assert (checks.solved_at, checks.confirmed_at, checks.first_optimal, going) == (300_000, 500_000, 300_000, False)
+    # lost by the confirmation: no solve; the next optimal check (600k) is the new candidate, due at 900k
+    checks, going = _drive([False, False, True, True, False, True, True, True, True])
+    assert checks.lost == [300_000] and checks.solved_at == 600_000 and checks.confirmed_at == 900_000
+    # the gap is half the frames so far when that is more than 200k: 1M -> confirm at 1.5M
+    checks, _ = _drive([False] * 9 + [True] * 6)
+    assert checks.solved_at == 1_000_000 and checks.confirmed_at == 1_500_000
+    # still waiting when the checks run out
+    checks, going = _drive([False, True, True])
+    assert checks.pending and checks.solved_at is None and going
+
+
+def test_the_first_optimal_rule_of_the_reproduction_grid_stops_at_once():
+    checks, going = _drive([False, True, False], stays_solved=False)
+    assert (checks.solved_at, going) == (200_000, False)
+
+
+@pytest.mark.parametrize(
+    "task, method", [("maze15", "ppo-count"), ("maze15", "ppo-rnd"), ("maze15", "dqn-her"), ("chain", "rppo-count")]
+)
+def test_every_baseline_runs_as_a_cell_and_counts_its_frames(tmp_path, task, method):
+    from sb3_hacl.bench.cells import run_cell
+
+    cell = Cell(task, method, 0, 6000, check_freq=3000, params=(("beta", 0.2),) if "count" in method else ())
+    result = run_cell(cell, str(tmp_path))
+    assert result["frames"] >= 6000 and len(result["curve"]) >= 1
+    assert result["rule"] == "stays-solved" and result["params"] == dict(cell.params)
+    assert os.path.exists(tmp_path / task / cell.folder / "seed0.json")
+    if method == "ppo-rnd":  # the warm-up's random steps are frames
+        assert result["frames"] >= 6000 + 1024 * 6 - 768
+    if method == "rppo-count":
+        assert result["curve"][0]["check"].startswith("sampled")
+
+
+def test_baseline_cells_refuse_unknown_settings_and_tasks_they_do_not_fit(tmp_path):
+    from sb3_hacl.bench.cells import run_cell
+
+    with pytest.raises(ValueError, match="maze15"):
+        Cell("chain", "dqn-her", 0, 10)
+    with pytest.raises(ValueError, match="params"):
+        Cell("chain", "hacl", 0, 10, params=(("beta", 1),))
+    with pytest.raises(ValueError, match="no parameter"):
+        run_cell(Cell("maze15", "ppo-count", 0, 10, params=(("gamma", 1),)), str(tmp_path))
+    assert [c.name for c in make_cells(["chain", "maze15"], ["dqn-her"], [0], 10, 10)] == ["maze15/dqn-her/seed0"]
+
+
+def test_the_param_flag_parses_values_and_names_the_folder(tmp_path, capsys):
+    command = ["bench", "run", "--dry-run", "--tasks", "maze15", "--methods", "ppo-count", "--seeds", "3"]
+    assert main([*command, "--param", "beta=0.03", "--out", str(tmp_path)]) == 0
+    assert "maze15/ppo-count@beta=0.03/seed3" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main([*command, "--param", "beta", "--out", str(tmp_path)])
+
+
+def test_a_committed_cell_reruns_to_its_committed_numbers(tmp_path):
+    """The reproduction grid's chain/hacl/seed1, rerun by today's code under its own rule: same curve, same solve."""
+    from sb3_hacl.bench.cells import run_cell
+
+    committed = json.loads(
+        open(os.path.join(os.path.dirname(__file__), "..", "docs/results/bench/chain/hacl/seed1.json")).read()
+    )
+    cell = Cell("chain", "hacl", 1, committed["budget"], committed["check_freq"], rule="first-optimal")
+    result = run_cell(cell, str(tmp_path))
+    assert (result["frames_to_solve"], result["frames"]) == (committed["frames_to_solve"], committed["frames"])
+    assert result["curve"] == committed["curve"] and result["final"] == committed["final"]

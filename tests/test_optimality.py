@@ -104,6 +104,25 @@ def test_option_style_policy_state_is_explored_exhaustively():
     assert is_optimal_chain_policy(option_policy, n_states=17, initial_state=(16, 0)).optimal
 
 
+def test_the_sampled_check_passes_the_optimal_policy_and_catches_a_rare_deviation():
+    from sb3_hacl.envs.optimality import sample_chain_policy
+
+    # an unhashable, unbounded state (a list of the history), as an LSTM's would be
+    def optimal(obs, history):
+        history = [*(history or []), obs]
+        return (LEFT if 16 in history else RIGHT), history
+
+    assert sample_chain_policy(optimal, n_states=17, episodes=300).optimal
+
+    def slips_late(obs, history):  # errs only deep in a long walk right: 1 episode in many reaches it
+        history = [*(history or []), obs]
+        action = LEFT if 16 in history else RIGHT
+        return (LEFT if len(history) > 60 and 16 not in history else action), history
+
+    result = sample_chain_policy(slips_late, n_states=17, episodes=1000)
+    assert not result.optimal and result.counterexample[1] is False and result.counterexample[3] == LEFT
+
+
 def test_unbounded_policy_state_is_reported():
     with pytest.raises(RuntimeError, match="max_situations"):
         step = canonical(17)

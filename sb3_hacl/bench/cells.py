@@ -9,21 +9,25 @@ import json
 import os
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any, Optional
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3 import A2C, DQN, PPO
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
 
 import sb3_hacl
+from sb3_hacl.bench.methods import (
+    BASELINE_METHODS,
+    BASELINE_TASKS,
+    MethodRun,
+    make_baseline_run,
+    make_flat_run,
+)
 from sb3_hacl.config import apply_ablation, get_preset
-from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv, is_optimal_chain_policy, is_optimal_maze_policy
 from sb3_hacl.evaluation import is_solved
-from sb3_hacl.hacl import EXECUTOR_DEFAULTS, HACL
+from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
 
@@ -36,9 +40,10 @@ TASKS = {
 #: method -> what it runs; HACL methods use PPO as the executor
 HACL_METHODS = ("hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random")
 FLAT_METHODS = ("ppo", "a2c", "dqn")
-METHODS = HACL_METHODS + FLAT_METHODS
-_FLAT_CLASSES: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "a2c": A2C, "dqn": DQN}
+METHODS = HACL_METHODS + FLAT_METHODS + BASELINE_METHODS
 CELL_FORMAT = "sb3-hacl/bench-cell"
+#: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
+RULES = ("first-optimal", "stays-solved")
 
 
 @dataclass(frozen=True)
@@ -50,6 +55,9 @@ class Cell:
     :param budget: frames (environment steps, graph seeding included)
     :param check_freq: executor steps (over all envs) between optimality checks
     :param n_envs: parallel envs
+    :param rule: a value of :data:`RULES`
+    :param params: a baseline's settings over its defaults, as ``((name, value), ...)`` (the sweeps);
+        a cell with params has its own folder, ``method@name=value,...``
     """
 
     task: str
@@ -58,22 +66,37 @@ class Cell:
     budget: int
     check_freq: int = 12_000
     n_envs: int = 6
+    rule: str = "stays-solved"
+    params: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
             raise ValueError(f"task must be one of {sorted(TASKS)}, got {self.task!r}")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {list(METHODS)}, got {self.method!r}")
+        if self.task not in BASELINE_TASKS.get(self.method, tuple(TASKS)):
+            raise ValueError(f"{self.method} runs on {list(BASELINE_TASKS[self.method])} only, not {self.task!r}")
         for name in ("budget", "check_freq", "n_envs"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.rule not in RULES:
+            raise ValueError(f"rule must be one of {RULES}, got {self.rule!r}")
+        if self.params and self.method not in BASELINE_METHODS:
+            raise ValueError(f"params are for the baselines {list(BASELINE_METHODS)}, not {self.method!r}")
+
+    @property
+    def folder(self) -> str:
+        """The method's folder name: the method, with its params if any."""
+        if not self.params:
+            return self.method
+        return self.method + "@" + ",".join(f"{name}={value}" for name, value in self.params)
 
     @property
     def name(self) -> str:
-        return f"{self.task}/{self.method}/seed{self.seed}"
+        return f"{self.task}/{self.folder}/seed{self.seed}"
 
     def path(self, out: str) -> str:
-        return os.path.join(out, self.task, self.method, f"seed{self.seed}.json")
+        return os.path.join(out, self.task, self.folder, f"seed{self.seed}.json")
 
 
 def load_cell_result(path: str) -> Optional[dict[str, Any]]:
@@ -86,15 +109,48 @@ def load_cell_result(path: str) -> Optional[dict[str, Any]]:
     return result if isinstance(result, dict) and result.get("format") == CELL_FORMAT else None
 
 
-class _Checks(BaseCallback):
-    """Every ``check_every`` executor steps: is the policy exactly optimal, and its greedy return."""
+class SolveChecks(BaseCallback):
+    """
+    Every ``check_every`` executor steps: is the greedy policy exactly optimal? With
+    ``stays_solved`` (the benchmark's rule), a run is solved at frames ``F`` only if it is optimal
+    at a check at ``F`` *and* at the first check after a further ``max(confirm_frames,
+    confirm_fraction * F)`` frames; a solve that is lost by then is recorded in :attr:`lost` and
+    the next optimal check becomes the new candidate. Without it (``"first-optimal"``, the rule of
+    the committed reproduction grid), the first optimal check is the solve.
 
-    def __init__(self, check, frames_of, check_every: int, stop_on_solve: bool = True) -> None:
+    :param check: ``check() -> {"optimal": bool, ...}`` or ``None`` (nothing to check yet)
+    :param frames_of: the run's frames so far
+    :param check_every: executor steps (``num_timesteps``) between checks
+    :param stays_solved: apply the stays-solved rule
+    :param confirm_frames: least frames between a solve and its confirmation
+    :param confirm_fraction: ... or this fraction of the frames at the solve, if more
+    """
+
+    def __init__(
+        self,
+        check: Callable[[], Optional[dict[str, Any]]],
+        frames_of: Callable[[], int],
+        check_every: int,
+        stays_solved: bool = True,
+        confirm_frames: int = 200_000,
+        confirm_fraction: float = 0.5,
+    ) -> None:
         super().__init__()
-        self.check, self.frames_of, self.check_every, self.stop_on_solve = check, frames_of, check_every, stop_on_solve
+        self.check, self.frames_of, self.check_every = check, frames_of, check_every
+        self.stays_solved, self.confirm_frames, self.confirm_fraction = stays_solved, confirm_frames, confirm_fraction
         self.curve: list[dict[str, Any]] = []
+        self.first_optimal: Optional[int] = None
+        self.candidate: Optional[int] = None
+        self.confirm_at: Optional[int] = None
         self.solved_at: Optional[int] = None
+        self.confirmed_at: Optional[int] = None
+        self.lost: list[int] = []
         self._next = check_every
+
+    @property
+    def pending(self) -> bool:
+        """A solve waits for its confirmation."""
+        return self.candidate is not None and self.solved_at is None
 
     def _on_step(self) -> bool:
         if self.num_timesteps < self._next:
@@ -103,22 +159,38 @@ class _Checks(BaseCallback):
         point = self.check()
         if point is None:
             return True
-        point["frames"] = self.frames_of()
+        frames = self.frames_of()
+        point["frames"] = frames
         self.curve.append(point)
-        if point["optimal"] and self.solved_at is None:
-            self.solved_at = point["frames"]
-        return not (point["optimal"] and self.stop_on_solve)
+        optimal = bool(point["optimal"])
+        if optimal and self.first_optimal is None:
+            self.first_optimal = frames
+        if not self.stays_solved:
+            if optimal and self.solved_at is None:
+                self.solved_at = self.confirmed_at = frames
+            return not optimal
+        if self.pending and frames >= self.confirm_at:  # type: ignore[operator]
+            if optimal:
+                self.solved_at, self.confirmed_at = self.candidate, frames
+                return False
+            self.lost.append(self.candidate)  # type: ignore[arg-type]
+            self.candidate = self.confirm_at = None
+        elif optimal and self.candidate is None:
+            self.candidate = frames
+            self.confirm_at = frames + max(self.confirm_frames, round(self.confirm_fraction * frames))
+        return True
 
 
 def _greedy_return(step, env: gym.Env, episodes: int = 5, seed: int = 0) -> float:
+    """Mean task return of the greedy policy (``info["task_reward"]`` where a view changed the reward)."""
     returns = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
         state, total, done = None, 0.0, False
         while not done:
             action, state = step(obs, state)
-            obs, reward, terminated, truncated, _ = env.step(action)
-            total += float(reward)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(info.get("task_reward", reward))
             done = terminated or truncated
         returns.append(total)
     return float(np.mean(returns))
@@ -161,75 +233,107 @@ def nocl_source(out: str, task: str) -> Optional[tuple[str, list[int]]]:
     return graph_path, targets
 
 
+class HACLRun(MethodRun):
+    """HACL (PPO executor): frames include the graph seeding; the check is HC-exploit plus the executor."""
+
+    def __init__(self, agent: HACL, task_env: gym.Env) -> None:
+        super().__init__(agent.model)
+        self.agent, self.task_space = agent, task_env.observation_space
+        self._eval_obs = _eval_obs_fn(task_env)
+
+    @property
+    def frames(self) -> int:
+        return self.agent.frames
+
+    def learn(self, total_frames: int, callback: BaseCallback) -> None:
+        self.agent.learn(total_frames, callback=callback)
+
+    def _policy(self) -> HierarchicalPolicy:
+        return HierarchicalPolicy(self.agent.model, self.agent.learner, task_observation_space=self.task_space)
+
+    def step_fn(self):
+        return self._policy().step_fn(self._eval_obs)
+
+    def check(self, task_env: gym.Env) -> Optional[dict[str, Any]]:
+        if not self.agent.learner.ready:
+            return None
+        result = is_solved(self._policy(), task_env)
+        assert result is not None
+        point: dict[str, Any] = {"optimal": bool(result.optimal), "n_macros": self.agent.learner.graph.n_macros}
+        point["n_targets"] = len(self.agent.learner.targets)
+        return point
+
+    def final(self) -> dict[str, Any]:
+        learner = self.agent.learner
+        return {
+            "n_macros": learner.graph.n_macros,
+            "targets": list(learner.targets.targets),
+            "stage": learner.targets.stage,
+            "seed_frames": learner.seed_frames,
+        }
+
+    def close(self) -> None:
+        self.agent.close()
+
+
+def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
+    """The cell's method, built for its task and seed."""
+    env_id = TASKS[cell.task][0]
+    if cell.method in HACL_METHODS:
+        agent = HACL(env_id, algo="ppo", config=_hacl_config(cell, out), n_envs=cell.n_envs, seed=cell.seed)
+        return HACLRun(agent, task_env)
+    if cell.method in FLAT_METHODS:
+        return make_flat_run(cell.method, env_id, cell.n_envs, cell.seed)
+    return make_baseline_run(cell.method, env_id, cell.n_envs, cell.seed, dict(cell.params))
+
+
 def run_cell(cell: Cell, out: str) -> dict[str, Any]:
-    """Run one cell and write its JSON (atomically) under ``out``; returns the result."""
+    """
+    Run one cell and write its JSON (atomically) under ``out``; returns the result. Under the
+    stays-solved rule a solve found near the budget is confirmed past it (the budget bounds the
+    first solve, not the confirmation check).
+    """
     import torch
 
     torch.set_num_threads(1)
-    env_id = TASKS[cell.task][0]
     start = time.time()
-    task_env = gym.make(env_id)
+    task_env = gym.make(TASKS[cell.task][0])
+    run = make_run(cell, out, task_env)
+    checks = SolveChecks(lambda: run.check(task_env), lambda: run.frames, cell.check_freq, cell.rule == "stays-solved")
+    run.learn(cell.budget, checks)
+    while checks.pending:
+        before = run.frames
+        run.learn(checks.confirm_at + cell.check_freq + cell.n_envs, checks)  # type: ignore[operator]
+        if run.frames == before:
+            break
     extra: dict[str, Any] = {}
-    if cell.method in HACL_METHODS:
-        config = _hacl_config(cell, out)
-        agent = HACL(env_id, algo="ppo", config=config, n_envs=cell.n_envs, seed=cell.seed)
-        task_space = task_env.observation_space
-
-        def check_hacl() -> Optional[dict[str, Any]]:
-            if not agent.learner.ready:
-                return None
-            policy = HierarchicalPolicy(agent.model, agent.learner, task_observation_space=task_space)
-            result = is_solved(policy, task_env)
-            assert result is not None
-            point: dict[str, Any] = {"optimal": bool(result.optimal), "n_macros": agent.learner.graph.n_macros}
-            point["n_targets"] = len(agent.learner.targets)
-            return point
-
-        checks = _Checks(check_hacl, lambda: agent.frames, cell.check_freq)
-        agent.learn(cell.budget, callback=checks)
-        frames, model = agent.frames, agent.model
+    if isinstance(run, HACLRun):
         graph_file = os.path.basename(cell.path(out)).replace(".json", ".graph.npz")
         os.makedirs(os.path.dirname(cell.path(out)), exist_ok=True)
-        agent.learner.graph.save(os.path.join(os.path.dirname(cell.path(out)), graph_file))
-        final = {
-            "n_macros": agent.learner.graph.n_macros,
-            "targets": list(agent.learner.targets.targets),
-            "stage": agent.learner.targets.stage,
-            "seed_frames": agent.learner.seed_frames,
-        }
-        extra = {"config": config.to_dict(), "graph_file": graph_file}
-        final_policy = HierarchicalPolicy(model, agent.learner, task_observation_space=task_space)
-        final_step = final_policy.step_fn(_eval_obs_fn(task_env))
-        greedy = _greedy_return(final_step, task_env)
-        agent.close()
-    else:
-        algo = _FLAT_CLASSES[cell.method]
-        model = algo(
-            "MlpPolicy",
-            make_vec_env(env_id, n_envs=cell.n_envs, seed=cell.seed),
-            seed=cell.seed,
-            verbose=0,
-            **EXECUTOR_DEFAULTS[cell.method],
-        )
-
-        def check_flat() -> dict[str, Any]:
-            return {"optimal": flat_is_optimal(model, task_env)}
-
-        checks = _Checks(check_flat, lambda: int(model.num_timesteps), cell.check_freq)
-        model.learn(cell.budget, callback=checks)
-        frames = int(model.num_timesteps)
-        final = {}
-        greedy = _greedy_return(lambda obs, state: (int(model.predict(obs, deterministic=True)[0]), None), task_env)
-        model.get_env().close()  # type: ignore[union-attr]
-    seeds_flag = "--flat-seeds" if cell.method in FLAT_METHODS else "--seeds"
-    budget_flag = "--flat-budget" if cell.method in FLAT_METHODS else "--budget"
+        run.agent.learner.graph.save(os.path.join(os.path.dirname(cell.path(out)), graph_file))
+        extra = {"config": run.agent.config.to_dict(), "graph_file": graph_file}
+    check_env = run.check_env(task_env)
+    greedy = _greedy_return(run.step_fn(), check_env)
+    final, frames = run.final(), run.frames
+    run.close()
+    flat = cell.method in FLAT_METHODS
+    command = (
+        f"sb3-hacl bench run --tasks {cell.task} --methods {cell.method} {'--flat-seeds' if flat else '--seeds'} "
+        f"{cell.seed} {'--flat-budget' if flat else '--budget'} {cell.budget} --check-freq {cell.check_freq}"
+    )
+    if cell.rule != "stays-solved":
+        command += f" --rule {cell.rule}"
+    command += "".join(f" --param {name}={value}" for name, value in cell.params)
     result = {
         "format": CELL_FORMAT,
-        "command": f"sb3-hacl bench run --tasks {cell.task} --methods {cell.method} {seeds_flag} {cell.seed} "
-        f"{budget_flag} {cell.budget} --check-freq {cell.check_freq}",
+        "command": command,
         **asdict(cell),
-        "env_id": env_id,
+        "params": dict(cell.params),
+        "env_id": TASKS[cell.task][0],
         "frames_to_solve": checks.solved_at,
+        "first_optimal": checks.first_optimal,
+        "confirmed_at": checks.confirmed_at,
+        "lost_solves": checks.lost,
         "frames": frames,
         "wall_seconds": round(time.time() - start, 1),
         "optimal_at_end": bool(checks.curve[-1]["optimal"]) if checks.curve else False,
@@ -244,20 +348,6 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
     os.makedirs(os.path.dirname(cell.path(out)), exist_ok=True)
     atomic_write_text(cell.path(out), json.dumps(result, indent=1) + "\n")
     return result
-
-
-def flat_is_optimal(model: BaseAlgorithm, task_env: gym.Env) -> bool:
-    """The plain SB3 agent's greedy policy, checked exactly like HACL's."""
-
-    def step(obs: Any, state: Any) -> tuple[int, Any]:
-        return int(model.predict(obs, deterministic=True)[0]), None
-
-    unwrapped = task_env.unwrapped
-    if isinstance(unwrapped, StochasticChainEnv):
-        return is_optimal_chain_policy(step, n_states=unwrapped.n_states).optimal
-    if isinstance(unwrapped, GridMazeEnv):
-        return is_optimal_maze_policy(step, task_env).optimal
-    raise ValueError(f"no optimality check for {type(unwrapped).__name__}")
 
 
 def _eval_obs_fn(task_env: gym.Env):

@@ -22,6 +22,8 @@ def bench_command(args: argparse.Namespace) -> int:
         args.flat_budget or args.budget,
         args.flat_seeds,
         check_freq=args.check_freq,
+        rule=args.rule,
+        params=args.param,
     )
     todo = pending_cells(cells, args.out)
     print(f"{len(cells)} cells, {len(cells) - len(todo)} finished, {len(todo)} to run")

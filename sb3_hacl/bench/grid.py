@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, Optional
 
 from sb3_hacl.bench.cells import FLAT_METHODS, Cell, load_cell_result, nocl_source, run_cell
+from sb3_hacl.bench.methods import BASELINE_TASKS
 
 
 def make_cells(
@@ -23,13 +24,22 @@ def make_cells(
     flat_budget: int,
     flat_seeds: Optional[Sequence[int]] = None,
     check_freq: int = 12_000,
+    rule: str = "stays-solved",
+    params: Sequence[tuple[str, Any]] = (),
 ) -> list[Cell]:
-    """The grid's cells; flat baselines get ``flat_budget`` and ``flat_seeds`` (default: ``seeds``)."""
+    """
+    The grid's cells; the plain SB3 agents (``ppo``, ``a2c``, ``dqn``) get ``flat_budget`` and
+    ``flat_seeds`` (default: ``seeds``), every other method ``hacl_budget`` and ``seeds``. A method
+    that does not run on a task (HER on the chain) is left out of it. ``params`` go to the baselines.
+    """
     cells = []
     for task, method in itertools.product(tasks, methods):
+        if task not in BASELINE_TASKS.get(method, (task,)):
+            continue
         flat = method in FLAT_METHODS
         for seed in flat_seeds if flat and flat_seeds is not None else seeds:
-            cells.append(Cell(task, method, seed, flat_budget if flat else hacl_budget, check_freq))
+            budget = flat_budget if flat else hacl_budget
+            cells.append(Cell(task, method, seed, budget, check_freq, rule=rule, params=tuple(params)))
     return cells
 
 

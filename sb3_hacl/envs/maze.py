@@ -89,6 +89,11 @@ class GridMazeEnv(gym.Env):
         row, col = self._cell.tolist()
         return np.array((col, row), dtype=float)
 
+    def goal_position(self) -> np.ndarray:
+        """The goal cell's position ``(x, y) = (column, row)`` as floats (HER's desired goal)."""
+        row, col = self.layout.goal
+        return np.array((col, row), dtype=float)
+
     def position_adjacency(self) -> tuple[np.ndarray, np.ndarray]:
         """
         Ground truth of the position space: every free cell's position and the index pairs of

@@ -197,3 +197,43 @@ def is_optimal_maze_policy(step_fn: PolicyStep, env: Any, initial_state: Hashabl
         if truncated:
             break
     return OptimalityResult(False, target, None)
+
+
+def sample_chain_policy(
+    step_fn: Callable[[Any, Any], tuple[int, Any]],
+    n_states: int = 17,
+    episodes: int = 1000,
+    max_episode_steps: int = 500,
+    seed: int = 0,
+    initial_state: Any = None,
+) -> OptimalityResult:
+    """
+    A sampled optimality check on the chain, for policies whose state cannot be enumerated (an
+    LSTM's): play ``episodes`` episodes of the real dynamics and require ``RIGHT`` before
+    ``s_{N-1}`` is visited and ``LEFT`` after, at every step of every episode.
+
+    It is weaker than :func:`is_optimal_chain_policy` (it can miss a deviation in a history it
+    never samples), so it errs in the checked policy's favour.
+
+    :param step_fn: ``step_fn(observation, policy_state) -> (action, next_policy_state)``; the
+        state needs not be hashable
+    :param n_states: number of chain states N
+    :param episodes: episodes to sample
+    :param max_episode_steps: the env's step limit (an episode cut there without a deviation is fine)
+    :param seed: seed of the ``RIGHT`` outcomes
+    :param initial_state: the policy state at the episode start
+    """
+    rng = np.random.default_rng(seed)
+    top, checked = n_states - 1, 0
+    for _ in range(episodes):
+        state, visited, policy_state = 1, False, initial_state
+        for _ in range(max_episode_steps):
+            action, policy_state = step_fn(state, policy_state)
+            checked += 1
+            if int(action) != (LEFT if visited else RIGHT):
+                return OptimalityResult(False, checked, (state, visited, None, int(action)))
+            state = min(state + 1, top) if action == RIGHT and rng.random() < 0.5 else state - 1
+            visited = visited or state == top
+            if state == 0:
+                break
+    return OptimalityResult(True, checked)

@@ -1,0 +1,218 @@
+"""
+The benchmark's methods, each behind one small interface (:class:`MethodRun`) so that every one is
+trained, checked and counted the same way: HACL and its ablations, the plain SB3 agents, and the
+exploration baselines of :mod:`sb3_hacl.exploration`.
+
+Baselines (their defaults, :data:`BASELINE_DEFAULTS`, come from the recorded sweep in
+``docs/results/sweeps``):
+
+- ``ppo-count``: PPO (``EXECUTOR_DEFAULTS["ppo"]``) with ``beta / sqrt(n(cell))`` over the cells
+  of HACL's position function (:class:`~sb3_hacl.exploration.VecCountBonus`);
+- ``ppo-rnd``: the same PPO with random network distillation (:class:`~sb3_hacl.exploration.RNDCallback`);
+  its warm-up steps are frames;
+- ``dqn-her``: DQN (``EXECUTOR_DEFAULTS["dqn"]``) with ``HerReplayBuffer``, the task's goal
+  position as the desired goal (:class:`~sb3_hacl.exploration.GoalPositionEnv`); mazes only;
+- ``rppo-count``: sb3-contrib's ``RecurrentPPO`` with the count bonus: on the chain, the flat
+  agent that can represent the optimal policy at all (a reactive one never can). Its chain check
+  samples episodes (:func:`~sb3_hacl.envs.optimality.sample_chain_policy`): an LSTM state cannot
+  be enumerated, so the check errs in its favour.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Optional
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3 import A2C, DQN, PPO, HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv, is_optimal_chain_policy, is_optimal_maze_policy
+from sb3_hacl.envs.optimality import sample_chain_policy
+from sb3_hacl.exploration import GoalPositionEnv, RNDCallback, make_count_bonus_env
+from sb3_hacl.hacl import EXECUTOR_DEFAULTS
+
+#: the baselines' settings; ``--param key=value`` overrides them (the sweeps do)
+BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo-count": {"beta": 0.1, "cell_size": 1.0},
+    "ppo-rnd": {"int_coef": 1.0, "ext_coef": 2.0, "warmup_steps": 1024},
+    "dqn-her": {"n_sampled_goal": 4},
+    "rppo-count": {"beta": 0.1, "cell_size": 1.0, "lstm_hidden_size": 32},
+}
+BASELINE_METHODS = tuple(BASELINE_DEFAULTS)
+#: which tasks each baseline runs on (the chain has no goal position for HER)
+BASELINE_TASKS: dict[str, tuple[str, ...]] = {"dqn-her": ("maze15", "maze20")}
+
+PolicyStep = Callable[[Any, Any], tuple[int, Any]]
+
+
+class MethodRun:
+    """
+    One training run of a method, as the benchmark drives it.
+
+    :param model: the SB3 model that trains
+    :param callbacks: callbacks that are part of the method (RND's), given to every ``learn``
+    """
+
+    def __init__(self, model: BaseAlgorithm, callbacks: Optional[list[BaseCallback]] = None) -> None:
+        self.model = model
+        self.callbacks = callbacks or []
+
+    @property
+    def frames(self) -> int:
+        """Every environment step so far."""
+        return int(self.model.num_timesteps)
+
+    def learn(self, total_frames: int, callback: BaseCallback) -> None:
+        """Train on until ``total_frames`` frames in all."""
+        remaining = total_frames - self.frames
+        if remaining > 0:
+            callbacks = CallbackList([*self.callbacks, callback]) if self.callbacks else callback
+            self.model.learn(remaining, callback=callbacks, reset_num_timesteps=False)
+
+    def step_fn(self) -> PolicyStep:
+        """The greedy policy as ``step(obs, state) -> (action, state)``."""
+
+        def step(obs: Any, state: Any) -> tuple[int, Any]:
+            return int(self.model.predict(obs, deterministic=True)[0]), None
+
+        return step
+
+    def check_env(self, task_env: gym.Env) -> gym.Env:
+        """The env the greedy policy is checked on (the task env, or a view of it)."""
+        return task_env
+
+    def check(self, task_env: gym.Env) -> Optional[dict[str, Any]]:
+        """Is the greedy policy exactly optimal (``None``: nothing to check yet)?"""
+        return {"optimal": bool(exact_check(self.step_fn(), self.check_env(task_env)))}
+
+    def final(self) -> dict[str, Any]:
+        """What the result file records of the run's end state."""
+        return {}
+
+    def close(self) -> None:
+        self.model.get_env().close()  # type: ignore[union-attr]
+
+
+def exact_check(step: PolicyStep, env: gym.Env) -> bool:
+    """The exact optimality check of the chain or a maze, for a flat policy."""
+    unwrapped = env.unwrapped
+    if isinstance(unwrapped, StochasticChainEnv):
+        return is_optimal_chain_policy(step, n_states=unwrapped.n_states).optimal
+    if isinstance(unwrapped, GridMazeEnv):
+        return is_optimal_maze_policy(step, env).optimal
+    raise ValueError(f"no optimality check for {type(unwrapped).__name__}")
+
+
+class RNDRun(MethodRun):
+    """PPO with RND: its warm-up's random steps count as frames."""
+
+    def __init__(self, model: BaseAlgorithm, rnd: RNDCallback) -> None:
+        super().__init__(model, [rnd])
+        self.rnd = rnd
+
+    @property
+    def frames(self) -> int:
+        return int(self.model.num_timesteps) + self.rnd.warmup_frames
+
+
+class HERRun(MethodRun):
+    """DQN with HER: checked on the goal-env view of the task, the task's goal desired."""
+
+    def check_env(self, task_env: gym.Env) -> gym.Env:
+        return GoalPositionEnv(task_env)
+
+
+class RecurrentRun(MethodRun):
+    """RecurrentPPO: the LSTM state travels with the policy state; the chain check samples episodes."""
+
+    def step_fn(self) -> PolicyStep:
+        def step(obs: Any, state: Any) -> tuple[int, Any]:
+            lstm, start = (None, True) if state is None else (state, False)
+            action, lstm = self.model.predict(obs, state=lstm, episode_start=np.array([start]), deterministic=True)
+            return int(np.asarray(action).reshape(-1)[0]), lstm
+
+        return step
+
+    def check(self, task_env: gym.Env) -> Optional[dict[str, Any]]:
+        unwrapped = task_env.unwrapped
+        if isinstance(unwrapped, StochasticChainEnv):
+            result = sample_chain_policy(self.step_fn(), n_states=unwrapped.n_states, episodes=1000)
+            return {"optimal": result.optimal, "check": "sampled, 1000 episodes"}
+        return super().check(task_env)
+
+
+def baseline_params(method: str, params: dict[str, Any]) -> dict[str, Any]:
+    """The method's settings: its defaults with ``params`` over them (unknown names refused)."""
+    defaults = BASELINE_DEFAULTS[method]
+    unknown = set(params) - set(defaults)
+    if unknown:
+        raise ValueError(f"{method} has no parameter(s) {sorted(unknown)}; it has {sorted(defaults)}")
+    return {**defaults, **params}
+
+
+def make_flat_run(method: str, env_id: str, n_envs: int, seed: int) -> MethodRun:
+    """A plain SB3 agent (``ppo``, ``a2c``, ``dqn``) with the executor's settings."""
+    algo: Any = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[method]
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed)
+    return MethodRun(algo("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS[method]))
+
+
+def _ppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
+    venv = make_count_bonus_env(env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed)
+    return MethodRun(PPO("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["ppo"]))
+
+
+def _ppo_rnd(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed)
+    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["ppo"])
+    return RNDRun(model, RNDCallback(settings["int_coef"], settings["ext_coef"], warmup_steps=settings["warmup_steps"]))
+
+
+def _dqn_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, wrapper_class=GoalPositionEnv)
+    her = {"n_sampled_goal": settings["n_sampled_goal"], "goal_selection_strategy": "future"}
+    model = DQN(
+        "MultiInputPolicy",
+        venv,
+        seed=seed,
+        verbose=0,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs=her,
+        **EXECUTOR_DEFAULTS["dqn"],
+    )
+    return HERRun(model)
+
+
+def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
+    from sb3_contrib import RecurrentPPO
+
+    venv = make_count_bonus_env(env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed)
+    kwargs = dict(EXECUTOR_DEFAULTS["ppo"])
+    # one small LSTM shared by actor and critic: one bit of memory is what the chain needs, and
+    # the default pair of 256-unit LSTMs runs at a seventh of the speed here
+    kwargs["policy_kwargs"] = {
+        **kwargs["policy_kwargs"],
+        "lstm_hidden_size": int(settings["lstm_hidden_size"]),
+        "shared_lstm": True,
+        "enable_critic_lstm": False,
+    }
+    return RecurrentRun(RecurrentPPO("MlpLstmPolicy", venv, seed=seed, verbose=0, **kwargs))
+
+
+_BUILDERS: dict[str, Callable[[str, int, int, dict[str, Any]], MethodRun]] = {
+    "ppo-count": _ppo_count,
+    "ppo-rnd": _ppo_rnd,
+    "dqn-her": _dqn_her,
+    "rppo-count": _rppo_count,
+}
+
+
+def make_baseline_run(method: str, env_id: str, n_envs: int, seed: int, params: dict[str, Any]) -> MethodRun:
+    """One of :data:`BASELINE_METHODS` on ``env_id``, with its settings (:func:`baseline_params`)."""
+    if method not in _BUILDERS:
+        raise ValueError(f"unknown baseline {method!r}; baselines: {list(BASELINE_METHODS)}")
+    return _BUILDERS[method](env_id, n_envs, seed, baseline_params(method, params))
