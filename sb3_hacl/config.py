@@ -65,6 +65,19 @@ class HACLConfig:
     :param sync_interval: steps between state pushes to out-of-process envs
     :param fixed_targets: NoCL: a fixed target set (macro indices of ``fixed_graph``), never expanded
     :param fixed_graph: NoCL: path of a saved state graph providing the hierarchy
+    :param planning: our extension: the high level plans on the state graph instead of asking the
+        tabular conductors. An option's subgoal is the first target (or the destination) on a
+        shortest path of transitions from the agent's macro-state to the destination: HC-explore's
+        target, or, for HC-exploit, the macro-state of the best extrinsic reward seen so far
+        (before any, HC-exploit envs head for random frontier targets while training, and the
+        conductor decides at evaluation). It assumes that the reward depends on where the agent
+        is (goal-reaching navigation), which is not true of the chain
+    :param probe_steps: with ``planning``, an env that has reached its frontier target explores
+        next: its following option's subgoal is a *probe*, a point ``probe_distance * delta`` from
+        the agent in a random direction, reached within ``delta`` or given up after
+        ``probe_steps`` steps (Go-Explore's "return, then explore"; a planner that only walks to
+        known targets finds nothing new). 0 turns probes off; they need the relative encoding
+    :param probe_distance: a probe's distance from the agent, in units of ``delta``
     """
 
     delta: float = math.sqrt(2)
@@ -98,6 +111,9 @@ class HACLConfig:
     sync_interval: int = 256
     fixed_targets: Optional[tuple[int, ...]] = None
     fixed_graph: Optional[str] = None
+    planning: bool = False
+    probe_steps: int = 10
+    probe_distance: float = 2.0
 
     def __post_init__(self) -> None:
         check_float("delta", self.delta, minimum=0.0)
@@ -138,6 +154,10 @@ class HACLConfig:
         check_int("seed_episodes", self.seed_episodes, minimum=0)
         check_int("conductor_n_steps", self.conductor_n_steps, minimum=1)
         check_int("sync_interval", self.sync_interval, minimum=1)
+        if not isinstance(self.planning, bool):
+            raise TypeError(f"planning must be True or False, got {type(self.planning).__name__} {self.planning!r}")
+        check_int("probe_steps", self.probe_steps, minimum=0)
+        check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
         if (self.fixed_targets is None) != (self.fixed_graph is None):
             raise ValueError("fixed_targets and fixed_graph (NoCL) must be given together")
 

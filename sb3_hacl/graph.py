@@ -52,6 +52,8 @@ class StateGraph:
         self._capacity_warned = False
         self._cache: dict[bytes, int] = {}
         self._cache_n = -1
+        self._version = 0  # changes whenever a macro-state or an edge is added
+        self._hops: dict[int, tuple[int, np.ndarray]] = {}
 
     # --- read access ---------------------------------------------------------------------------
     @property
@@ -100,6 +102,31 @@ class StateGraph:
         if not 0 <= index < self._n:
             raise IndexError(f"macro-state index {index} out of range 0..{self._n - 1}")
         return np.flatnonzero(self._adjacency[index, : self._n])
+
+    def hops_to(self, destination: int) -> np.ndarray:
+        """
+        Edge counts of the shortest paths from every macro-state to ``destination`` (breadth-first
+        over the transitions; -1 where none leads there). Cached until the graph changes.
+        """
+        if not 0 <= destination < self._n:
+            raise IndexError(f"macro-state index {destination} out of range 0..{self._n - 1}")
+        cached = self._hops.get(destination)
+        if cached is not None and cached[0] == self._version:
+            return cached[1]
+        adjacency = self._adjacency[: self._n, : self._n]
+        hops = np.full(self._n, -1, dtype=np.int64)
+        hops[destination] = 0
+        frontier = np.zeros(self._n, dtype=bool)
+        frontier[destination] = True
+        distance = 0
+        while frontier.any():
+            distance += 1
+            frontier = adjacency[frontier].any(axis=0) & (hops < 0)
+            hops[frontier] = distance
+        if len(self._hops) > 64:
+            self._hops = {}
+        self._hops[destination] = (self._version, hops)
+        return hops
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """
@@ -165,8 +192,12 @@ class StateGraph:
                 indices = self._nearest(used, self._positions[: self._n])[0]
             src, dst = indices[:-1], indices[1:]
             moved = src != dst
+            if added or not self._adjacency[src[moved], dst[moved]].all():
+                self._version += 1
             self._adjacency[src[moved], dst[moved]] = True
             self._adjacency[dst[moved], src[moved]] = True
+        elif added:
+            self._version += 1
         return added
 
     def _add_macros(self, points: np.ndarray) -> tuple[int, Optional[np.ndarray]]:

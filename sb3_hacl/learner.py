@@ -81,6 +81,9 @@ class HACLLearner:
             ),
         }
         self.seed_frames = 0
+        #: the best one-step extrinsic reward reported so far and where the agent was (the planner's destination)
+        self.best_reward = 0.0
+        self.best_reward_position: Optional[tuple[float, ...]] = None
         self._pending: dict[int, list[Decision]] = {}
         self._option_stats: deque[tuple[bool, int]] = deque(maxlen=500)
         self._capacity_warned = False
@@ -102,6 +105,42 @@ class HACLLearner:
         """Slots HC-explore draws its target from: the last ``n`` of the live target set."""
         n_live = self.n_live
         return list(range(max(0, n_live - self.config.sample_window), n_live))
+
+    def slot_of(self, macro: int) -> Optional[int]:
+        """The live target slot holding macro-state ``macro`` (``None`` if it is not a live target)."""
+        targets = self.targets.targets
+        for slot in range(self.n_live):
+            if targets[slot] == macro:
+                return slot
+        return None
+
+    # --- the planner (config.planning) ------------------------------------------------------------------
+    def reward_macro(self) -> int:
+        """The macro-state nearest where the best extrinsic reward was seen (-1 before any)."""
+        if self.best_reward_position is None or self.graph.n_macros == 0:
+            return -1
+        return self.graph.nearest_index(np.asarray(self.best_reward_position, dtype=float))
+
+    def next_on_path(self, start: int, destination: int) -> int:
+        """
+        The first live target, or ``destination`` itself, after ``start`` on a shortest path of
+        transitions from ``start`` to ``destination`` (``destination`` when they coincide; -1 when
+        no path joins them). Among equally short continuations the nearest macro-state is taken.
+        """
+        graph = self.graph
+        hops = graph.hops_to(destination)
+        if hops[start] < 0:
+            return -1
+        live = set(self.targets.targets[: self.n_live])
+        adjacency, positions = graph.adjacency, graph.positions
+        current = start
+        while current != destination:
+            closer = np.flatnonzero(adjacency[current] & (hops == hops[current] - 1))
+            offsets = positions[closer] - positions[current]
+            current = int(closer[np.argmin(np.einsum("ij,ij->i", offsets, offsets))])
+            if current in live:
+                return current
+        return destination
 
     # --- seeding -----------------------------------------------------------------------------------
     def seed(self, trajectories: Sequence[np.ndarray], frames: int) -> None:
@@ -140,13 +179,30 @@ class HACLLearner:
         """
         self._check_report(report)
         self._option_stats.append((bool(report.reached), int(report.steps)))
-        if report.action is None:  # no target set yet: nothing was decided
+        if report.reward > self.best_reward and report.reward_position is not None:
+            self.best_reward, self.best_reward_position = float(report.reward), tuple(report.reward_position)
+        if report.action is not None:
+            self._train_conductor(env_index, report)
+        elif report.planned:
+            self.targets.record_decisions(1)
+        else:  # no target set yet: nothing was decided
             return ()
+        role = report.role
+        added: tuple[int, ...] = ()
+        if role == EXPLORE and report.hl_end and not self.fixed_targets and report.target_macro >= 0:
+            self.targets.record_attempt(report.target_macro, bool(report.target_reached))
+            added = self._maybe_expand(frames)
+        elif role == EXPLOIT and report.hl_end and not self.fixed_targets and self.config.n_explore == 0:
+            added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
+        return added
+
+    def _train_conductor(self, env_index: int, report: OptionReport) -> None:
+        """Queue the decision; update the conductor at the end of its high-level episode or every ``conductor_n_steps``."""
         role = report.role
         reward = float(
             explore_reward(report.target_reached, report.extrinsic, self.config.c1) if role == EXPLORE else report.extrinsic
         )
-        decision = Decision(report.target, report.previous, report.action, report.n_live, reward)
+        decision = Decision(report.target, report.previous, report.action, report.n_live, reward)  # type: ignore[arg-type]
         pending = self._pending.setdefault(env_index, [])
         pending.append(decision)
         self.targets.record_decisions(1)
@@ -155,13 +211,6 @@ class HACLLearner:
             bootstrap = 0.0 if report.hl_terminal else conductor.value(report.target, report.next_previous)
             conductor.update(pending, bootstrap)
             pending.clear()
-        added: tuple[int, ...] = ()
-        if role == EXPLORE and report.hl_end and not self.fixed_targets:
-            self.targets.record_attempt(report.target_macro, bool(report.target_reached))
-            added = self._maybe_expand(frames)
-        elif role == EXPLOIT and report.hl_end and not self.fixed_targets and self.config.n_explore == 0:
-            added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
-        return added
 
     def _check_report(self, report: OptionReport) -> None:
         """Reports come from our wrappers; one that cannot be theirs is refused, naming the field."""
@@ -220,6 +269,7 @@ class HACLLearner:
             "graph": self.graph.state_dict(),
             "targets": list(self.targets.targets),
             "conductors": {role: c.live_state(n_live) for role, c in self.conductors.items()},
+            "reward": self.reward_state(),
         }
 
     def load_snapshot(self, snapshot: dict[str, Any]) -> None:
@@ -228,6 +278,22 @@ class HACLLearner:
         self.targets.targets = list(snapshot["targets"])
         for role, state in snapshot["conductors"].items():
             self.conductors[role].load_live_state(state)
+        self.load_reward_state(snapshot.get("reward"))
+
+    def reward_state(self) -> dict[str, Any]:
+        """The best reward seen and where, as JSON-able values."""
+        position = None if self.best_reward_position is None else [float(v) for v in self.best_reward_position]
+        return {"value": self.best_reward, "position": position}
+
+    def load_reward_state(self, state: Optional[dict[str, Any]]) -> None:
+        """Restore :meth:`reward_state` (``None``: files written before it existed, no reward known)."""
+        if state is None or state.get("position") is None:
+            self.best_reward, self.best_reward_position = 0.0, None
+            return
+        position = tuple(float(v) for v in state["position"])
+        if not all(math.isfinite(v) for v in position) or not math.isfinite(float(state["value"])):
+            raise ValueError(f"the saved best reward {state!r} is not finite")
+        self.best_reward, self.best_reward_position = float(state["value"]), position
 
     def fingerprint(self) -> str:
         """A short digest of the graph, the target set and the conductor tables (to compare two learners)."""
@@ -250,6 +316,7 @@ class HACLLearner:
             "targets": self.targets.state_dict(),
             "conductors": {role: c.state_dict() for role, c in self.conductors.items()},
             "seed_frames": self.seed_frames,
+            "reward": self.reward_state(),
         }
 
     @classmethod
@@ -262,4 +329,5 @@ class HACLLearner:
         for role, conductor_state in state["conductors"].items():
             learner.conductors[role].load_state_dict(conductor_state)
         learner.seed_frames = int(state["seed_frames"])
+        learner.load_reward_state(state.get("reward"))
         return learner

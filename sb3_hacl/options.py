@@ -23,6 +23,8 @@ from sb3_hacl.learner import EXPLORE, HACLLearner
 
 #: Bound of the relative goal boxes (positions are scaled; anything sane is far inside).
 _GOAL_BOUND = 1e6
+#: ``OptionState.subgoal_macro`` of a probe: a point beyond the known graph, not a macro-state
+PROBE = -2
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,9 @@ class OptionReport:
     :param hl_end: the high-level episode ended with this option
     :param hl_terminal: ... and ended for good (no bootstrap)
     :param next_previous: the previous-subgoal slot for the next decision
+    :param planned: the subgoal came from the graph planner (``config.planning``), not a conductor
+    :param reward: the largest positive extrinsic reward of one step of the option (0 without one)
+    :param reward_position: the agent's position at that step (``None`` without one)
     """
 
     role: str
@@ -57,6 +62,9 @@ class OptionReport:
     hl_end: bool
     hl_terminal: bool
     next_previous: int
+    planned: bool = False
+    reward: float = 0.0
+    reward_position: Optional[tuple[float, ...]] = None
 
     def __deepcopy__(self, memo: dict) -> OptionReport:
         # immutable: SB3's DummyVecEnv deep-copies every info each step, and a copy buys nothing
@@ -68,19 +76,33 @@ class OptionState:
     """Where one env stands in the hierarchy.
 
     :param previous: slot of the last reached subgoal (``max_targets`` = START before any)
-    :param subgoal: slot of the current subgoal (``None`` before the target set exists)
-    :param target: HC-explore's target slot (``None`` for HC-exploit)
+    :param subgoal: target slot of the current subgoal (``None`` before the target set exists, and
+        for a planned subgoal outside the target set)
+    :param subgoal_macro: the current subgoal's macro-state (-1 without a subgoal)
+    :param target: HC-explore's target slot (``None`` for HC-exploit, but for the frontier target
+        of a planning HC-exploit env before any reward)
     :param steps: executor steps in the current option
     :param extrinsic: extrinsic reward accumulated in the current option
     :param target_hit: HC-explore's target was reached during the current option
+    :param planned: the graph planner chose the current subgoal
+    :param reward: the largest positive one-step extrinsic reward of the current option
+    :param reward_position: where the agent was at that step
+    :param probe: the probe point while ``subgoal_macro == PROBE``
+    :param probe_due: the next option probes (the env has just reached its frontier target)
     """
 
     previous: int
     subgoal: Optional[int] = None
+    subgoal_macro: int = -1
     target: Optional[int] = None
     steps: int = 0
     extrinsic: float = 0.0
     target_hit: bool = False
+    planned: bool = False
+    reward: float = 0.0
+    reward_position: Optional[tuple[float, ...]] = None
+    probe: Optional[np.ndarray] = None
+    probe_due: bool = False
 
 
 def new_episode(learner: HACLLearner, role: str, rng: np.random.Generator) -> OptionState:
@@ -92,35 +114,105 @@ def new_episode(learner: HACLLearner, role: str, rng: np.random.Generator) -> Op
     return state
 
 
-def decide(learner: HACLLearner, role: str, state: OptionState, rng: np.random.Generator, deterministic: bool) -> None:
-    """Start an option: the conductor of ``role`` picks the subgoal slot (none without targets)."""
+def decide(
+    learner: HACLLearner,
+    role: str,
+    state: OptionState,
+    rng: np.random.Generator,
+    deterministic: bool,
+    nearest: int = -1,
+    position: Optional[np.ndarray] = None,
+) -> None:
+    """
+    Start an option: the graph planner (``config.planning``) or the conductor of ``role`` picks the
+    subgoal (none without targets).
+
+    :param nearest: the agent's macro-state (the planner's start; -1 if unknown)
+    :param position: the agent's position (where a probe starts; ``None``: no probe)
+    """
     state.steps, state.extrinsic, state.target_hit = 0, 0.0, False
+    state.reward, state.reward_position, state.planned = 0.0, None, False
     if not learner.ready:
-        state.subgoal = None
+        state.subgoal, state.subgoal_macro = None, -1
         return
     n_live = learner.n_live
+    config = learner.config
+    if config.planning and role != EXPLORE and state.target is not None and nearest == learner.targets.targets[state.target]:
+        state.target, state.probe_due = None, True  # a frontier target reached before any reward: explore there
+    if config.planning and state.probe_due and position is not None:
+        state.probe_due = False
+        if config.probe_steps > 0 and config.goal_encoding == "relative":
+            direction = rng.normal(size=len(position))
+            distance = config.probe_distance * config.delta
+            norm = max(float(np.linalg.norm(direction)), 1e-12)
+            state.probe = np.asarray(position, dtype=float) + direction * (distance / norm)
+            state.subgoal, state.subgoal_macro, state.planned = None, PROBE, True
+            return
     if state.target is None and role == EXPLORE:
-        slots = learner.explore_slots()
-        state.target = slots[int(rng.integers(len(slots)))]
+        state.target = _draw_frontier_target(learner, rng)
+    if config.planning and _plan(learner, role, state, rng, deterministic, nearest):
+        return
     target = 0 if role != EXPLORE else state.target
     state.subgoal = learner.conductors[role].act(target, state.previous, n_live, rng, deterministic)  # type: ignore[arg-type]
+    state.subgoal_macro = learner.macro_of_slot(state.subgoal)
 
 
-def advance(learner: HACLLearner, state: OptionState, nearest: int, extrinsic: float) -> tuple[bool, bool]:
+def _draw_frontier_target(learner: HACLLearner, rng: np.random.Generator) -> int:
+    slots = learner.explore_slots()
+    return slots[int(rng.integers(len(slots)))]
+
+
+def _plan(
+    learner: HACLLearner, role: str, state: OptionState, rng: np.random.Generator, deterministic: bool, nearest: int
+) -> bool:
     """
-    Account for one executor step that ended with the agent nearest to macro-state ``nearest``.
+    The planner's subgoal: the first target (or the destination) on a shortest path from
+    ``nearest`` to HC-explore's target or to HC-exploit's best reward. Returns ``False`` where it
+    has no answer (no path, or HC-exploit at evaluation before any reward): the conductor decides.
+    """
+    if nearest < 0:
+        return False
+    targets = learner.targets.targets
+    if role == EXPLORE:
+        destination = targets[state.target]  # type: ignore[index]
+    else:
+        destination = learner.reward_macro()
+        if destination < 0:
+            if deterministic:
+                return False
+            # no reward seen yet: head for the frontier like HC-explore (these envs explore too)
+            if state.target is None:
+                state.target = _draw_frontier_target(learner, rng)
+            destination = targets[state.target]
+    macro = learner.next_on_path(nearest, destination)
+    if macro < 0:
+        return False
+    state.subgoal, state.subgoal_macro, state.planned = learner.slot_of(macro), macro, True
+    return True
+
+
+def advance(
+    learner: HACLLearner, state: OptionState, nearest: int, extrinsic: float, position: Optional[np.ndarray] = None
+) -> tuple[bool, bool]:
+    """
+    Account for one executor step that ended with the agent nearest to macro-state ``nearest``
+    (at ``position``, which a probe needs).
 
     :return: ``(reached, exceeded)`` for this step
     """
     state.steps += 1
     state.extrinsic += extrinsic
+    config = learner.config
+    if state.subgoal_macro == PROBE:
+        offset = np.asarray(position, dtype=float) - state.probe if position is not None else None
+        reached = offset is not None and float(offset @ offset) <= config.delta**2
+        return reached, not reached and state.steps >= config.probe_steps
     reached = False
     if nearest >= 0:
-        targets = learner.targets.targets
-        reached = state.subgoal is not None and nearest == targets[state.subgoal]
-        if state.target is not None and nearest == targets[state.target]:
+        reached = state.subgoal_macro >= 0 and nearest == state.subgoal_macro
+        if state.target is not None and nearest == learner.targets.targets[state.target]:
             state.target_hit = True
-    exceeded = not reached and state.steps >= learner.config.option_steps
+    exceeded = not reached and state.steps >= config.option_steps
     return reached, exceeded
 
 
@@ -176,18 +268,23 @@ class ExecutorObservation:
         observation: Any,
         encoder: GoalEncoder,
         learner: HACLLearner,
-        subgoal_slot: Optional[int],
+        subgoal: int,
         position: np.ndarray,
         nearest: int,
+        probe: Optional[np.ndarray] = None,
     ) -> Any:
-        """One executor observation; the flat layout has the goals written straight into it (the per-step path)."""
+        """
+        One executor observation (``subgoal``: the subgoal's macro-state, -1 for none, or
+        :data:`PROBE` with the ``probe`` point); the flat layout has the goals written straight into
+        it (the per-step path).
+        """
         if self.layout == "dict":
-            desired, achieved = encoder.encode(learner, subgoal_slot, position, nearest)
+            desired, achieved = encoder.encode(learner, subgoal, position, nearest, probe)
             return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
         goal_dim = encoder.goal_dim
         out = np.zeros(2 * goal_dim + self._task_dim, dtype=np.float32)
         achieved, desired = out[:goal_dim], out[goal_dim : 2 * goal_dim]
-        encoder.encode_into(learner, subgoal_slot, position, nearest, achieved=achieved, desired=desired)
+        encoder.encode_into(learner, subgoal, position, nearest, achieved=achieved, desired=desired, probe=probe)
         if self._discrete_n is not None:  # the paper's tasks: the one-hot gymnasium's flatten gives, written in place
             out[2 * goal_dim + int(observation)] = 1.0
         else:
@@ -247,27 +344,32 @@ class GoalEncoder:
         return self.max_macros if self.encoding == "onehot" else self.position_dim
 
     def encode(
-        self, learner: HACLLearner, subgoal_slot: Optional[int], position: np.ndarray, nearest: int
+        self, learner: HACLLearner, subgoal: int, position: np.ndarray, nearest: int, probe: Optional[np.ndarray] = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """``(desired_goal, achieved_goal)`` of the agent at ``position`` (nearest macro-state ``nearest``, -1 for none)."""
+        """
+        ``(desired_goal, achieved_goal)`` of the agent at ``position`` (nearest macro-state
+        ``nearest``, -1 for none), with the subgoal macro-state ``subgoal`` (-1 for none, or
+        :data:`PROBE` for the point ``probe``).
+        """
         desired = np.zeros(self.goal_dim, dtype=np.float32)
         achieved = np.zeros(self.goal_dim, dtype=np.float32)
-        self.encode_into(learner, subgoal_slot, position, nearest, achieved=achieved, desired=desired)
+        self.encode_into(learner, subgoal, position, nearest, achieved=achieved, desired=desired, probe=probe)
         return desired, achieved
 
     def encode_into(
         self,
         learner: HACLLearner,
-        subgoal_slot: Optional[int],
+        subgoal: int,
         position: np.ndarray,
         nearest: int,
         achieved: np.ndarray,
         desired: np.ndarray,
+        probe: Optional[np.ndarray] = None,
     ) -> None:
         """:meth:`encode` into two zero-filled float32 arrays (views of a flat observation)."""
         if self.encoding == "onehot":
-            if subgoal_slot is not None:
-                desired[learner.macro_of_slot(subgoal_slot)] = 1.0
+            if subgoal >= 0:
+                desired[subgoal] = 1.0
             if nearest >= 0:
                 achieved[nearest] = 1.0
             return
@@ -276,15 +378,14 @@ class GoalEncoder:
         # rounded to float32. Plain Python floats are float64, and the slice assignments round.
         achieved[:] = position
         achieved *= self.scale
-        if subgoal_slot is not None:
+        if subgoal >= 0 or (subgoal == PROBE and probe is not None):
             scale = self.scale
-            goal = self._goal_position(learner, subgoal_slot)
+            goal = self._goal_position(learner, subgoal) if subgoal >= 0 else probe.tolist()  # type: ignore[union-attr]
             desired[:] = [(g - p) * scale for g, p in zip(goal, position.tolist(), strict=True)]
 
-    def _goal_position(self, learner: HACLLearner, subgoal_slot: int) -> list[float]:
+    def _goal_position(self, learner: HACLLearner, macro: int) -> list[float]:
         # The subgoal changes once per option, the agent every step: remember the last goal's
         # position. A macro-state never moves, so (graph object, macro index) identifies it.
-        macro = learner.macro_of_slot(subgoal_slot)
         graph = learner.graph
         if graph is not self._goal_graph or macro != self._goal_macro:
             self._goal_graph, self._goal_macro = graph, macro

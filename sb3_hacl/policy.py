@@ -72,9 +72,9 @@ class HierarchicalPolicy:
     growth).
 
     :meth:`predict` has SB3's signature and carries each env's option in ``state``: a one-element
-    tuple holding an int array ``(n_envs, 3)`` (previous-subgoal slot, subgoal slot or -1, steps in
-    the option), as ``RecurrentPPO`` carries its LSTM state, so ``stable_baselines3.common.evaluation.evaluate_policy``
-    works on an env built by :func:`make_eval_env`.
+    tuple holding an int array ``(n_envs, 4)`` (previous-subgoal slot, subgoal slot or -1, subgoal
+    macro-state or -1, steps in the option), as ``RecurrentPPO`` carries its LSTM state, so
+    ``stable_baselines3.common.evaluation.evaluate_policy`` works on an env built by :func:`make_eval_env`.
 
     :param executor: the trained SB3 model (observation ``Dict(observation, desired_goal, achieved_goal)``)
     :param learner: the learner state (graph, target set, conductors, config)
@@ -123,9 +123,9 @@ class HierarchicalPolicy:
         return self.learner.config
 
     def initial_state(self, n_envs: int) -> np.ndarray:
-        state = np.zeros((n_envs, 3), dtype=np.int64)
+        state = np.zeros((n_envs, 4), dtype=np.int64)
         state[:, 0] = self.config.max_targets
-        state[:, 1] = -1
+        state[:, 1:3] = -1
         return state
 
     def predict(
@@ -154,7 +154,7 @@ class HierarchicalPolicy:
         if state is None:
             new_state = self.initial_state(n_envs)
         else:
-            new_state = np.array(state[0] if isinstance(state, tuple) else state, dtype=np.int64).reshape(n_envs, 3)
+            new_state = np.array(state[0] if isinstance(state, tuple) else state, dtype=np.int64).reshape(n_envs, 4)
         if episode_start is not None:
             starts = np.asarray(episode_start, dtype=bool).reshape(-1)
             new_state[starts] = self.initial_state(int(starts.sum()))
@@ -164,22 +164,24 @@ class HierarchicalPolicy:
             option = OptionState(
                 previous=int(new_state[i, 0]),
                 subgoal=None if new_state[i, 1] < 0 else int(new_state[i, 1]),
-                steps=int(new_state[i, 2]),
+                subgoal_macro=int(new_state[i, 2]),
+                steps=int(new_state[i, 3]),
             )
-            if option.subgoal is not None and option.steps > 0:
+            if option.subgoal_macro >= 0 and option.steps > 0:
                 # the previous step ended here: did it end the option?
                 option.steps -= 1
                 reached, exceeded = advance(self.learner, option, int(nearest[i]), 0.0)
-                if reached:
+                if reached and option.subgoal is not None:
                     option.previous = option.subgoal
                 if reached or exceeded:
-                    option.subgoal = None
-            if option.subgoal is None:
-                decide(self.learner, EXPLOIT, option, self._rng, deterministic)
-            goal, agent = self.encoder.encode(self.learner, option.subgoal, positions[i], int(nearest[i]))
+                    option.subgoal, option.subgoal_macro = None, -1
+            if option.subgoal_macro < 0:
+                decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=int(nearest[i]))
+            goal, agent = self.encoder.encode(self.learner, option.subgoal_macro, positions[i], int(nearest[i]))
             desired.append(goal)
             achieved.append(agent)
-            new_state[i] = (option.previous, -1 if option.subgoal is None else option.subgoal, option.steps + 1)
+            slot = -1 if option.subgoal is None else option.subgoal
+            new_state[i] = (option.previous, slot, option.subgoal_macro, option.steps + 1)
         if self._montezuma_view:  # the executor saw the painted, scaled frame of MontezumaExecutorObservation
             raw_batch = np.stack(
                 [
@@ -196,8 +198,8 @@ class HierarchicalPolicy:
     def _montezuma_image(self, frame: np.ndarray, option_row: np.ndarray, position: np.ndarray) -> np.ndarray:
         from sb3_hacl.montezuma import executor_view, global_to_room
 
-        slot = int(option_row[1])
-        goal = None if slot < 0 else self.learner.graph.position_of(self.learner.macro_of_slot(slot))
+        macro = int(option_row[2])
+        goal = None if macro < 0 else self.learner.graph.position_of(macro)
         place = global_to_room(position)
         return executor_view(frame, goal, -1 if place is None else place[0])
 
@@ -246,6 +248,7 @@ class HierarchicalPolicy:
             "conductor_updates": {role: tables["updates"] for role, tables in state["conductors"].items()},
             "conductor_advantage_rms": {role: tables["advantage_rms"] for role, tables in state["conductors"].items()},
             "seed_frames": state["seed_frames"],
+            "reward": state["reward"],
             "metadata": self.metadata,
             "task_observation_space": _space_to_json(self.task_observation_space),
         }
@@ -295,6 +298,7 @@ class HierarchicalPolicy:
                 for role, updates in meta["conductor_updates"].items()
             },
             "seed_frames": meta["seed_frames"],
+            "reward": meta.get("reward"),
         }
         learner = HACLLearner.from_state_dict(state)
         executor_class = _import_class(meta["executor_class"])

@@ -13,7 +13,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner
-from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionReport, OptionState, advance, decide, new_episode
+from sb3_hacl.options import PROBE, ExecutorObservation, GoalEncoder, OptionReport, OptionState, advance, decide, new_episode
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
@@ -115,7 +115,15 @@ class HACLOptionWrapper(gym.Wrapper):
             self._state = new_episode(self.learner, self.role, self._rng)
             self._needs_reset = False
         self._nearest = self._nearest_macro(self._position)
-        decide(self.learner, self.role, self._state, self._rng, deterministic=self.evaluation_mode)
+        decide(
+            self.learner,
+            self.role,
+            self._state,
+            self._rng,
+            deterministic=self.evaluation_mode,
+            nearest=self._nearest,
+            position=self._position,
+        )
         self._decision_n_live = self.learner.n_live
         return self._observation(), info
 
@@ -131,7 +139,9 @@ class HACLOptionWrapper(gym.Wrapper):
         extrinsic = float(extrinsic)
         if not math.isfinite(extrinsic):
             raise ValueError(f"the task env returned a non-finite reward {extrinsic!r}; HACL's rewards need finite ones")
-        reached, exceeded = advance(self.learner, self._state, self._nearest, extrinsic)
+        if extrinsic > self._state.reward:  # where the reward was: the planner's destination
+            self._state.reward, self._state.reward_position = extrinsic, tuple(self._position.tolist())
+        reached, exceeded = advance(self.learner, self._state, self._nearest, extrinsic, self._position)
         config = self.config
         failed = exceeded or (config.penalize_termination and terminated and not reached)
         reward = executor_step_reward(reached, failed, extrinsic, config.alpha, config.c2, config.c3)
@@ -170,7 +180,10 @@ class HACLOptionWrapper(gym.Wrapper):
         return self.learner.graph.nearest_index(position)
 
     def _observation(self) -> Any:
-        return self.layout.build(self._obs, self.encoder, self.learner, self._state.subgoal, self._position, self._nearest)
+        state = self._state
+        return self.layout.build(
+            self._obs, self.encoder, self.learner, state.subgoal_macro, self._position, self._nearest, state.probe
+        )
 
     def _finish_option(self, reached: bool, terminated: bool, episode_end: bool) -> OptionReport:
         if self.follow_active_learner and self.owns_learner and not self._warned_alone:
@@ -183,8 +196,8 @@ class HACLOptionWrapper(gym.Wrapper):
             )
         state = self._state
         previous = state.previous
-        if reached:
-            state.previous = state.subgoal  # type: ignore[assignment]
+        if reached and state.subgoal is not None:  # a planned subgoal outside the target set is no context
+            state.previous = state.subgoal
         explore = self.role == EXPLORE and state.target is not None
         hl_end = episode_end or (explore and state.target_hit)
         report = OptionReport(
@@ -192,7 +205,7 @@ class HACLOptionWrapper(gym.Wrapper):
             target=state.target if explore else 0,  # type: ignore[arg-type]
             target_macro=self.learner.macro_of_slot(state.target) if explore else -1,  # type: ignore[arg-type]
             previous=previous,
-            action=state.subgoal,
+            action=None if state.planned else state.subgoal,
             n_live=self._decision_n_live,
             extrinsic=state.extrinsic,
             reached=reached,
@@ -201,9 +214,13 @@ class HACLOptionWrapper(gym.Wrapper):
             hl_end=hl_end,
             hl_terminal=terminated or (explore and state.target_hit),
             next_previous=state.previous,
+            planned=state.planned,
+            reward=state.reward,
+            reward_position=state.reward_position,
         )
         if explore and state.target_hit:
             state.target = None  # a new HC-explore target at the next decision
+            state.probe_due = self.config.planning  # the planner explores around the target first
         if episode_end:
             self._needs_reset = True
         return report
@@ -211,9 +228,11 @@ class HACLOptionWrapper(gym.Wrapper):
     # --- the learner connection (called through VecEnv.env_method) -----------------------------------------
     def subgoal_position(self) -> Optional[np.ndarray]:
         """Position of the current option's subgoal macro-state (``None`` without one)."""
-        if self._state.subgoal is None or not self.learner.ready:
+        if self._state.subgoal_macro == PROBE:
+            return self._state.probe
+        if self._state.subgoal_macro < 0 or not self.learner.ready:
             return None
-        return self.learner.graph.position_of(self.learner.macro_of_slot(self._state.subgoal))
+        return self.learner.graph.position_of(self._state.subgoal_macro)
 
     def hacl_config(self) -> dict[str, Any]:
         return self.config.to_dict()

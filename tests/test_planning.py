@@ -1,0 +1,165 @@
+"""The graph planner (config.planning): shortest paths on the state graph, rewards as destinations, probes."""
+
+import numpy as np
+import pytest
+
+import sb3_hacl  # noqa: F401
+from sb3_hacl import StateGraph
+from sb3_hacl.config import HACLConfig
+from sb3_hacl.envs import GridMazeEnv
+from sb3_hacl.envs.maze import RIGHT
+from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.options import PROBE, OptionState, advance, decide
+from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
+
+CORRIDOR = """
+#########
+#S.....G#
+#########
+"""
+
+
+def chain_graph(n, extra_edges=()):
+    """Macro-states at x = 0, 2, 4, ... linked in a line, plus ``extra_edges``."""
+    graph = StateGraph(1.0, max_macros=32)
+    graph.update(np.array([[2.0 * i, 0.0] for i in range(n)]))
+    for a, b in extra_edges:
+        graph.update(np.array([graph.position_of(a), graph.position_of(b)]))
+    return graph
+
+
+def planning_learner(graph, targets, **overrides):
+    config = HACLConfig(
+        delta=1.0, max_macros=32, max_targets=8, initial_targets=len(targets), seed_episodes=0, planning=True, **overrides
+    )
+    learner = HACLLearner(config, graph)
+    learner.targets.targets = list(targets)
+    return learner
+
+
+def test_hops_are_breadth_first_distances_and_follow_graph_changes():
+    graph = chain_graph(5)
+    assert graph.hops_to(4).tolist() == [4, 3, 2, 1, 0]
+    graph.update(np.array([graph.position_of(0), graph.position_of(4)]))  # a shortcut 0 - 4
+    assert graph.hops_to(4).tolist() == [1, 2, 2, 1, 0]
+    lonely = chain_graph(3)
+    lonely.update(np.array([[50.0, 0.0]]))  # a macro-state without transitions
+    assert lonely.hops_to(0).tolist() == [0, 1, 2, -1]
+    with pytest.raises(IndexError, match="out of range"):
+        lonely.hops_to(9)
+
+
+def test_the_next_subgoal_is_the_first_target_on_the_path_or_the_destination():
+    graph = chain_graph(6)
+    learner = planning_learner(graph, [0, 2, 5])
+    assert learner.next_on_path(0, 5) == 2  # 1 is no target: skipped
+    assert learner.next_on_path(2, 5) == 5
+    assert learner.next_on_path(3, 0) == 2
+    assert learner.next_on_path(4, 4) == 4  # already there: the destination itself
+    graph.update(np.array([[99.0, 0.0]]))
+    assert learner.next_on_path(0, 6) == -1  # no path: the conductor decides
+
+
+def test_hc_exploit_plans_to_the_best_reward_and_hc_explore_to_its_target():
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5])
+    rng = np.random.default_rng(0)
+    state = OptionState(previous=learner.config.max_targets)
+    decide(learner, EXPLOIT, state, rng, deterministic=True, nearest=0)
+    assert not state.planned  # no reward seen yet: at evaluation the conductor decides
+    learner.best_reward, learner.best_reward_position = 1.0, (10.2, 0.0)  # nearest macro-state: 5
+    decide(learner, EXPLOIT, state, rng, deterministic=True, nearest=0)
+    assert (state.planned, state.subgoal_macro, state.subgoal) == (True, 2, 1)
+    explore = OptionState(previous=learner.config.max_targets, target=2)  # target slot 2: macro 4
+    decide(learner, EXPLORE, explore, rng, deterministic=False, nearest=5)
+    assert (explore.subgoal_macro, explore.subgoal) == (4, 2)
+
+
+def test_a_probe_follows_a_reached_frontier_target_and_ends_within_delta_or_its_steps():
+    learner = planning_learner(chain_graph(4), [0, 1, 2, 3], probe_steps=3, probe_distance=2.0)
+    rng = np.random.default_rng(1)
+    state = OptionState(previous=learner.config.max_targets, probe_due=True)
+    here = np.array([6.0, 0.0])
+    decide(learner, EXPLORE, state, rng, deterministic=False, nearest=3, position=here)
+    assert state.subgoal_macro == PROBE and state.subgoal is None and state.planned
+    assert np.linalg.norm(state.probe - here) == pytest.approx(2.0)  # probe_distance * delta
+    assert advance(learner, state, 3, 0.0, here) == (False, False)
+    assert advance(learner, state, 3, 0.0, state.probe + np.array([0.6, 0.6])) == (True, False)  # within delta
+    state.steps = 0
+    for expected in [(False, False), (False, False), (False, True)]:  # given up after probe_steps
+        assert advance(learner, state, 3, 0.0, here) == expected
+    decide(learner, EXPLORE, state, rng, deterministic=False, nearest=3, position=here)
+    assert state.subgoal_macro != PROBE  # one probe per arrival
+
+
+def corridor_env(learner, role):
+    env = GraphRecorder(AgentPositionWrapper(GridMazeEnv(layout=CORRIDOR, max_episode_steps=40)))
+    return HACLOptionWrapper(env, learner.config, role=role, learner=learner, seed=0)
+
+
+def corridor_learner():
+    graph = StateGraph(1.0, max_macros=32)
+    graph.update(np.array([[1.0, 1.0], [3.0, 1.0], [5.0, 1.0], [7.0, 1.0]]))
+    graph.update(np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0], [4.0, 1.0], [5.0, 1.0], [6.0, 1.0], [7.0, 1.0]]))
+    config = HACLConfig(
+        delta=1.0, max_macros=32, max_targets=8, initial_targets=4, seed_episodes=0, planning=True, option_steps=10
+    )
+    learner = HACLLearner(config, graph)
+    learner.targets.initialize(graph)
+    return learner
+
+
+def test_the_wrapper_reports_planned_options_and_where_the_reward_was():
+    learner = corridor_learner()
+    env = corridor_env(learner, EXPLOIT)
+    env.reset(seed=0)
+    reports = []
+    for _ in range(6):
+        _, _, terminated, truncated, info = env.step(RIGHT)
+        if "hacl" in info:
+            reports.append(info["hacl"])
+            learner.apply_option(0, info["hacl"])
+        if terminated and env._needs_reset:
+            break
+        if terminated or truncated:
+            env.reset()
+    assert all(r.planned and r.action is None for r in reports)
+    assert reports[-1].reward == 1.0 and reports[-1].reward_position == (7.0, 1.0)
+    assert learner.best_reward_position == (7.0, 1.0) and learner.reward_macro() == 3
+    assert all(c.updates == 0 for c in learner.conductors.values())  # the planner trains no conductor
+
+
+def test_the_saved_agent_keeps_the_reward_and_plans_the_same(tmp_path):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    learner = corridor_learner()
+    learner.best_reward, learner.best_reward_position = 1.0, (7.0, 1.0)
+    venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
+    model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
+    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    path = tmp_path / "agent.zip"
+    policy.save(path)
+    loaded = HierarchicalPolicy.load(path)
+    assert loaded.learner.best_reward_position == (7.0, 1.0) and loaded.learner.reward_macro() == 3
+    observation = {"observation": 8 * 1 + 1, "agent_position": np.array([1.0, 1.0])}
+    _, state = policy.predict(observation)
+    _, loaded_state = loaded.predict(observation)
+    # ExpandT made macro-states 0 and 2 the targets; the first of them on the way to the reward (3) is 2
+    assert state[0].tolist() == loaded_state[0].tolist() == [[8, 1, 2, 1]]
+
+
+@pytest.mark.parametrize(
+    "changes, match",
+    [({"probe_steps": -1}, "probe_steps"), ({"probe_distance": 0.0}, "probe_distance"), ({"planning": 1}, "planning")],
+)
+def test_bad_planner_settings_are_refused_by_name(changes, match):
+    with pytest.raises((ValueError, TypeError), match=match):
+        HACLConfig(**changes)
+
+
+def test_an_exploit_env_without_a_reward_explores_the_frontier_while_training():
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], sample_window=2)
+    state = OptionState(previous=learner.config.max_targets)
+    decide(learner, EXPLOIT, state, np.random.default_rng(0), deterministic=False, nearest=0, position=np.zeros(2))
+    assert state.planned and state.target in (2, 3)  # one of the last sample_window targets
