@@ -282,12 +282,23 @@ PRESETS: dict[str, HACLConfig] = {
     "maze20": PAPER_PRESETS["maze20-paper"].replace(**_OURS),
     "montezuma": PAPER_PRESETS["montezuma-paper"].replace(**{**_OURS, "goal_scale": 0.01}),
 }
+# Bigger mazes (not in the paper): Maze20's settings with room for ~0.4 macro-states per free cell
+# (Maze30: 401 free cells, Maze40: 732) and a target set that can cover them.
+PRESETS["maze30"] = PRESETS["maze20"].replace(max_macros=512, max_targets=192)
+PRESETS["maze40"] = PRESETS["maze20"].replace(max_macros=1024, max_targets=384)
+#: The graph planner with frontier probes (``planning``), and 20 seeding walks instead of 200: chosen
+#: on the tuning seeds 100-102 of Maze15 and Maze20 (docs/results/tuning/hacl-frames.jsonl).
+PLANNING: dict[str, Any] = {"planning": True, "seed_episodes": 20, "probe_distance": 4.0, "probe_steps": 20}
+for _maze in ("maze15", "maze20", "maze30", "maze40"):
+    PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
 
 #: Which preset a task uses by default.
 TASK_PRESETS = {
     "HACL/StochasticChain-v0": "chain",
     "HACL/Maze15-v0": "maze15",
     "HACL/Maze20-v0": "maze20",
+    "HACL/Maze30-v0": "maze30",
+    "HACL/Maze40-v0": "maze40",
     "ALE/MontezumaRevenge-v5": "montezuma",
 }
 

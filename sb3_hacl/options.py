@@ -177,7 +177,9 @@ def _plan(
         destination = targets[state.target]  # type: ignore[index]
     else:
         destination = learner.reward_macro()
-        if destination < 0:
+        if destination >= 0:
+            state.target = None  # no more frontier targets for this env: it exploits
+        else:
             if deterministic:
                 return False
             # no reward seen yet: head for the frontier like HC-explore (these envs explore too)
@@ -186,6 +188,8 @@ def _plan(
             destination = targets[state.target]
     macro = learner.next_on_path(nearest, destination)
     if macro < 0:
+        if role != EXPLORE:
+            state.target = None  # the conductor decides: this option is HC-exploit's, not an exploration
         return False
     state.subgoal, state.subgoal_macro, state.planned = learner.slot_of(macro), macro, True
     return True

@@ -230,8 +230,12 @@ def test_every_baseline_runs_as_a_cell_and_counts_its_frames(tmp_path, task, met
 def test_baseline_cells_refuse_unknown_settings_and_tasks_they_do_not_fit(tmp_path):
     from sb3_hacl.bench.cells import run_cell
 
-    with pytest.raises(ValueError, match="maze15"):
+    with pytest.raises(ValueError, match="maze tasks only"):
         Cell("chain", "dqn-her", 0, 10)
+    with pytest.raises(ValueError, match="chain tasks only"):
+        Cell("maze15", "rppo-count", 0, 10)
+    with pytest.raises(ValueError, match="no paper preset"):
+        Cell("maze30", "hacl-paper", 0, 10)
     with pytest.raises(ValueError, match="params"):
         Cell("chain", "hacl", 0, 10, params=(("beta", 1),))
     with pytest.raises(ValueError, match="no parameter"):
@@ -258,3 +262,18 @@ def test_a_committed_cell_reruns_to_its_committed_numbers(tmp_path):
     result = run_cell(cell, str(tmp_path))
     assert (result["frames_to_solve"], result["frames"]) == (committed["frames_to_solve"], committed["frames"])
     assert result["curve"] == committed["curve"] and result["final"] == committed["final"]
+
+
+def test_the_robustness_layouts_are_fixed_generated_mazes_no_preset_saw(tmp_path):
+    from sb3_hacl.bench.cells import run_cell
+    from sb3_hacl.bench.tasks import ROBUSTNESS_SEEDS, TASKS
+    from sb3_hacl.envs.maze_layout import SHIPPED, find_shipped_seed, generate_maze
+
+    shipped_seeds = {find_shipped_seed(name)[0] for name in SHIPPED}
+    for size, seeds in ROBUSTNESS_SEEDS.items():
+        assert len(seeds) == 10 and min(seeds) >= 1000 and not shipped_seeds & set(seeds)
+        for seed in seeds:
+            task = TASKS[f"maze{size}-g{seed}"]
+            assert task.robustness and task.env_kwargs["layout"] == generate_maze(size, seed).to_ascii()
+    result = run_cell(Cell("maze15-g1000", "hacl-plan", 0, 3000, check_freq=1500), str(tmp_path))
+    assert result["config"]["planning"] and result["frames"] >= 3000

@@ -18,27 +18,16 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl
-from sb3_hacl.bench.methods import (
-    BASELINE_METHODS,
-    BASELINE_TASKS,
-    MethodRun,
-    make_baseline_run,
-    make_flat_run,
-)
+from sb3_hacl.bench.methods import BASELINE_METHODS, MethodRun, make_baseline_run, make_flat_run
+from sb3_hacl.bench.tasks import TASKS, task_supports
 from sb3_hacl.config import apply_ablation, get_preset
 from sb3_hacl.evaluation import is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
 
-#: task name -> (gymnasium id, our preset, the paper's preset)
-TASKS = {
-    "chain": ("HACL/StochasticChain-v0", "chain", "chain-paper"),
-    "maze15": ("HACL/Maze15-v0", "maze15", "maze15-paper"),
-    "maze20": ("HACL/Maze20-v0", "maze20", "maze20-paper"),
-}
 #: method -> what it runs; HACL methods use PPO as the executor
-HACL_METHODS = ("hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random")
+HACL_METHODS = ("hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random", "hacl-plan")
 FLAT_METHODS = ("ppo", "a2c", "dqn")
 METHODS = HACL_METHODS + FLAT_METHODS + BASELINE_METHODS
 CELL_FORMAT = "sb3-hacl/bench-cell"
@@ -49,7 +38,7 @@ RULES = ("first-optimal", "stays-solved")
 @dataclass(frozen=True)
 class Cell:
     """
-    :param task: a key of :data:`TASKS`
+    :param task: a key of :data:`~sb3_hacl.bench.tasks.TASKS`
     :param method: a value of :data:`METHODS`
     :param seed: the run's seed
     :param budget: frames (environment steps, graph seeding included)
@@ -74,8 +63,9 @@ class Cell:
             raise ValueError(f"task must be one of {sorted(TASKS)}, got {self.task!r}")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {list(METHODS)}, got {self.method!r}")
-        if self.task not in BASELINE_TASKS.get(self.method, tuple(TASKS)):
-            raise ValueError(f"{self.method} runs on {list(BASELINE_TASKS[self.method])} only, not {self.task!r}")
+        unsupported = task_supports(self.task, self.method)
+        if unsupported is not None:
+            raise ValueError(unsupported)
         for name in ("budget", "check_freq", "n_envs"):
             if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
                 raise ValueError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
@@ -197,10 +187,12 @@ def _greedy_return(step, env: gym.Env, episodes: int = 5, seed: int = 0) -> floa
 
 
 def _hacl_config(cell: Cell, out: str):
-    _, ours, paper = TASKS[cell.task]
+    task = TASKS[cell.task]
     if cell.method == "hacl-paper":
-        return get_preset(paper)
-    config = get_preset(ours)
+        return get_preset(task.paper_preset)  # type: ignore[arg-type]
+    if cell.method == "hacl-plan":
+        return get_preset(f"{task.preset}-plan")
+    config = get_preset(task.preset)
     if cell.method in ("hacl-noabs", "hacl-no2hl", "hacl-random"):
         return apply_ablation(config, cell.method.removeprefix("hacl-"))
     if cell.method == "hacl-nocl":
@@ -278,13 +270,15 @@ class HACLRun(MethodRun):
 
 def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
     """The cell's method, built for its task and seed."""
-    env_id = TASKS[cell.task][0]
+    task = TASKS[cell.task]
+    env_id, kwargs = task.env_id, task.env_kwargs
     if cell.method in HACL_METHODS:
-        agent = HACL(env_id, algo="ppo", config=_hacl_config(cell, out), n_envs=cell.n_envs, seed=cell.seed)
+        config = _hacl_config(cell, out)
+        agent = HACL(env_id, algo="ppo", config=config, n_envs=cell.n_envs, seed=cell.seed, env_kwargs=kwargs or None)
         return HACLRun(agent, task_env)
     if cell.method in FLAT_METHODS:
-        return make_flat_run(cell.method, env_id, cell.n_envs, cell.seed)
-    return make_baseline_run(cell.method, env_id, cell.n_envs, cell.seed, dict(cell.params))
+        return make_flat_run(cell.method, env_id, cell.n_envs, cell.seed, kwargs)
+    return make_baseline_run(cell.method, env_id, cell.n_envs, cell.seed, dict(cell.params), kwargs)
 
 
 def run_cell(cell: Cell, out: str) -> dict[str, Any]:
@@ -297,7 +291,7 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
 
     torch.set_num_threads(1)
     start = time.time()
-    task_env = gym.make(TASKS[cell.task][0])
+    task_env = gym.make(TASKS[cell.task].env_id, **TASKS[cell.task].env_kwargs)
     run = make_run(cell, out, task_env)
     checks = SolveChecks(lambda: run.check(task_env), lambda: run.frames, cell.check_freq, cell.rule == "stays-solved")
     run.learn(cell.budget, checks)
@@ -329,7 +323,7 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
         "command": command,
         **asdict(cell),
         "params": dict(cell.params),
-        "env_id": TASKS[cell.task][0],
+        "env_id": TASKS[cell.task].env_id,
         "frames_to_solve": checks.solved_at,
         "first_optimal": checks.first_optimal,
         "confirmed_at": checks.confirmed_at,

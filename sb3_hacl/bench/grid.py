@@ -13,7 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, Optional
 
 from sb3_hacl.bench.cells import FLAT_METHODS, Cell, load_cell_result, nocl_source, run_cell
-from sb3_hacl.bench.methods import BASELINE_TASKS
+from sb3_hacl.bench.tasks import task_supports
 
 
 def make_cells(
@@ -34,7 +34,7 @@ def make_cells(
     """
     cells = []
     for task, method in itertools.product(tasks, methods):
-        if task not in BASELINE_TASKS.get(method, (task,)):
+        if task_supports(task, method) is not None:
             continue
         flat = method in FLAT_METHODS
         for seed in flat_seeds if flat and flat_seeds is not None else seeds:

@@ -43,8 +43,6 @@ BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
     "rppo-count": {"beta": 0.1, "cell_size": 1.0, "lstm_hidden_size": 32},
 }
 BASELINE_METHODS = tuple(BASELINE_DEFAULTS)
-#: which tasks each baseline runs on (the chain has no goal position for HER)
-BASELINE_TASKS: dict[str, tuple[str, ...]] = {"dqn-her": ("maze15", "maze20")}
 
 PolicyStep = Callable[[Any, Any], tuple[int, Any]]
 
@@ -154,26 +152,28 @@ def baseline_params(method: str, params: dict[str, Any]) -> dict[str, Any]:
     return {**defaults, **params}
 
 
-def make_flat_run(method: str, env_id: str, n_envs: int, seed: int) -> MethodRun:
+def make_flat_run(method: str, env_id: str, n_envs: int, seed: int, env_kwargs: Optional[dict[str, Any]] = None) -> MethodRun:
     """A plain SB3 agent (``ppo``, ``a2c``, ``dqn``) with the executor's settings."""
     algo: Any = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[method]
-    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed)
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
     return MethodRun(algo("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS[method]))
 
 
-def _ppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
-    venv = make_count_bonus_env(env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed)
+def _ppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+    venv = make_count_bonus_env(
+        env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed, env_kwargs=env_kwargs or None
+    )
     return MethodRun(PPO("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["ppo"]))
 
 
-def _ppo_rnd(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
-    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed)
+def _ppo_rnd(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
     model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["ppo"])
     return RNDRun(model, RNDCallback(settings["int_coef"], settings["ext_coef"], warmup_steps=settings["warmup_steps"]))
 
 
-def _dqn_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
-    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, wrapper_class=GoalPositionEnv)
+def _dqn_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, wrapper_class=GoalPositionEnv, env_kwargs=env_kwargs or None)
     her = {"n_sampled_goal": settings["n_sampled_goal"], "goal_selection_strategy": "future"}
     model = DQN(
         "MultiInputPolicy",
@@ -187,10 +187,12 @@ def _dqn_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> M
     return HERRun(model)
 
 
-def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -> MethodRun:
+def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
     from sb3_contrib import RecurrentPPO
 
-    venv = make_count_bonus_env(env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed)
+    venv = make_count_bonus_env(
+        env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed, env_kwargs=env_kwargs or None
+    )
     kwargs = dict(EXECUTOR_DEFAULTS["ppo"])
     # one small LSTM shared by actor and critic: one bit of memory is what the chain needs, and
     # the default pair of 256-unit LSTMs runs at a seventh of the speed here
@@ -203,7 +205,7 @@ def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any]) -
     return RecurrentRun(RecurrentPPO("MlpLstmPolicy", venv, seed=seed, verbose=0, **kwargs))
 
 
-_BUILDERS: dict[str, Callable[[str, int, int, dict[str, Any]], MethodRun]] = {
+_BUILDERS: dict[str, Callable[[str, int, int, dict[str, Any], dict[str, Any]], MethodRun]] = {
     "ppo-count": _ppo_count,
     "ppo-rnd": _ppo_rnd,
     "dqn-her": _dqn_her,
@@ -211,8 +213,10 @@ _BUILDERS: dict[str, Callable[[str, int, int, dict[str, Any]], MethodRun]] = {
 }
 
 
-def make_baseline_run(method: str, env_id: str, n_envs: int, seed: int, params: dict[str, Any]) -> MethodRun:
+def make_baseline_run(
+    method: str, env_id: str, n_envs: int, seed: int, params: dict[str, Any], env_kwargs: Optional[dict[str, Any]] = None
+) -> MethodRun:
     """One of :data:`BASELINE_METHODS` on ``env_id``, with its settings (:func:`baseline_params`)."""
     if method not in _BUILDERS:
         raise ValueError(f"unknown baseline {method!r}; baselines: {list(BASELINE_METHODS)}")
-    return _BUILDERS[method](env_id, n_envs, seed, baseline_params(method, params))
+    return _BUILDERS[method](env_id, n_envs, seed, baseline_params(method, params), env_kwargs or {})

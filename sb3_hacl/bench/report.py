@@ -13,7 +13,8 @@ from typing import Any, Optional
 
 import numpy as np
 
-from sb3_hacl.bench.cells import METHODS, TASKS, load_cell_result
+from sb3_hacl.bench.cells import METHODS, load_cell_result
+from sb3_hacl.bench.tasks import TASKS
 from sb3_hacl.io_utils import atomic_write_text
 
 #: the paper's Table 1 (frames to the optimal policy, mean of 5 runs), or its text where the table has no
@@ -39,6 +40,11 @@ METHOD_LABELS = {
     "ppo": "PPO",
     "a2c": "A2C",
     "dqn": "DQN",
+    "hacl-plan": "HACL with the graph planner",
+    "ppo-count": "PPO + count bonus",
+    "ppo-rnd": "PPO + RND",
+    "dqn-her": "DQN + HER",
+    "rppo-count": "RecurrentPPO + count bonus",
 }
 
 
@@ -116,7 +122,7 @@ def summary_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[d
             median = float(np.median(frames))  # unsolved runs count as never (inf)
             low, high = iqm_interval(frames)
             paper_key = {"ppo": "flat", "a2c": "flat", "dqn": "flat", "hacl-paper": "hacl"}.get(method, method)
-            paper = PAPER_TABLE1[task].get(paper_key)
+            paper = PAPER_TABLE1.get(task, {}).get(paper_key)
             rows.append(
                 {
                     "task": task,

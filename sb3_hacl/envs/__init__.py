@@ -5,6 +5,8 @@ The paper's tasks, registered with gymnasium under the ``HACL`` namespace on ``i
   (``n_states`` and ``max_episode_steps`` are kwargs of ``gym.make``)
 - ``HACL/Maze15-v0``: the shipped 15x15 maze (73-step shortest path), step limit 500
 - ``HACL/Maze20-v0``: the shipped 20x20 maze (97-step shortest path), step limit 800
+- ``HACL/Maze30-v0``, ``HACL/Maze40-v0``: bigger generated mazes (202- and 399-step shortest
+  paths), step limits 2000 and 4000: about ten times the path, as for the paper's sizes
 
 A custom maze is ``gym.make("HACL/Maze15-v0", layout=ascii_text)``.
 """
@@ -30,6 +32,8 @@ TASKS: dict[str, tuple[str, dict[str, Any]]] = {
     "HACL/StochasticChain-v0": ("sb3_hacl.envs.chain:StochasticChainEnv", {"n_states": 17, "max_episode_steps": 500}),
     "HACL/Maze15-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze15", "max_episode_steps": 500}),
     "HACL/Maze20-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze20", "max_episode_steps": 800}),
+    "HACL/Maze30-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze30", "max_episode_steps": 2000}),
+    "HACL/Maze40-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze40", "max_episode_steps": 4000}),
 }
 
 

@@ -22,7 +22,7 @@ WALL, FREE, START, GOAL = "#", ".", "S", "G"
 
 #: (size, seed, min path, max path) of the shipped layouts; the seed is the first one, counting
 #: from 0, whose generated maze has a start-goal shortest path within the bounds.
-SHIPPED = {"maze15": (15, 70, 90), "maze20": (20, 85, 100)}
+SHIPPED = {"maze15": (15, 70, 90), "maze20": (20, 85, 100), "maze30": (30, 200, 300), "maze40": (40, 350, 500)}
 
 
 @dataclass(frozen=True)

@@ -198,6 +198,8 @@ class HACLOptionWrapper(gym.Wrapper):
         previous = state.previous
         if reached and state.subgoal is not None:  # a planned subgoal outside the target set is no context
             state.previous = state.subgoal
+        # (a planning HC-exploit env heading for a frontier target before any reward explores too, but
+        # its attempts do not count for the curriculum: counting them was slower on the tuning seeds)
         explore = self.role == EXPLORE and state.target is not None
         hl_end = episode_end or (explore and state.target_hit)
         report = OptionReport(

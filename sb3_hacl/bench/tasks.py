@@ -1,0 +1,85 @@
+"""
+The benchmark's tasks: the paper's three, two bigger mazes, and the robustness set of generated
+layouts that no preset was tuned on.
+
+The robustness layouts are :func:`~sb3_hacl.envs.generate_maze` outputs for the seeds in
+:data:`ROBUSTNESS_SEEDS`, fixed once (2026-12-15) and never used for tuning: the presets were
+chosen on the shipped layouts with tuning seeds 100+, and every generator seed used anywhere
+else is below 100 (the shipped layouts are seeds 5, 15 and 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Any, Optional
+
+from sb3_hacl.envs.maze_layout import generate_maze
+
+
+@dataclass(frozen=True)
+class BenchTask:
+    """
+    :param env_id: the gymnasium id
+    :param preset: our HACL preset for it
+    :param paper_preset: the paper's (Table B.4) preset, if it has one
+    :param family: ``"chain"`` or ``"maze"`` (which methods apply)
+    :param env_kwargs: keyword arguments of ``gym.make`` (a generated layout)
+    :param robustness: one of the robustness layouts
+    """
+
+    env_id: str
+    preset: str
+    paper_preset: Optional[str]
+    family: str
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    robustness: bool = False
+
+
+#: maze side -> generator seeds of its robustness layouts
+ROBUSTNESS_SEEDS: dict[int, tuple[int, ...]] = {15: tuple(range(1000, 1010)), 20: tuple(range(2000, 2010))}
+_STEP_LIMITS = {15: 500, 20: 800}
+
+
+@cache
+def robustness_layout(size: int, seed: int) -> str:
+    """The ASCII layout of one robustness maze."""
+    return generate_maze(size, seed).to_ascii()
+
+
+def _robustness_tasks() -> dict[str, BenchTask]:
+    tasks = {}
+    for size, seeds in ROBUSTNESS_SEEDS.items():
+        for seed in seeds:
+            kwargs = {"layout": robustness_layout(size, seed), "max_episode_steps": _STEP_LIMITS[size]}
+            tasks[f"maze{size}-g{seed}"] = BenchTask(f"HACL/Maze{size}-v0", f"maze{size}", None, "maze", kwargs, True)
+    return tasks
+
+
+TASKS: dict[str, BenchTask] = {
+    "chain": BenchTask("HACL/StochasticChain-v0", "chain", "chain-paper", "chain"),
+    "maze15": BenchTask("HACL/Maze15-v0", "maze15", "maze15-paper", "maze"),
+    "maze20": BenchTask("HACL/Maze20-v0", "maze20", "maze20-paper", "maze"),
+    "maze30": BenchTask("HACL/Maze30-v0", "maze30", None, "maze"),
+    "maze40": BenchTask("HACL/Maze40-v0", "maze40", None, "maze"),
+    **_robustness_tasks(),
+}
+HEADLINE_TASKS = ("chain", "maze15", "maze20")
+SCALE_TASKS = ("maze15", "maze20", "maze30", "maze40")
+
+#: methods that apply to one task family only: HER needs a goal position, the planner a reward that
+#: depends on where the agent is, and the recurrent agent is the chain's fair flat opponent
+METHOD_FAMILIES: dict[str, str] = {"dqn-her": "maze", "hacl-plan": "maze", "rppo-count": "chain"}
+#: methods that need the paper's preset of the task
+PAPER_METHODS = ("hacl-paper",)
+
+
+def task_supports(task: str, method: str) -> Optional[str]:
+    """Why ``method`` does not run on ``task`` (``None`` if it does)."""
+    spec = TASKS[task]
+    family = METHOD_FAMILIES.get(method)
+    if family is not None and spec.family != family:
+        return f"{method} runs on {family} tasks only, not {task!r}"
+    if method in PAPER_METHODS and spec.paper_preset is None:
+        return f"{task!r} has no paper preset for {method}"
+    return None
