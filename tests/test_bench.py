@@ -10,15 +10,16 @@ import time
 
 import pytest
 
-from sb3_hacl.bench import Cell, make_cells, pending_cells, run_grid
+from sb3_hacl.bench import Cell, make_cells, pending_cells, run_grid, write_report
 from sb3_hacl.bench import grid as grid_module
 from sb3_hacl.cli import main
 
 TINY = {"hacl_budget": 9000, "flat_budget": 4000, "check_freq": 3000}
 
 
-def tiny_cells(methods=("hacl", "hacl-nocl", "ppo"), tasks=("chain",), seeds=(0,)):
-    return make_cells(tasks, methods, seeds, TINY["hacl_budget"], TINY["flat_budget"], check_freq=TINY["check_freq"])
+def tiny_cells(methods=("hacl", "hacl-nocl", "ppo"), tasks=("chain",), seeds=(0,), rule="stays-solved"):
+    budgets = TINY["hacl_budget"], TINY["flat_budget"]
+    return make_cells(tasks, methods, seeds, *budgets, check_freq=TINY["check_freq"], rule=rule)
 
 
 def test_grid_runs_in_process_resumes_and_reruns_missing_or_broken_cells(tmp_path):
@@ -107,8 +108,8 @@ def _listening(port):
 
 def test_report_writes_the_table_plots_and_summary(tmp_path):
     out = tmp_path / "bench"
-    run_grid(tiny_cells(methods=("hacl", "ppo")), str(out), use_ray=False)
-    (out / "analysis.md").write_text("## Findings\n\nHand-written, kept beside the raw results.\n")
+    run_grid(tiny_cells(methods=("hacl", "ppo"), rule="first-optimal"), str(out), use_ray=False)
+    (out / "reproduction.md").write_text("## Findings\n\nHand-written, kept beside the raw results.\n")
     markdown, img = tmp_path / "benchmarks.md", tmp_path / "img"
     assert main(["bench", "report", str(out), "--markdown", str(markdown), "--img", str(img), "--run-command", "X"]) == 0
     page = markdown.read_text()
@@ -277,3 +278,19 @@ def test_the_robustness_layouts_are_fixed_generated_mazes_no_preset_saw(tmp_path
             assert task.robustness and task.env_kwargs["layout"] == generate_maze(size, seed).to_ascii()
     result = run_cell(Cell("maze15-g1000", "hacl-plan", 0, 3000, check_freq=1500), str(tmp_path))
     assert result["config"]["planning"] and result["frames"] >= 3000
+
+
+def test_report_puts_stays_solved_cells_in_the_comparison_and_first_optimal_ones_in_the_reproduction(tmp_path):
+    out = tmp_path / "bench"
+    run_grid(tiny_cells(methods=("hacl",), rule="first-optimal"), str(out), use_ray=False)
+    compared = make_cells(["maze15", "maze15-g1000"], ["hacl-plan", "ppo-count"], [0], 6000, 6000, check_freq=3000)
+    run_grid(compared, str(out), use_ray=False)
+    markdown, img = tmp_path / "benchmarks.md", tmp_path / "img"
+    page = write_report(str(out), str(markdown), str(img))
+    comparison, reproduction = page.split("## The paper's Table 1, reproduced")
+    assert "| maze15 | HACL with the graph planner | " in comparison and "| maze15 | PPO + count bonus | " in comparison
+    assert "Robustness" in comparison and "| 15x15 | PPO + count bonus | " in comparison
+    assert "| chain | HACL (our preset) | " in reproduction and "HACL (our preset)" not in comparison
+    assert (img / "bench_profiles.png").exists()
+    sections = {row["section"] for row in json.loads((out / "summary.json").read_text())}
+    assert sections == {"comparison", "robustness", "scale", "reproduction"}

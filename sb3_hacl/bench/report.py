@@ -14,6 +14,7 @@ from typing import Any, Optional
 import numpy as np
 
 from sb3_hacl.bench.cells import METHODS, load_cell_result
+from sb3_hacl.bench.comparison import comparison_section, rule_of
 from sb3_hacl.bench.tasks import TASKS
 from sb3_hacl.io_utils import atomic_write_text
 
@@ -283,15 +284,17 @@ def write_report(
         ``report.md`` and hand-written ``analysis.md`` become the page's last section
         (default: docs/results/montezuma, if it has a report)
     """
-    grouped = load_results(out)
-    if not grouped:
+    everything = load_results(out)
+    if not everything:
         raise ValueError(f"no finished benchmark cells under {out}")
+    grouped = reproduction_cells(everything)
     rows = summary_rows(grouped)
     images = plot(grouped, img_dir)
-    versions = next(iter(grouped.values()))[0]["versions"]
-    machines = sorted({r["machine"] for results in grouped.values() for r in results})
-    dates = sorted(r["date"] for results in grouped.values() for r in results)
+    versions = next(iter(everything.values()))[0]["versions"]
+    machines = sorted({r["machine"] for results in everything.values() for r in results})
+    dates = sorted(r["date"] for results in everything.values() for r in results)
     relative = os.path.relpath(img_dir, os.path.dirname(os.path.abspath(markdown_path)))
+    comparison, comparison_summary = comparison_section(everything, img_dir, relative)
     page = [
         "# Benchmarks",
         "",
@@ -304,15 +307,22 @@ def write_report(
         f"- Machines: {', '.join(machines)}",
         f"- Dates: {dates[0]} to {dates[-1]}",
         f"- Software: {', '.join(f'{k} {v}' for k, v in versions.items())}",
-        "- Frames count every environment step, graph seeding included. A run is solved when the exact",
-        "  optimality check passes (checked every `check_freq` executor steps); unsolved runs count as",
-        "  never (infinite) in medians, IQRs and IQMs. IQM: mean of the middle 50% of runs; its 95%",
-        "  interval is a percentile bootstrap (scipy, 2,000 resamples). Plots: the fraction of runs",
-        "  solved by each frame count; the target-set size (median and IQR band over runs; a run that",
-        "  stopped, solved, keeps its last value); each run's frames to solve.",
-        "- HACL*-NoCL starts from HACL*'s graph and final target set (as in the paper), so its frames do",
-        "  not include the frames that built them. The flat baselines (PPO, A2C, DQN) use SB3's",
-        "  `MlpPolicy` with the executor settings of `sb3_hacl.hacl.EXECUTOR_DEFAULTS` on the raw task.",
+        "- Frames count every environment step, graph seeding included. Unsolved runs count as never",
+        "  (infinite) in medians, IQRs and IQMs. IQM: mean of the middle 50% of runs; its 95% interval is",
+        "  a percentile bootstrap (scipy, 2,000 resamples).",
+        "",
+        *comparison,
+        *_analysis(out, "analysis.md"),
+        "## The paper's Table 1, reproduced (first-optimal rule)",
+        "",
+        "The reproduction grid of the paper's Table 1 and ablations, 5 seeds for HACL's variants and 3",
+        "for the flat agents, run before the stays-solved rule existed: a run is solved at its first",
+        "optimal check (checked every `check_freq` executor steps). Plots: the fraction of runs solved",
+        "by each frame count; the target-set size (median and IQR band over runs; a run that stopped,",
+        "solved, keeps its last value); each run's frames to solve. HACL*-NoCL starts from HACL*'s graph",
+        "and final target set (as in the paper), so its frames do not include the frames that built",
+        "them. The flat baselines (PPO, A2C, DQN) use SB3's `MlpPolicy` with the executor settings of",
+        "`sb3_hacl.hacl.EXECUTOR_DEFAULTS` on the raw task.",
         "",
         markdown_table(rows),
         "",
@@ -334,10 +344,7 @@ def write_report(
         "macro-states), so it waits until those runs have finished.",
         "",
     ]
-    analysis = os.path.join(out, "analysis.md")  # hand-written findings, kept beside the raw results
-    if os.path.exists(analysis):
-        with open(analysis) as stream:
-            page += [stream.read().strip(), ""]
+    page += _analysis(out, "reproduction.md")
     for image in images:
         page += [f"![{os.path.basename(image)}]({os.path.join(relative, os.path.basename(image))})", ""]
     default_throughput = ["docs/results/throughput.json", "docs/results/throughput-chain.json"]
@@ -345,5 +352,21 @@ def write_report(
     page += montezuma_section(montezuma if montezuma is not None else "docs/results/montezuma")
     text = "\n".join(page)
     atomic_write_text(markdown_path, text)
-    atomic_write_text(os.path.join(out, "summary.json"), json.dumps(rows, indent=1, default=float) + "\n")
+    summary = comparison_summary + [{"section": "reproduction", **row} for row in rows]
+    atomic_write_text(os.path.join(out, "summary.json"), json.dumps(summary, indent=1, default=float) + "\n")
     return text
+
+
+def _analysis(out: str, name: str) -> list[str]:
+    """A hand-written findings file kept beside the raw results, if there is one."""
+    path = os.path.join(out, name)
+    if not os.path.exists(path):
+        return []
+    with open(path) as stream:
+        return [stream.read().strip(), ""]
+
+
+def reproduction_cells(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """The reproduction grid: cells run under the first-optimal rule."""
+    kept = {key: [r for r in results if rule_of(r) == "first-optimal"] for key, results in grouped.items()}
+    return {key: results for key, results in kept.items() if results}

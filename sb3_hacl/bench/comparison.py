@@ -1,0 +1,276 @@
+"""
+The comparison part of the benchmark report: HACL against the exploration baselines under the
+stays-solved rule, on the headline tasks, the robustness layouts and the bigger mazes, with
+performance profiles and the scaling figure. The reproduction of the paper's Table 1 (the cells
+run under the first-optimal rule) stays in :mod:`sb3_hacl.bench.report`.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_hacl.bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
+
+#: the comparison's methods, in the order of the tables
+COMPARED = ("hacl-plan", "hacl", "ppo-count", "ppo-rnd", "dqn-her", "rppo-count")
+_COLOURS = {
+    "hacl-plan": "tab:blue",
+    "hacl": "tab:cyan",
+    "ppo-count": "tab:orange",
+    "ppo-rnd": "tab:green",
+    "dqn-her": "tab:red",
+    "rppo-count": "tab:purple",
+}
+
+
+def rule_of(result: dict[str, Any]) -> str:
+    """The solved rule a cell ran under (cells written before the rule existed used the first-optimal one)."""
+    return str(result.get("rule", "first-optimal"))
+
+
+def stays_solved_cells(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> dict[tuple[str, str], list[dict[str, Any]]]:
+    """The cells run under the stays-solved rule, grouped as given."""
+    kept = {key: [r for r in results if rule_of(r) == "stays-solved"] for key, results in grouped.items()}
+    return {key: results for key, results in kept.items() if results}
+
+
+def _frames(results: list[dict[str, Any]], key: str = "frames_to_solve") -> np.ndarray:
+    return np.array([np.inf if r.get(key) is None else float(r[key]) for r in results])
+
+
+def comparison_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]], tasks: tuple[str, ...]) -> list[dict[str, Any]]:
+    """Per (task, method): solved under the rule, first optimal, lost solves, median [IQR], IQM [CI]."""
+    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
+
+    rows = []
+    for task in tasks:
+        for method in COMPARED:
+            results = grouped.get((task, method))
+            if not results:
+                continue
+            frames, first = _frames(results), _frames(results, "first_optimal")
+            low, high = iqm_interval(frames)
+            rows.append(
+                {
+                    "section": "comparison",
+                    "task": task,
+                    "method": method,
+                    "seeds": [r["seed"] for r in results],
+                    "runs": len(results),
+                    "solved": int(np.isfinite(frames).sum()),
+                    "ever_optimal": int(np.isfinite(first).sum()),
+                    "lost": int(sum(len(r.get("lost_solves", [])) for r in results)),
+                    "median": float(np.median(frames)),
+                    "q1": float(np.percentile(frames, 25, method="lower")),
+                    "q3": float(np.percentile(frames, 75, method="higher")),
+                    "iqm": interquartile_mean(frames),
+                    "iqm_ci": [low, high],
+                    "median_first_optimal": float(np.median(first)),
+                    "budget": max(r["budget"] for r in results),
+                    "wall_seconds": float(sum(r["wall_seconds"] for r in results)),
+                }
+            )
+    return rows
+
+
+def _k(value: float) -> str:
+    if not np.isfinite(value):
+        return "never"
+    return f"{value / 1e6:.2f}M" if value >= 1e6 else f"{value / 1e3:.0f}k"
+
+
+def comparison_table(rows: list[dict[str, Any]]) -> str:
+    from sb3_hacl.bench.report import METHOD_LABELS
+
+    lines = [
+        "| task | method | solved (stays solved) | frames to solve: median [IQR] | IQM [95% CI] | "
+        "ever optimal | solves lost | budget |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
+            f"{_k(row['median'])} [{_k(row['q1'])}, {_k(row['q3'])}] | "
+            f"{_k(row['iqm'])} [{_k(row['iqm_ci'][0])}, {_k(row['iqm_ci'][1])}] | "
+            f"{row['ever_optimal']}/{row['runs']} | {row['lost']} | {row['budget'] / 1e6:g}M |"
+        )
+    return "\n".join(lines)
+
+
+def robustness_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per (maze size, method): how many of the robustness layouts were solved, and the median frames."""
+    pooled: dict[tuple[int, str], list[dict[str, Any]]] = defaultdict(list)
+    for (task, method), results in grouped.items():
+        spec = TASKS.get(task)
+        if spec is not None and spec.robustness:
+            pooled[(int(task.split("-")[0].removeprefix("maze")), method)].extend(results)
+    rows = []
+    for (size, method), results in sorted(pooled.items(), key=lambda item: (item[0][0], COMPARED.index(item[0][1]))):
+        frames = _frames(results)
+        rows.append(
+            {
+                "section": "robustness",
+                "size": size,
+                "method": method,
+                "layouts": sorted({r["task"] for r in results}),
+                "runs": len(results),
+                "solved": int(np.isfinite(frames).sum()),
+                "median": float(np.median(frames)),
+                "per_layout": {r["task"]: r["frames_to_solve"] for r in results},
+                "budget": max(r["budget"] for r in results),
+            }
+        )
+    return rows
+
+
+def robustness_table(rows: list[dict[str, Any]]) -> str:
+    from sb3_hacl.bench.report import METHOD_LABELS
+
+    lines = [
+        "| maze size | method | layouts solved (stays solved) | median frames to solve | budget |",
+        "|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['size']}x{row['size']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
+            f"{_k(row['median'])} | {row['budget'] / 1e6:g}M |"
+        )
+    seeds = "; ".join(f"{size}x{size}: {seeds[0]}-{seeds[-1]}" for size, seeds in ROBUSTNESS_SEEDS.items())
+    return "\n".join(lines) + f"\n\nLayouts: `generate_maze(size, seed)` with the seeds {seeds} (one run each, seed 0)."
+
+
+def shortest_path(task: str) -> int:
+    spec = TASKS[task]
+    return int(gym.make(spec.env_id, **spec.env_kwargs).unwrapped.shortest_path_length())  # type: ignore[attr-defined]
+
+
+def performance_profiles(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> str:
+    """One panel per headline task: the fraction of runs solved (and staying solved) by each frame count."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sb3_hacl.bench.report import METHOD_LABELS
+
+    os.makedirs(img_dir, exist_ok=True)
+    tasks = [t for t in HEADLINE_TASKS if any((t, m) in grouped for m in COMPARED)]
+    figure, axes = plt.subplots(1, max(1, len(tasks)), figsize=(5.2 * max(1, len(tasks)), 4.0), squeeze=False)
+    for axis, task in zip(axes[0], tasks, strict=False):
+        for method in COMPARED:
+            results = grouped.get((task, method))
+            if not results:
+                continue
+            frames = np.sort(_frames(results))
+            budget = max(r["budget"] for r in results)
+            grid = np.geomspace(1e4, budget, 300)
+            fraction = [(frames <= x).mean() for x in grid]
+            axis.step(grid, fraction, where="post", color=_COLOURS[method], label=f"{METHOD_LABELS[method]} ({len(results)})")
+        axis.set_xscale("log")
+        axis.set_ylim(-0.02, 1.02)
+        axis.set_xlabel("frames (log scale; every environment step)")
+        axis.set_ylabel("fraction of runs solved and staying solved")
+        axis.set_title(task)
+        axis.legend(fontsize=7, loc="upper left")
+    figure.tight_layout()
+    path = os.path.join(img_dir, "bench_profiles.png")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
+
+
+def scaling_plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> tuple[str, list[dict[str, Any]]]:
+    """Frames to solve against the maze's shortest path, one line per method (median, IQR bars)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sb3_hacl.bench.report import METHOD_LABELS
+
+    rows = []
+    figure, axis = plt.subplots(figsize=(6.5, 4.4))
+    for method in COMPARED:
+        points = []
+        for task in SCALE_TASKS:
+            results = grouped.get((task, method))
+            if not results:
+                continue
+            frames = _frames(results)
+            budget = max(r["budget"] for r in results)
+            shown = np.where(np.isinf(frames), budget, frames)
+            median = float(np.median(frames))
+            row = {"section": "scale", "task": task, "method": method, "path": shortest_path(task), "runs": len(results)}
+            row.update(solved=int(np.isfinite(frames).sum()), median=median, budget=budget)
+            rows.append(row)
+            points.append((row["path"], np.median(shown), np.percentile(shown, 25), np.percentile(shown, 75), median))
+        if not points:
+            continue
+        x, y, low, high, median = np.array(points, dtype=float).T
+        axis.errorbar(
+            x, y, yerr=[y - low, high - y], color=_COLOURS[method], marker="o", capsize=3, label=METHOD_LABELS[method]
+        )
+        for xi, yi, mi in zip(x, y, median, strict=True):
+            if not np.isfinite(mi):
+                axis.annotate("unsolved", (xi, yi), fontsize=6, color=_COLOURS[method])
+    axis.set_yscale("log")
+    axis.set_xlabel("shortest path from start to goal (steps)")
+    axis.set_ylabel("frames to solve (median, IQR; unsolved at the budget)")
+    axis.set_title("How the cost grows with the maze")
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    os.makedirs(img_dir, exist_ok=True)
+    path = os.path.join(img_dir, "bench_scale.png")
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path, rows
+
+
+def scale_table(rows: list[dict[str, Any]]) -> str:
+    from sb3_hacl.bench.report import METHOD_LABELS
+
+    lines = ["| maze | shortest path | method | solved | median frames to solve | budget |", "|---|---|---|---|---|---|"]
+    for row in sorted(rows, key=lambda r: (r["path"], COMPARED.index(r["method"]))):
+        lines.append(
+            f"| {row['task']} | {row['path']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
+            f"{_k(row['median'])} | {row['budget'] / 1e6:g}M |"
+        )
+    return "\n".join(lines)
+
+
+def comparison_section(
+    grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str, relative: str
+) -> tuple[list[str], list[dict[str, Any]]]:
+    """The page's comparison section and its summary rows (empty if no stays-solved cell exists)."""
+    cells = stays_solved_cells(grouped)
+    if not cells:
+        return [], []
+    headline = comparison_rows(cells, HEADLINE_TASKS)
+    lines = [
+        "## HACL against the strongest baselines",
+        "",
+        "Solved means **optimal at a check and still optimal at the first check at least max(200k, 50% of",
+        'the frames so far) later**; the frames are those of the first of the two checks. "Ever optimal"',
+        'counts runs that were optimal at some check; "solves lost" counts first checks that the second',
+        "one did not confirm. Every method: the same budget, the same checks every 12,000 steps, every",
+        "environment step counted (graph seeding and RND's warm-up included); seeds 0-9.",
+        "",
+        comparison_table(headline),
+        "",
+    ]
+    if headline:
+        profile = performance_profiles(cells, img_dir)
+        lines += [f"![performance profiles]({os.path.join(relative, os.path.basename(profile))})", ""]
+    robust = robustness_rows(cells)
+    if robust:
+        lines += ["### Robustness: layouts no preset was tuned on", "", robustness_table(robust), ""]
+    scale_path, scale_rows = scaling_plot(cells, img_dir)
+    if any(row["task"] in ("maze30", "maze40") for row in scale_rows):
+        lines += ["### Scale: bigger mazes", "", scale_table(scale_rows), ""]
+        lines += [f"![frames against path length]({os.path.join(relative, os.path.basename(scale_path))})", ""]
+    return lines, headline + robust + scale_rows
