@@ -16,6 +16,7 @@ from typing import Any, Optional, Union
 import gymnasium as gym
 
 from sb3_hacl.analysis import false_transitions, full_curriculum
+from sb3_hacl.envs import make_task_env
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.montezuma import LifeLossEndsEpisode, is_montezuma, room_background
@@ -48,15 +49,6 @@ class DeltaReport:
     false_transitions: Optional[int]
     false_transitions_strict: Optional[int]
     image: str
-
-
-def make_task_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """``gym.make`` that also knows the ALE ids (registering ``ale_py`` on demand)."""
-    if env_id.startswith("ALE/"):
-        import ale_py
-
-        gym.register_envs(ale_py)
-    return gym.make(env_id, **kwargs)
 
 
 def task_background(task: gym.Env) -> Optional[Any]:

@@ -15,7 +15,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_hacl.callbacks import HACLCallback
 from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
-from sb3_hacl.delta import make_task_env
+from sb3_hacl.envs import make_task_env
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn

@@ -16,7 +16,8 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_hacl.checkpoint import HACLCheckpointCallback, load_checkpoint
 from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
-from sb3_hacl.delta import make_task_env, task_background
+from sb3_hacl.delta import task_background
+from sb3_hacl.envs import make_task_env
 from sb3_hacl.evaluation import SolvedCallback, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text

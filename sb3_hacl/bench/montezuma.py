@@ -29,7 +29,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hacl.bench.cells import _versions, machine_description
-from sb3_hacl.delta import make_task_env
+from sb3_hacl.envs import make_task_env
 from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.montezuma import (

@@ -13,6 +13,7 @@ A custom maze is ``gym.make("HACL/Maze15-v0", layout=ascii_text)``.
 
 from typing import Any
 
+import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
 from sb3_hacl.envs.chain import StochasticChainEnv
@@ -37,6 +38,15 @@ TASKS: dict[str, tuple[str, dict[str, Any]]] = {
 }
 
 
+def make_task_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gym.make`` that also knows the ALE ids (registering ``ale_py`` on demand)."""
+    if env_id.startswith("ALE/"):
+        import ale_py
+
+        gym.register_envs(ale_py)
+    return gym.make(env_id, **kwargs)
+
+
 def register_envs() -> None:
     """Register the tasks with gymnasium (idempotent)."""
     for env_id, (entry_point, kwargs) in TASKS.items():
@@ -59,6 +69,7 @@ __all__ = [
     "is_optimal_chain_policy",
     "is_optimal_maze_policy",
     "load_shipped_layout",
+    "make_task_env",
     "parse_layout",
     "register_envs",
 ]
