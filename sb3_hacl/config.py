@@ -13,6 +13,7 @@ from sb3_hacl.validation import check_float, check_int
 GOAL_ENCODINGS = ("onehot", "relative")
 CONDUCTORS = ("tabular", "random")
 OBSERVATION_LAYOUTS = ("auto", "dict", "flat")
+TARGET_SAMPLING = ("window", "count")
 #: Fields the envs' wrappers and the learner must share: they shape the executor's observation and options.
 SHARED_FIELDS = ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout")
 
@@ -78,6 +79,10 @@ class HACLConfig:
         ``probe_steps`` steps (Go-Explore's "return, then explore"; a planner that only walks to
         known targets finds nothing new). 0 turns probes off; they need the relative encoding
     :param probe_distance: a probe's distance from the agent, in units of ``delta``
+    :param target_sampling: how HC-explore draws its target: ``"window"`` (the paper: uniformly
+        among the last ``n`` targets) or ``"count"`` (our extension, for the planner: any live
+        target, with probability proportional to ``1 / sqrt(1 + arrivals there)``, so that
+        exploration leaves dead ends; the last ``n`` still decide the expansion rule)
     """
 
     delta: float = math.sqrt(2)
@@ -114,6 +119,7 @@ class HACLConfig:
     planning: bool = False
     probe_steps: int = 10
     probe_distance: float = 2.0
+    target_sampling: str = "window"
 
     def __post_init__(self) -> None:
         check_float("delta", self.delta, minimum=0.0)
@@ -158,6 +164,8 @@ class HACLConfig:
             raise TypeError(f"planning must be True or False, got {type(self.planning).__name__} {self.planning!r}")
         check_int("probe_steps", self.probe_steps, minimum=0)
         check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
+        if self.target_sampling not in TARGET_SAMPLING:
+            raise ValueError(f"target_sampling must be one of {TARGET_SAMPLING}, got {self.target_sampling!r}")
         if (self.fixed_targets is None) != (self.fixed_graph is None):
             raise ValueError("fixed_targets and fixed_graph (NoCL) must be given together")
 

@@ -84,6 +84,8 @@ class HACLLearner:
         #: the best one-step extrinsic reward reported so far and where the agent was (the planner's destination)
         self.best_reward = 0.0
         self.best_reward_position: Optional[tuple[float, ...]] = None
+        #: HC-explore's arrivals at each target slot (``target_sampling="count"`` draws by them)
+        self.arrivals = np.zeros(config.max_targets, dtype=np.int64)
         self._pending: dict[int, list[Decision]] = {}
         self._option_stats: deque[tuple[bool, int]] = deque(maxlen=500)
         self._capacity_warned = False
@@ -105,6 +107,14 @@ class HACLLearner:
         """Slots HC-explore draws its target from: the last ``n`` of the live target set."""
         n_live = self.n_live
         return list(range(max(0, n_live - self.config.sample_window), n_live))
+
+    def draw_explore_target(self, rng: np.random.Generator) -> int:
+        """HC-explore's next target slot, by ``config.target_sampling``."""
+        if self.config.target_sampling == "count":
+            weights = 1.0 / np.sqrt(1.0 + self.arrivals[: self.n_live])
+            return int(rng.choice(self.n_live, p=weights / weights.sum()))
+        slots = self.explore_slots()
+        return slots[int(rng.integers(len(slots)))]
 
     def slot_of(self, macro: int) -> Optional[int]:
         """The live target slot holding macro-state ``macro`` (``None`` if it is not a live target)."""
@@ -189,6 +199,8 @@ class HACLLearner:
             return ()
         role = report.role
         added: tuple[int, ...] = ()
+        if role == EXPLORE and report.target_reached:
+            self.arrivals[report.target] += 1
         if role == EXPLORE and report.hl_end and not self.fixed_targets and report.target_macro >= 0:
             self.targets.record_attempt(report.target_macro, bool(report.target_reached))
             added = self._maybe_expand(frames)
@@ -270,6 +282,7 @@ class HACLLearner:
             "targets": list(self.targets.targets),
             "conductors": {role: c.live_state(n_live) for role, c in self.conductors.items()},
             "reward": self.reward_state(),
+            "arrivals": self.arrivals[:n_live].tolist(),
         }
 
     def load_snapshot(self, snapshot: dict[str, Any]) -> None:
@@ -279,6 +292,9 @@ class HACLLearner:
         for role, state in snapshot["conductors"].items():
             self.conductors[role].load_live_state(state)
         self.load_reward_state(snapshot.get("reward"))
+        arrivals = snapshot.get("arrivals", [])
+        self.arrivals[:] = 0
+        self.arrivals[: len(arrivals)] = arrivals
 
     def reward_state(self) -> dict[str, Any]:
         """The best reward seen and where, as JSON-able values."""
@@ -317,6 +333,7 @@ class HACLLearner:
             "conductors": {role: c.state_dict() for role, c in self.conductors.items()},
             "seed_frames": self.seed_frames,
             "reward": self.reward_state(),
+            "arrivals": self.arrivals.tolist(),
         }
 
     @classmethod
@@ -330,4 +347,9 @@ class HACLLearner:
             learner.conductors[role].load_state_dict(conductor_state)
         learner.seed_frames = int(state["seed_frames"])
         learner.load_reward_state(state.get("reward"))
+        arrivals = state.get("arrivals")
+        if arrivals is not None:
+            if len(arrivals) != config.max_targets or min(arrivals, default=0) < 0:
+                raise ValueError(f"saved arrivals must be {config.max_targets} counts >= 0, got {len(arrivals)} values")
+            learner.arrivals = np.asarray(arrivals, dtype=np.int64)
         return learner

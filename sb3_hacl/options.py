@@ -109,8 +109,7 @@ def new_episode(learner: HACLLearner, role: str, rng: np.random.Generator) -> Op
     """State at a real episode start; HC-explore draws a target from the last ``n`` targets."""
     state = OptionState(previous=learner.config.max_targets)
     if role == EXPLORE and learner.ready:
-        slots = learner.explore_slots()
-        state.target = slots[int(rng.integers(len(slots)))]
+        state.target = learner.draw_explore_target(rng)
     return state
 
 
@@ -149,17 +148,12 @@ def decide(
             state.subgoal, state.subgoal_macro, state.planned = None, PROBE, True
             return
     if state.target is None and role == EXPLORE:
-        state.target = _draw_frontier_target(learner, rng)
+        state.target = learner.draw_explore_target(rng)
     if config.planning and _plan(learner, role, state, rng, deterministic, nearest):
         return
     target = 0 if role != EXPLORE else state.target
     state.subgoal = learner.conductors[role].act(target, state.previous, n_live, rng, deterministic)  # type: ignore[arg-type]
     state.subgoal_macro = learner.macro_of_slot(state.subgoal)
-
-
-def _draw_frontier_target(learner: HACLLearner, rng: np.random.Generator) -> int:
-    slots = learner.explore_slots()
-    return slots[int(rng.integers(len(slots)))]
 
 
 def _plan(
@@ -184,7 +178,7 @@ def _plan(
                 return False
             # no reward seen yet: head for the frontier like HC-explore (these envs explore too)
             if state.target is None:
-                state.target = _draw_frontier_target(learner, rng)
+                state.target = learner.draw_explore_target(rng)
             destination = targets[state.target]
     macro = learner.next_on_path(nearest, destination)
     if macro < 0:

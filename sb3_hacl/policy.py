@@ -249,6 +249,7 @@ class HierarchicalPolicy:
             "conductor_advantage_rms": {role: tables["advantage_rms"] for role, tables in state["conductors"].items()},
             "seed_frames": state["seed_frames"],
             "reward": state["reward"],
+            "arrivals": state["arrivals"],
             "metadata": self.metadata,
             "task_observation_space": _space_to_json(self.task_observation_space),
         }
@@ -299,6 +300,7 @@ class HierarchicalPolicy:
             },
             "seed_frames": meta["seed_frames"],
             "reward": meta.get("reward"),
+            "arrivals": meta.get("arrivals"),
         }
         learner = HACLLearner.from_state_dict(state)
         executor_class = _import_class(meta["executor_class"])

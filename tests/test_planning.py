@@ -163,3 +163,31 @@ def test_an_exploit_env_without_a_reward_explores_the_frontier_while_training():
     state = OptionState(previous=learner.config.max_targets)
     decide(learner, EXPLOIT, state, np.random.default_rng(0), deterministic=False, nearest=0, position=np.zeros(2))
     assert state.planned and state.target in (2, 3)  # one of the last sample_window targets
+
+
+def test_count_sampling_draws_any_live_target_and_leaves_visited_ones():
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], target_sampling="count", sample_window=1)
+    rng = np.random.default_rng(0)
+    draws = np.bincount([learner.draw_explore_target(rng) for _ in range(4000)], minlength=4)
+    assert np.all(draws > 800)  # every live slot, not only the last sample_window one
+    learner.arrivals[:4] = [99, 99, 99, 0]
+    draws = np.bincount([learner.draw_explore_target(rng) for _ in range(4000)], minlength=4)
+    expected = np.array([0.1, 0.1, 0.1, 1.0]) / 1.3  # 1 / sqrt(1 + arrivals)
+    assert np.allclose(draws / 4000, expected, atol=0.03)
+    window = planning_learner(chain_graph(6), [0, 2, 4, 5], sample_window=1)
+    assert {window.draw_explore_target(rng) for _ in range(50)} == {3}  # the paper's rule: the last n only
+
+
+def test_arrivals_are_counted_from_reports_and_saved_with_the_learner():
+    from sb3_hacl.learner import HACLLearner as Learner
+    from sb3_hacl.options import OptionReport
+
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], target_sampling="count")
+    learner.targets.initialize(learner.graph)
+    report = OptionReport(EXPLORE, 1, 2, 8, None, 4, 0.0, True, True, 3, True, True, 1, planned=True)
+    learner.apply_option(0, report)
+    assert learner.arrivals[1] == 1
+    restored = Learner.from_state_dict(learner.state_dict())
+    assert restored.arrivals.tolist() == learner.arrivals.tolist()
+    with pytest.raises(ValueError, match="arrivals"):
+        Learner.from_state_dict({**learner.state_dict(), "arrivals": [1, 2]})
