@@ -256,9 +256,9 @@ def test_a_committed_cell_reruns_to_its_committed_numbers(tmp_path):
     """The reproduction grid's chain/hacl/seed1, rerun by today's code under its own rule: same curve, same solve."""
     from sb3_hacl.bench.cells import run_cell
 
-    committed = json.loads(
-        open(os.path.join(os.path.dirname(__file__), "..", "docs/results/bench/chain/hacl/seed1.json")).read()
-    )
+    path = os.path.join(os.path.dirname(__file__), "..", "docs/results/bench/chain/hacl/seed1.json")
+    with open(path) as stream:
+        committed = json.load(stream)
     cell = Cell("chain", "hacl", 1, committed["budget"], committed["check_freq"], rule="first-optimal")
     result = run_cell(cell, str(tmp_path))
     assert (result["frames_to_solve"], result["frames"]) == (committed["frames_to_solve"], committed["frames"])

@@ -28,7 +28,7 @@ def test_reaching_the_goal_pays_zero_and_ends_the_episode():
     env = GoalPositionEnv(gym.make("HACL/Maze15-v0", layout=layout))
     env.reset(seed=0)
     env.step(RIGHT)
-    obs, reward, terminated, _, info = env.step(RIGHT)
+    _, reward, terminated, _, info = env.step(RIGHT)
     assert reward == 0.0 and terminated and info["is_success"] and info["task_reward"] == 1.0
     env.reset()
     _, reward, _, _, _ = env.step(LEFT)  # a bump: still not there

@@ -158,17 +158,20 @@ def test_real_episode_end_resets_the_task_and_monitor_sees_real_episodes():
     env, counter, monitored = corridor_env(learner)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
-    options, real_episodes = 0, 0
-    for _ in range(400):
+    options, ends = 0, []
+    for step in range(1, 401):
         _, _, terminated, truncated, info = env.step(int(rng.integers(4)))
         if terminated or truncated:
             options += 1
-            real_episodes += "episode" in info
+            if "episode" in info:
+                ends.append(step)
             env.reset()
-    assert options > 3 * real_episodes > 0  # options are much shorter than episodes
+    assert options > 3 * len(ends) > 0  # options are much shorter than episodes
     assert monitored.get_total_steps() == counter.steps == 400
-    assert len(monitored.get_episode_lengths()) == real_episodes == counter.resets - 1
-    assert all(length == 30 or length < 30 for length in monitored.get_episode_lengths())
+    assert len(monitored.get_episode_lengths()) == len(ends) == counter.resets - 1
+    # each real episode is the steps between two real ends: the soft resets between options cut none
+    assert monitored.get_episode_lengths() == list(np.diff([0, *ends]))
+    assert max(monitored.get_episode_lengths()) <= 30
 
 
 def test_reaching_the_goal_ends_the_option_and_the_episode():
@@ -239,7 +242,7 @@ def test_standalone_wrapper_seeds_and_updates_its_own_learner():
         _, _, terminated, truncated, _ = env.step(int(rng.integers(4)))
         if terminated or truncated:
             env.reset()
-    assert env.learner.graph.n_macros >= macros
+    assert env.learner.graph.n_macros > macros  # the walk went past the seeded part of the maze
     assert env.learner.targets.decisions_since_expansion + sum(r.decisions for r in env.learner.targets.history) > 0
 
 

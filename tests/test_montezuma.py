@@ -266,7 +266,7 @@ def test_room_background_places_positions_over_the_sprite():
         assert (column, row) == ((left + right + 1) / 2, (top + bottom + 1) / 2)  # the sprite's centre
 
 
-def test_a_saved_montezuma_agent_reloads_and_plays_with_sb3_evaluate_policy(tmp_path):
+def test_a_saved_montezuma_agent_reloads_and_plays_with_sb3_evaluate_policy(tmp_path, by_hand):
     from stable_baselines3.common.evaluation import evaluate_policy
 
     from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
@@ -279,8 +279,9 @@ def test_a_saved_montezuma_agent_reloads_and_plays_with_sb3_evaluate_policy(tmp_
     env = make_eval_env(make_mr())
     obs, _ = env.reset(seed=0)
     assert loaded.predict(obs)[0] == agent.policy().predict(obs)[0]
+    env.reset(seed=5)
     returns, lengths = evaluate_policy(loaded, env, n_eval_episodes=1, return_episode_rewards=True)
-    assert lengths[0] > 0 and returns[0] >= 0.0
+    assert (returns, lengths) == by_hand(loaded, make_eval_env(make_mr()), 1, seed=5)
     agent.close()
 
 

@@ -5,7 +5,8 @@ import sys
 
 
 def test_import_does_not_pull_in_plotting_or_the_benchmark():
-    code = "import sys, sb3_hacl; print(sorted(m for m in ('matplotlib', 'scipy', 'ray', 'sb3_hacl.bench') if m in sys.modules))"
+    heavy = "('matplotlib', 'scipy', 'ray', 'sb3_hacl.bench')"
+    code = f"import sys, sb3_hacl; print(sorted(m for m in {heavy} if m in sys.modules))"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.strip() == "[]"

@@ -64,14 +64,16 @@ def test_save_load_gives_identical_deterministic_actions(tmp_path):
     agent.close()
 
 
-def test_evaluate_policy_from_sb3_runs_on_the_loaded_agent(tmp_path):
+def test_evaluate_policy_from_sb3_runs_on_the_loaded_agent(tmp_path, by_hand):
     agent = small_agent(env="HACL/StochasticChain-v0")
     agent.learn(6000)
     agent.save(tmp_path / "chain.zip")
     policy = HierarchicalPolicy.load(tmp_path / "chain.zip")
     env = make_eval_env(gym.make("HACL/StochasticChain-v0"))
-    mean, std = evaluate_policy(policy, env, n_eval_episodes=5, deterministic=True)
-    assert 0.0 <= mean <= 10.0 and std >= 0.0
+    env.reset(seed=3)
+    returns, lengths = evaluate_policy(policy, env, n_eval_episodes=5, deterministic=True, return_episode_rewards=True)
+    # SB3's loop (vectorised, auto-reset, state and episode starts) gives what stepping by hand gives
+    assert (returns, lengths) == by_hand(policy, make_eval_env(gym.make("HACL/StochasticChain-v0")), 5, seed=3)
     agent.close()
 
 
@@ -167,7 +169,7 @@ def test_sb3_evaluate_policy_and_the_cli_agree_on_a_solved_maze15_agent(capsys):
     assert "success rate 1.00, return 1.000 +- 0.000, length 73.0, optimal policy: True" in printed
 
 
-def test_flat_observation_layout_trains_saves_and_reloads(tmp_path):
+def test_flat_observation_layout_trains_saves_and_reloads(tmp_path, by_hand):
     config = get_preset("maze15").replace(n_explore=1, observation_layout="flat", **FAST)
     agent = HACL("HACL/Maze15-v0", config=config, n_envs=3, seed=0, algo_kwargs=TINY_PPO)
     space = agent.env.observation_space
@@ -177,8 +179,8 @@ def test_flat_observation_layout_trains_saves_and_reloads(tmp_path):
     agent.save(tmp_path / "flat.zip")
     loaded = HierarchicalPolicy.load(tmp_path / "flat.zip")
     env = make_eval_env(gym.make("HACL/Maze15-v0"))
-    mean, _ = evaluate_policy(loaded, env, n_eval_episodes=2)
-    assert 0.0 <= mean <= 1.0
+    returns, lengths = evaluate_policy(loaded, env, n_eval_episodes=2, return_episode_rewards=True)
+    assert (returns, lengths) == by_hand(agent.policy(), make_eval_env(gym.make("HACL/Maze15-v0")), 2, seed=0)
     obs, _ = env.reset(seed=0)
     assert loaded.predict(obs)[0] == agent.policy().predict(obs)[0]
     agent.close()
