@@ -17,7 +17,8 @@ from sb3_hacl.cli import main
 TINY = {"hacl_budget": 9000, "flat_budget": 4000, "check_freq": 3000}
 
 
-def tiny_cells(methods=("hacl", "hacl-nocl", "ppo"), tasks=("chain",), seeds=(0,), rule="stays-solved"):
+def tiny_cells(methods=("hacl", "hacl-nocl", "ppo"), tasks=("chain",), seeds=(0,), rule="first-optimal"):
+    """Reproduction-grid cells (their plain method folders hold the first-optimal rule)."""
     budgets = TINY["hacl_budget"], TINY["flat_budget"]
     return make_cells(tasks, methods, seeds, *budgets, check_freq=TINY["check_freq"], rule=rule)
 
@@ -92,6 +93,7 @@ def test_grid_command_joins_a_cluster_started_with_ray_start(tmp_path):
         out = tmp_path / "bench"
         command = [sys.executable, "-m", "sb3_hacl.bench", "run", "--out", str(out), "--tasks", "chain"]
         command += ["--methods", "ppo", "--flat-seeds", "0", "1", "--flat-budget", "3000", "--check-freq", "1500"]
+        command += ["--rule", "first-optimal"]
         result = subprocess.run([*command, "--address", f"127.0.0.1:{port}"], capture_output=True, text=True, timeout=300)
         assert result.returncode == 0, result.stderr[-3000:]
         assert "Connected to Ray cluster" in result.stderr + result.stdout
@@ -108,7 +110,7 @@ def _listening(port):
 
 def test_report_writes_the_table_plots_and_summary(tmp_path):
     out = tmp_path / "bench"
-    run_grid(tiny_cells(methods=("hacl", "ppo"), rule="first-optimal"), str(out), use_ray=False)
+    run_grid(tiny_cells(methods=("hacl", "ppo")), str(out), use_ray=False)
     (out / "reproduction.md").write_text("## Findings\n\nHand-written, kept beside the raw results.\n")
     markdown, img = tmp_path / "benchmarks.md", tmp_path / "img"
     assert main(["bench", "report", str(out), "--markdown", str(markdown), "--img", str(img), "--run-command", "X"]) == 0
@@ -151,6 +153,7 @@ def test_flat_baselines_get_the_hacl_budget_unless_told(tmp_path, capsys):
     from sb3_hacl.cli import main
 
     base = ["bench", "run", "--dry-run", "--tasks", "chain", "--methods", "ppo", "hacl", "--seeds", "0", "--flat-seeds", "0"]
+    base += ["--rule", "first-optimal"]
     assert main([*base, "--budget", "5000", "--out", str(tmp_path)]) == 0
     assert "chain/ppo/seed0 (budget 5,000)" in capsys.readouterr().out
     assert main([*base, "--budget", "5000", "--flat-budget", "7000", "--out", str(tmp_path)]) == 0
@@ -161,6 +164,7 @@ def test_flat_baselines_get_the_hacl_budget_unless_told(tmp_path, capsys):
 def test_grid_command_runs_in_process_when_ray_is_not_installed(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError, as without the bench extra
     command = ["bench", "run", "--out", str(tmp_path), "--tasks", "chain", "--methods", "ppo", "--flat-seeds", "0"]
+    command += ["--rule", "first-optimal"]
     command += ["--flat-budget", str(TINY["flat_budget"]), "--check-freq", str(TINY["check_freq"])]
     assert main(command) == 0
     cell = json.loads((tmp_path / "chain" / "ppo" / "seed0.json").read_text())
@@ -282,7 +286,7 @@ def test_the_robustness_layouts_are_fixed_generated_mazes_no_preset_saw(tmp_path
 
 def test_report_puts_stays_solved_cells_in_the_comparison_and_first_optimal_ones_in_the_reproduction(tmp_path):
     out = tmp_path / "bench"
-    run_grid(tiny_cells(methods=("hacl",), rule="first-optimal"), str(out), use_ray=False)
+    run_grid(tiny_cells(methods=("hacl",)), str(out), use_ray=False)
     compared = make_cells(["maze15", "maze15-g1000"], ["hacl-plan", "ppo-count"], [0], 6000, 6000, check_freq=3000)
     run_grid(compared, str(out), use_ray=False)
     markdown, img = tmp_path / "benchmarks.md", tmp_path / "img"
@@ -294,3 +298,13 @@ def test_report_puts_stays_solved_cells_in_the_comparison_and_first_optimal_ones
     assert (img / "bench_profiles.png").exists()
     sections = {row["section"] for row in json.loads((out / "summary.json").read_text())}
     assert sections == {"comparison", "robustness", "scale", "reproduction"}
+
+
+def test_folders_keep_the_reproduction_grid_apart_from_the_comparison():
+    assert Cell("chain", "hacl", 0, 10, rule="first-optimal").folder == "hacl"  # the committed grid's place
+    assert Cell("chain", "hacl", 0, 10).folder == "hacl~stays-solved"
+    assert Cell("maze15", "ppo-count", 0, 10).folder == "ppo-count"
+    assert (
+        Cell("maze15", "ppo-count", 0, 10, rule="first-optimal", params=(("beta", 1),)).folder
+        == "ppo-count@beta=1~first-optimal"
+    )

@@ -33,6 +33,13 @@ METHODS = HACL_METHODS + FLAT_METHODS + BASELINE_METHODS
 CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
+#: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
+REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m != "hacl-plan") + FLAT_METHODS
+
+
+def native_rule(method: str) -> str:
+    """The rule a method's plain folder holds: the reproduction grid's first-optimal one, else stays-solved."""
+    return "first-optimal" if method in REPRODUCTION_METHODS else "stays-solved"
 
 
 @dataclass(frozen=True)
@@ -76,10 +83,17 @@ class Cell:
 
     @property
     def folder(self) -> str:
-        """The method's folder name: the method, with its params if any."""
-        if not self.params:
-            return self.method
-        return self.method + "@" + ",".join(f"{name}={value}" for name, value in self.params)
+        """
+        The method's folder name: the method, with its params if any (``@name=value,...``), and
+        the rule if it is not the method's native one (``~stays-solved``: a reproduction method
+        run under the comparison's rule).
+        """
+        folder = self.method
+        if self.params:
+            folder += "@" + ",".join(f"{name}={value}" for name, value in self.params)
+        if self.rule != native_rule(self.method):
+            folder += "~" + self.rule
+        return folder
 
     @property
     def name(self) -> str:

@@ -50,12 +50,20 @@ METHOD_LABELS = {
 
 
 def load_results(out: str) -> dict[tuple[str, str], list[dict[str, Any]]]:
-    """Finished cells under ``out``, grouped by (task, method), in seed order."""
+    """
+    Finished cells under ``out``, grouped by (task, method), in seed order: the method's plain
+    folder and its ``~rule`` folder both count (the rule is in each result); sweep folders
+    (``method@params``) do not.
+    """
     grouped: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for task in TASKS:
-        for method in METHODS:
-            folder = os.path.join(out, task, method)
-            if not os.path.isdir(folder):
+        task_folder = os.path.join(out, task)
+        if not os.path.isdir(task_folder):
+            continue
+        for folder_name in sorted(os.listdir(task_folder)):
+            method = folder_name.split("~")[0]
+            folder = os.path.join(task_folder, folder_name)
+            if method not in METHODS or not os.path.isdir(folder):
                 continue
             for name in sorted(os.listdir(folder)):
                 if name.endswith(".json"):
