@@ -25,6 +25,8 @@ from sb3_hacl.learner import EXPLORE, HACLLearner
 _GOAL_BOUND = 1e6
 #: ``OptionState.subgoal_macro`` of a probe: a point beyond the known graph, not a macro-state
 PROBE = -2
+#: ``OptionState.subgoal_macro`` of the planner's last approach: the very point where the best reward was
+REWARD = -3
 
 
 @dataclass(frozen=True)
@@ -138,22 +140,32 @@ def decide(
     config = learner.config
     if config.planning and role != EXPLORE and state.target is not None and nearest == learner.targets.targets[state.target]:
         state.target, state.probe_due = None, True  # a frontier target reached before any reward: explore there
-    if config.planning and state.probe_due and position is not None:
+    if config.planning and state.probe_due:
         state.probe_due = False
-        if config.probe_steps > 0 and config.goal_encoding == "relative":
-            direction = rng.normal(size=len(position))
-            distance = config.probe_distance * config.delta
-            norm = max(float(np.linalg.norm(direction)), 1e-12)
-            state.probe = np.asarray(position, dtype=float) + direction * (distance / norm)
-            state.subgoal, state.subgoal_macro, state.planned = None, PROBE, True
+        if _start_probe(learner, state, rng, position):
             return
     if state.target is None and role == EXPLORE:
         state.target = learner.draw_explore_target(rng)
     if config.planning and _plan(learner, role, state, rng, deterministic, nearest):
+        if state.subgoal_macro == nearest and state.target is not None:
+            _start_probe(learner, state, rng, position)  # an explorer already at its target: explore around it
         return
     target = 0 if role != EXPLORE else state.target
     state.subgoal = learner.conductors[role].act(target, state.previous, n_live, rng, deterministic)  # type: ignore[arg-type]
     state.subgoal_macro = learner.macro_of_slot(state.subgoal)
+
+
+def _start_probe(learner: HACLLearner, state: OptionState, rng: np.random.Generator, position: Optional[np.ndarray]) -> bool:
+    """Make the option a probe (see ``HACLConfig.probe_steps``); ``False`` where probes are off or impossible."""
+    config = learner.config
+    if position is None or config.probe_steps == 0 or config.goal_encoding != "relative":
+        return False
+    direction = rng.normal(size=len(position))
+    distance = config.probe_distance * config.delta
+    norm = max(float(np.linalg.norm(direction)), 1e-12)
+    state.probe = np.asarray(position, dtype=float) + direction * (distance / norm)
+    state.subgoal, state.subgoal_macro, state.planned = None, PROBE, True
+    return True
 
 
 def _plan(
@@ -185,8 +197,37 @@ def _plan(
         if role != EXPLORE:
             state.target = None  # the conductor decides: this option is HC-exploit's, not an exploration
         return False
+    if macro == nearest and state.target is None and config_goal_is_relative(learner):
+        # HC-exploit in the reward's macro-state: the last approach aims at the reward's very point
+        # (the macro-state itself would be "reached" by staying put, a reward for not finishing)
+        state.subgoal, state.subgoal_macro, state.planned = None, REWARD, True
+        return True
     state.subgoal, state.subgoal_macro, state.planned = learner.slot_of(macro), macro, True
     return True
+
+
+def config_goal_is_relative(learner: HACLLearner) -> bool:
+    """A point subgoal (a probe, the reward's point) needs the relative encoding."""
+    return learner.config.goal_encoding == "relative"
+
+
+def _point_subgoal(learner: HACLLearner, state: OptionState) -> tuple[np.ndarray, float, int]:
+    """``(point, reach radius, step limit)`` of a point subgoal."""
+    config = learner.config
+    if state.subgoal_macro == PROBE:
+        return state.probe, config.delta, config.probe_steps  # type: ignore[return-value]
+    return np.asarray(learner.best_reward_position, dtype=float), config.delta / 2, config.option_steps
+
+
+def subgoal_point(learner: HACLLearner, subgoal: int, probe: Optional[np.ndarray]) -> Optional[np.ndarray]:
+    """The position of a subgoal: a macro-state's, a probe's, the reward's (``None`` without a subgoal)."""
+    if subgoal >= 0:
+        return learner.graph.position_of(subgoal)
+    if subgoal == PROBE:
+        return probe
+    if subgoal == REWARD and learner.best_reward_position is not None:
+        return np.asarray(learner.best_reward_position, dtype=float)
+    return None
 
 
 def advance(
@@ -201,10 +242,11 @@ def advance(
     state.steps += 1
     state.extrinsic += extrinsic
     config = learner.config
-    if state.subgoal_macro == PROBE:
-        offset = np.asarray(position, dtype=float) - state.probe if position is not None else None
-        reached = offset is not None and float(offset @ offset) <= config.delta**2
-        return reached, not reached and state.steps >= config.probe_steps
+    if state.subgoal_macro < -1:  # a point: a probe (reached within delta) or the reward's (within delta / 2)
+        point, radius, limit = _point_subgoal(learner, state)
+        offset = np.asarray(position, dtype=float) - point if position is not None else None
+        reached = offset is not None and float(offset @ offset) <= radius**2
+        return reached, not reached and state.steps >= limit
     reached = False
     if nearest >= 0:
         reached = state.subgoal_macro >= 0 and nearest == state.subgoal_macro
@@ -376,10 +418,17 @@ class GoalEncoder:
         # rounded to float32. Plain Python floats are float64, and the slice assignments round.
         achieved[:] = position
         achieved *= self.scale
-        if subgoal >= 0 or (subgoal == PROBE and probe is not None):
-            scale = self.scale
-            goal = self._goal_position(learner, subgoal) if subgoal >= 0 else probe.tolist()  # type: ignore[union-attr]
-            desired[:] = [(g - p) * scale for g, p in zip(goal, position.tolist(), strict=True)]
+        if subgoal >= 0:
+            goal = self._goal_position(learner, subgoal)
+        elif subgoal < -1:
+            point = subgoal_point(learner, subgoal, probe)
+            if point is None:
+                return
+            goal = point.tolist()
+        else:
+            return
+        scale = self.scale
+        desired[:] = [(g - p) * scale for g, p in zip(goal, position.tolist(), strict=True)]
 
     def _goal_position(self, learner: HACLLearner, macro: int) -> list[float]:
         # The subgoal changes once per option, the agent every step: remember the last goal's

@@ -17,7 +17,7 @@ from sb3_hacl._version import package_version
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
 from sb3_hacl.learner import EXPLOIT, HACLLearner
-from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionState, advance, decide
+from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionState, advance, decide, subgoal_point
 from sb3_hacl.positions import PositionFn
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 
@@ -167,16 +167,16 @@ class HierarchicalPolicy:
                 subgoal_macro=int(new_state[i, 2]),
                 steps=int(new_state[i, 3]),
             )
-            if option.subgoal_macro >= 0 and option.steps > 0:
+            if option.subgoal_macro != -1 and option.steps > 0:
                 # the previous step ended here: did it end the option?
                 option.steps -= 1
-                reached, exceeded = advance(self.learner, option, int(nearest[i]), 0.0)
+                reached, exceeded = advance(self.learner, option, int(nearest[i]), 0.0, positions[i])
                 if reached and option.subgoal is not None:
                     option.previous = option.subgoal
                 if reached or exceeded:
                     option.subgoal, option.subgoal_macro = None, -1
-            if option.subgoal_macro < 0:
-                decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=int(nearest[i]))
+            if option.subgoal_macro == -1:
+                decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=int(nearest[i]), position=positions[i])
             goal, agent = self.encoder.encode(self.learner, option.subgoal_macro, positions[i], int(nearest[i]))
             desired.append(goal)
             achieved.append(agent)
@@ -198,8 +198,7 @@ class HierarchicalPolicy:
     def _montezuma_image(self, frame: np.ndarray, option_row: np.ndarray, position: np.ndarray) -> np.ndarray:
         from sb3_hacl.montezuma import executor_view, global_to_room
 
-        macro = int(option_row[2])
-        goal = None if macro < 0 else self.learner.graph.position_of(macro)
+        goal = subgoal_point(self.learner, int(option_row[2]), None)
         place = global_to_room(position)
         return executor_view(frame, goal, -1 if place is None else place[0])
 

@@ -191,3 +191,26 @@ def test_arrivals_are_counted_from_reports_and_saved_with_the_learner():
     assert restored.arrivals.tolist() == learner.arrivals.tolist()
     with pytest.raises(ValueError, match="arrivals"):
         Learner.from_state_dict({**learner.state_dict(), "arrivals": [1, 2]})
+
+
+def test_in_the_rewards_macro_state_hc_exploit_aims_at_the_rewards_very_point():
+    from sb3_hacl.options import REWARD, GoalEncoder, subgoal_point
+
+    learner = planning_learner(chain_graph(4), [0, 1, 2, 3], goal_encoding="relative", goal_scale=1.0)
+    learner.best_reward, learner.best_reward_position = 1.0, (6.7, 0.0)  # in macro-state 3 (x = 6)
+    state = OptionState(previous=learner.config.max_targets)
+    decide(learner, EXPLOIT, state, np.random.default_rng(0), deterministic=True, nearest=3, position=np.array([6.0, 0.0]))
+    # the macro-state itself would be "reached" by staying put: a reward for never finishing
+    assert state.subgoal_macro == REWARD and state.subgoal is None
+    assert subgoal_point(learner, REWARD, None).tolist() == [6.7, 0.0]
+    desired, _ = GoalEncoder("relative", 32, 2, 1.0).encode(learner, REWARD, np.array([6.0, 0.0]), 3)
+    assert desired.tolist() == pytest.approx([0.7, 0.0])
+    assert advance(learner, state, 3, 0.0, np.array([6.0, 0.0])) == (False, False)  # 0.7 away: more than delta / 2
+    assert advance(learner, state, 3, 1.0, np.array([6.3, 0.0])) == (True, False)
+
+
+def test_an_explorer_drawn_to_where_it_stands_probes_instead_of_a_free_subgoal():
+    learner = planning_learner(chain_graph(4), [0, 1, 2, 3], sample_window=1)
+    state = OptionState(previous=learner.config.max_targets)
+    decide(learner, EXPLORE, state, np.random.default_rng(0), deterministic=False, nearest=3, position=np.array([6.0, 0.0]))
+    assert state.target == 3 and state.subgoal_macro == PROBE

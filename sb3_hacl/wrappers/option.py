@@ -13,7 +13,16 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner
-from sb3_hacl.options import PROBE, ExecutorObservation, GoalEncoder, OptionReport, OptionState, advance, decide, new_episode
+from sb3_hacl.options import (
+    ExecutorObservation,
+    GoalEncoder,
+    OptionReport,
+    OptionState,
+    advance,
+    decide,
+    new_episode,
+    subgoal_point,
+)
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
@@ -230,11 +239,9 @@ class HACLOptionWrapper(gym.Wrapper):
     # --- the learner connection (called through VecEnv.env_method) -----------------------------------------
     def subgoal_position(self) -> Optional[np.ndarray]:
         """Position of the current option's subgoal macro-state (``None`` without one)."""
-        if self._state.subgoal_macro == PROBE:
-            return self._state.probe
-        if self._state.subgoal_macro < 0 or not self.learner.ready:
+        if not self.learner.ready:
             return None
-        return self.learner.graph.position_of(self._state.subgoal_macro)
+        return subgoal_point(self.learner, self._state.subgoal_macro, self._state.probe)
 
     def hacl_config(self) -> dict[str, Any]:
         return self.config.to_dict()
