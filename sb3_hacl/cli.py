@@ -114,8 +114,18 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["auto", "dummy", "subproc"],
         help="vectorisation (default: auto, i.e. subproc for ALE/ ids, else dummy)",
     )
-    train.add_argument("--stop-on-solve", action="store_true", help="stop at the first exactly optimal policy (chain, mazes)")
-    train.add_argument("--check-freq", type=_positive_int, default=2000, help="steps between optimality checks")
+    train.add_argument(
+        "--stop-on-solve", action="store_true", help="stop once solved (chain, mazes; by --rule, checked every --check-freq)"
+    )
+    train.add_argument(
+        "--check-freq", type=_positive_int, default=12_000, help="timesteps (all envs) between optimality checks"
+    )
+    train.add_argument(
+        "--rule",
+        choices=["stays-solved", "first-optimal"],
+        default="stays-solved",
+        help="solved: optimal at a check and again max(200k, 50%%) frames later (default), or at the first optimal check",
+    )
     train.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     train.add_argument("--eval-episodes", type=_positive_int, default=20, help="final evaluation episodes (default: 20)")
     train.add_argument("--threads", type=_positive_int, default=None, help="torch threads (default: torch's choice)")

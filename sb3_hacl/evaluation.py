@@ -1,7 +1,8 @@
-"""Is the task solved? Exact optimality of a trained agent, and a callback that records when."""
+"""Is the task solved? Exact optimality of a trained agent, and the callback that records when (CLI and benchmark alike)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Optional
 
 import numpy as np
@@ -10,7 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv, is_optimal_chain_policy, is_optimal_maze_policy
 from sb3_hacl.envs.optimality import OptimalityResult
 from sb3_hacl.policy import HierarchicalPolicy
-from sb3_hacl.validation import check_int
+from sb3_hacl.validation import check_float, check_int
 
 
 def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityResult]:
@@ -36,40 +37,154 @@ def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityR
     return None
 
 
-class SolvedCallback(BaseCallback):
+class SolveChecks(BaseCallback):
     """
-    Every ``check_freq`` steps, test whether HC-exploit plus the executor is optimal; record the
-    frames (graph seeding included) at the first success, and optionally stop training there.
+    Every ``check_freq`` timesteps (``model.num_timesteps``, over all envs): is the greedy policy
+    exactly optimal? The one solved check of the CLI and the benchmark.
+
+    With ``stays_solved`` (the default), a run is solved at frames ``F`` only if it is optimal at a
+    check at ``F`` *and* at the first check after a further ``max(confirm_frames,
+    confirm_fraction * F)`` frames; a solve lost by then is recorded in :attr:`lost`, and the next
+    optimal check becomes the new candidate. Without it (the reproduction grid's first-optimal
+    rule), the first optimal check is the solve.
+
+    :param check: ``check() -> {"optimal": bool, ...}`` or ``None`` (nothing to check yet)
+    :param frames_of: the run's frames so far (every environment step, seeding included)
+    :param check_freq: timesteps between checks
+    :param stays_solved: apply the stays-solved rule
+    :param confirm_frames: least frames between a solve and its confirmation
+    :param confirm_fraction: ... or this fraction of the frames at the solve, if more
+    :param stop_on_solve: stop training once solved (after the confirmation, with ``stays_solved``)
+    """
+
+    def __init__(
+        self,
+        check: Callable[[], Optional[dict[str, Any]]],
+        frames_of: Callable[[], int],
+        check_freq: int,
+        stays_solved: bool = True,
+        confirm_frames: int = 200_000,
+        confirm_fraction: float = 0.5,
+        stop_on_solve: bool = True,
+    ) -> None:
+        super().__init__()
+        self.check, self.frames_of = check, frames_of
+        self.check_freq = check_int("check_freq", check_freq, minimum=1)
+        self.stays_solved, self.stop_on_solve = bool(stays_solved), bool(stop_on_solve)
+        self.confirm_frames = check_int("confirm_frames", confirm_frames, minimum=0)
+        self.confirm_fraction = check_float("confirm_fraction", confirm_fraction, minimum=0.0)
+        self.curve: list[dict[str, Any]] = []
+        self.first_optimal: Optional[int] = None
+        self.candidate: Optional[int] = None
+        self.confirm_at: Optional[int] = None
+        self.solved_at: Optional[int] = None
+        self.confirmed_at: Optional[int] = None
+        self.lost: list[int] = []
+        self._next = check_freq
+
+    @property
+    def pending(self) -> bool:
+        """A solve waits for its confirmation."""
+        return self.candidate is not None and self.solved_at is None
+
+    @property
+    def checks(self) -> list[tuple[int, bool]]:
+        """``(frames, optimal)`` of every check so far."""
+        return [(int(point["frames"]), bool(point["optimal"])) for point in self.curve]
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps < self._next:
+            return True
+        while self._next <= self.num_timesteps:
+            self._next += self.check_freq
+        point = self.check()
+        if point is None:
+            return True
+        frames = self.frames_of()
+        point["frames"] = frames
+        self.curve.append(point)
+        return self._record(bool(point["optimal"]), frames)
+
+    def _record(self, optimal: bool, frames: int) -> bool:
+        """Apply the rule to one check; returns whether training goes on."""
+        if optimal and self.first_optimal is None:
+            self.first_optimal = frames
+        if not self.stays_solved:
+            if optimal and self.solved_at is None:
+                self.solved_at = self.confirmed_at = frames
+            return not (optimal and self.stop_on_solve)
+        if self.pending and frames >= self.confirm_at:  # type: ignore[operator]
+            if optimal:
+                self.solved_at, self.confirmed_at = self.candidate, frames
+                return not self.stop_on_solve
+            self.lost.append(self.candidate)  # type: ignore[arg-type]
+            self.candidate = self.confirm_at = None
+        elif optimal and self.candidate is None and self.solved_at is None:
+            self.candidate = frames
+            self.confirm_at = frames + max(self.confirm_frames, round(self.confirm_fraction * frames))
+        return True
+
+    def state_dict(self) -> dict[str, Any]:
+        """What a checkpoint keeps of the checks (JSON-able)."""
+        fields = ("curve", "first_optimal", "candidate", "confirm_at", "solved_at", "confirmed_at", "lost")
+        return {"next": self._next, **{name: getattr(self, name) for name in fields}}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` (or the older ``{"solved_at", "checks"}`` of CLI checkpoints)."""
+        if "curve" not in state:
+            state = {
+                "solved_at": state.get("solved_at"),
+                "curve": [{"frames": f, "optimal": o} for f, o in state.get("checks", [])],
+            }
+        for name in ("first_optimal", "candidate", "confirm_at", "solved_at", "confirmed_at"):
+            setattr(self, name, state.get(name))
+        self.curve = [dict(point) for point in state.get("curve", [])]
+        self.lost = [int(frames) for frames in state.get("lost", [])]
+        if "next" in state:
+            self._next = int(state["next"])
+
+
+class SolvedCallback(SolveChecks):
+    """
+    :class:`SolveChecks` for a HACL run: HC-exploit plus the executor, checked exactly (chain,
+    mazes; other tasks are not checked), frames counted with the graph seeding; logs ``hacl/optimal``.
 
     :param hacl_callback: the run's :class:`~sb3_hacl.callbacks.HACLCallback` (for the learner)
     :param task_env: a task env to evaluate on (not a training env)
-    :param check_freq: steps between checks
-    :param stop_on_solve: stop ``learn`` at the first success
+    :param check_freq: timesteps (over all envs) between checks
+    :param stop_on_solve: stop ``learn`` once solved
+    :param rule: ``"stays-solved"`` (the default) or ``"first-optimal"``
     """
 
-    def __init__(self, hacl_callback: Any, task_env: Any, check_freq: int = 10_000, stop_on_solve: bool = True) -> None:
-        super().__init__()
+    def __init__(
+        self,
+        hacl_callback: Any,
+        task_env: Any,
+        check_freq: int = 12_000,
+        stop_on_solve: bool = True,
+        rule: str = "stays-solved",
+    ) -> None:
+        if rule not in ("stays-solved", "first-optimal"):
+            raise ValueError(f"rule must be 'stays-solved' or 'first-optimal', got {rule!r}")
+        super().__init__(
+            self._check_hacl,
+            lambda: int(hacl_callback.frames),
+            check_freq,
+            rule == "stays-solved",
+            stop_on_solve=stop_on_solve,
+        )
         self.hacl_callback = hacl_callback
         self.task_env = task_env
-        self.check_freq = check_int("check_freq", check_freq, minimum=1)
-        self.stop_on_solve = stop_on_solve
-        self.solved_at: Optional[int] = None
-        self.checks: list[tuple[int, bool]] = []
 
-    def _on_step(self) -> bool:
-        if self.n_calls % self.check_freq != 0 or not self.hacl_callback.learner.ready:
-            return True
-        policy = HierarchicalPolicy(
-            self.model, self.hacl_callback.learner, task_observation_space=self.task_env.observation_space
-        )
+    def _check_hacl(self) -> Optional[dict[str, Any]]:
+        learner = self.hacl_callback.learner
+        if not learner.ready:
+            return None
+        policy = HierarchicalPolicy(self.model, learner, task_observation_space=self.task_env.observation_space)
         result = is_solved(policy, self.task_env)
         if result is None:
-            return True
-        frames = self.hacl_callback.frames
-        self.checks.append((frames, result.optimal))
+            return None
         self.logger.record("hacl/optimal", float(result.optimal))
-        if result.optimal and self.solved_at is None:
-            self.solved_at = frames
-            if self.verbose:
-                print(f"HACL: optimal policy at {frames} frames")
-        return not (result.optimal and self.stop_on_solve)
+        if result.optimal and self.first_optimal is None and self.verbose:
+            print(f"HACL: optimal policy at {self.hacl_callback.frames} frames")
+        return {"optimal": bool(result.optimal)}

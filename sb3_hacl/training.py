@@ -103,19 +103,17 @@ def train_command(args: argparse.Namespace) -> int:
         atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(vars(args), indent=1) + "\n")
     agent.model.set_logger(Logger(out, [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]))
     solved = SolvedCallback(
-        agent.callback, make_task_env(args.env), check_freq=args.check_freq, stop_on_solve=args.stop_on_solve
+        agent.callback,
+        make_task_env(args.env),
+        check_freq=args.check_freq,
+        stop_on_solve=args.stop_on_solve,
+        rule=getattr(args, "rule", "stays-solved"),
     )
-    solved.solved_at = solved_state.get("solved_at")
-    solved.checks = [(int(frames), bool(optimal)) for frames, optimal in solved_state.get("checks", [])]
+    solved.load_state_dict(solved_state)
     callbacks: list[BaseCallback] = [solved]
     if args.checkpoint_freq:
         callbacks.append(
-            HACLCheckpointCallback(
-                agent,
-                checkpoint,
-                args.checkpoint_freq,
-                extra=lambda: {"solved": {"solved_at": solved.solved_at, "checks": solved.checks}},
-            )
+            HACLCheckpointCallback(agent, checkpoint, args.checkpoint_freq, extra=lambda: {"solved": solved.state_dict()})
         )
     start = time.time()
     agent.learn(args.timesteps, callback=CallbackList(callbacks), progress_bar=not args.no_progress_bar)
@@ -143,7 +141,10 @@ def train_command(args: argparse.Namespace) -> int:
         "frames": agent.frames,
         "seed_frames": agent.learner.seed_frames,
         "wall_seconds": round(wall, 1),
+        "rule": solved_rule(solved),
         "solved_at_frames": solved.solved_at,
+        "first_optimal_frames": solved.first_optimal,
+        "lost_solves": solved.lost,
         "optimal_at_end": None if result is None else result.optimal,
         "curriculum": [record.__dict__ for record in agent.learner.targets.history],
         "evaluation": evaluation,
@@ -152,10 +153,15 @@ def train_command(args: argparse.Namespace) -> int:
     agent.close()
     print(
         f"frames {agent.frames} ({agent.learner.seed_frames} seeding), {wall:.0f} s; "
-        f"optimal: {summary['optimal_at_end']} (first at {solved.solved_at} frames); "
+        f"optimal: {summary['optimal_at_end']} (solved at {solved.solved_at} frames by the {summary['rule']} rule, "
+        f"first optimal at {solved.first_optimal}); "
         f"success rate {evaluation['success_rate']:.2f}, return {evaluation['mean_return']:.3f}; saved to {out}/"
     )
     return 0
+
+
+def solved_rule(solved: SolvedCallback) -> str:
+    return "stays-solved" if solved.stays_solved else "first-optimal"
 
 
 def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:

@@ -308,3 +308,28 @@ def test_folders_keep_the_reproduction_grid_apart_from_the_comparison():
         Cell("maze15", "ppo-count", 0, 10, rule="first-optimal", params=(("beta", 1),)).folder
         == "ppo-count@beta=1~first-optimal"
     )
+
+
+def test_the_solve_checks_survive_a_checkpoint_and_read_the_old_cli_format():
+    checks, _ = _drive([False, True, True])  # a solve at 200k waits for its confirmation at 400k
+    from sb3_hacl.evaluation import SolveChecks
+
+    restored = SolveChecks(lambda: None, lambda: 0, 100_000)
+    restored.load_state_dict(json.loads(json.dumps(checks.state_dict())))
+    assert restored.state_dict() == checks.state_dict() and restored.pending
+    old = SolveChecks(lambda: None, lambda: 0, 100_000)
+    old.load_state_dict({"solved_at": 84_000, "checks": [[72_000, False], [84_000, True]]})
+    assert old.solved_at == 84_000 and old.checks == [(72_000, False), (84_000, True)]
+
+
+def test_without_stop_on_solve_the_checks_go_on_after_the_solve():
+    from sb3_hacl.evaluation import SolveChecks
+
+    answers = iter([True, True, True, False])
+    checks = SolveChecks(lambda: {"optimal": next(answers)}, lambda: clock.num_timesteps, 100_000, stop_on_solve=False)
+    clock = _Clock()
+    checks.model = clock
+    for step in range(1, 5):
+        clock.num_timesteps = step * 100_000
+        assert checks.on_step()
+    assert checks.solved_at == 100_000 and checks.confirmed_at == 300_000 and len(checks.curve) == 4

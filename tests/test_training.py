@@ -250,7 +250,7 @@ def test_solved_callback_checks_the_policy_in_either_layout(layout):
 
     config = get_preset("chain").replace(n_explore=1, observation_layout=layout, **FAST)
     agent = HACL("HACL/StochasticChain-v0", config=config, n_envs=2, seed=0, algo_kwargs=TINY_PPO)
-    solved = SolvedCallback(agent.callback, gym.make("HACL/StochasticChain-v0"), check_freq=200, stop_on_solve=False)
+    solved = SolvedCallback(agent.callback, gym.make("HACL/StochasticChain-v0"), check_freq=400, stop_on_solve=False)
     agent.learn(agent.seed_graph() + 1200, callback=solved)
     assert len(solved.checks) == 3  # at 400, 800 and 1200 executor steps (2 envs)
     assert all(isinstance(optimal, bool) for _, optimal in solved.checks)

@@ -9,7 +9,6 @@ import json
 import os
 import platform
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any, Optional
 
@@ -21,7 +20,7 @@ import sb3_hacl
 from sb3_hacl.bench.methods import BASELINE_METHODS, MethodRun, make_baseline_run, make_flat_run
 from sb3_hacl.bench.tasks import TASKS, task_supports
 from sb3_hacl.config import apply_ablation, get_preset
-from sb3_hacl.evaluation import is_solved
+from sb3_hacl.evaluation import SolveChecks, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
@@ -111,78 +110,6 @@ def load_cell_result(path: str) -> Optional[dict[str, Any]]:
     except (OSError, json.JSONDecodeError):
         return None
     return result if isinstance(result, dict) and result.get("format") == CELL_FORMAT else None
-
-
-class SolveChecks(BaseCallback):
-    """
-    Every ``check_every`` executor steps: is the greedy policy exactly optimal? With
-    ``stays_solved`` (the benchmark's rule), a run is solved at frames ``F`` only if it is optimal
-    at a check at ``F`` *and* at the first check after a further ``max(confirm_frames,
-    confirm_fraction * F)`` frames; a solve that is lost by then is recorded in :attr:`lost` and
-    the next optimal check becomes the new candidate. Without it (``"first-optimal"``, the rule of
-    the committed reproduction grid), the first optimal check is the solve.
-
-    :param check: ``check() -> {"optimal": bool, ...}`` or ``None`` (nothing to check yet)
-    :param frames_of: the run's frames so far
-    :param check_every: executor steps (``num_timesteps``) between checks
-    :param stays_solved: apply the stays-solved rule
-    :param confirm_frames: least frames between a solve and its confirmation
-    :param confirm_fraction: ... or this fraction of the frames at the solve, if more
-    """
-
-    def __init__(
-        self,
-        check: Callable[[], Optional[dict[str, Any]]],
-        frames_of: Callable[[], int],
-        check_every: int,
-        stays_solved: bool = True,
-        confirm_frames: int = 200_000,
-        confirm_fraction: float = 0.5,
-    ) -> None:
-        super().__init__()
-        self.check, self.frames_of, self.check_every = check, frames_of, check_every
-        self.stays_solved, self.confirm_frames, self.confirm_fraction = stays_solved, confirm_frames, confirm_fraction
-        self.curve: list[dict[str, Any]] = []
-        self.first_optimal: Optional[int] = None
-        self.candidate: Optional[int] = None
-        self.confirm_at: Optional[int] = None
-        self.solved_at: Optional[int] = None
-        self.confirmed_at: Optional[int] = None
-        self.lost: list[int] = []
-        self._next = check_every
-
-    @property
-    def pending(self) -> bool:
-        """A solve waits for its confirmation."""
-        return self.candidate is not None and self.solved_at is None
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps < self._next:
-            return True
-        self._next += self.check_every
-        point = self.check()
-        if point is None:
-            return True
-        frames = self.frames_of()
-        point["frames"] = frames
-        self.curve.append(point)
-        optimal = bool(point["optimal"])
-        if optimal and self.first_optimal is None:
-            self.first_optimal = frames
-        if not self.stays_solved:
-            if optimal and self.solved_at is None:
-                self.solved_at = self.confirmed_at = frames
-            return not optimal
-        if self.pending and frames >= self.confirm_at:  # type: ignore[operator]
-            if optimal:
-                self.solved_at, self.confirmed_at = self.candidate, frames
-                return False
-            self.lost.append(self.candidate)  # type: ignore[arg-type]
-            self.candidate = self.confirm_at = None
-        elif optimal and self.candidate is None:
-            self.candidate = frames
-            self.confirm_at = frames + max(self.confirm_frames, round(self.confirm_fraction * frames))
-        return True
 
 
 def _greedy_return(step, env: gym.Env, episodes: int = 5, seed: int = 0) -> float:
