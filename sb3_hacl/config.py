@@ -79,6 +79,9 @@ class HACLConfig:
         ``probe_steps`` steps (Go-Explore's "return, then explore"; a planner that only walks to
         known targets finds nothing new). 0 turns probes off; they need the relative encoding
     :param probe_distance: a probe's distance from the agent, in units of ``delta``
+    :param wanderer_attempts: with ``planning``, count the target arrivals of HC-exploit envs that
+        explore before any reward as HC-explore attempts too (they are then reported as HC-explore
+        options), so that the curriculum's expansion rule sees every explorer
     :param target_sampling: how HC-explore draws its target: ``"window"`` (the paper: uniformly
         among the last ``n`` targets) or ``"count"`` (our extension, for the planner: any live
         target, with probability proportional to ``1 / sqrt(1 + arrivals there)``, so that
@@ -120,6 +123,7 @@ class HACLConfig:
     probe_steps: int = 10
     probe_distance: float = 2.0
     target_sampling: str = "window"
+    wanderer_attempts: bool = False
 
     def __post_init__(self) -> None:
         check_float("delta", self.delta, minimum=0.0)
@@ -160,8 +164,9 @@ class HACLConfig:
         check_int("seed_episodes", self.seed_episodes, minimum=0)
         check_int("conductor_n_steps", self.conductor_n_steps, minimum=1)
         check_int("sync_interval", self.sync_interval, minimum=1)
-        if not isinstance(self.planning, bool):
-            raise TypeError(f"planning must be True or False, got {type(self.planning).__name__} {self.planning!r}")
+        for flag in ("planning", "wanderer_attempts"):
+            if not isinstance(getattr(self, flag), bool):
+                raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         check_int("probe_steps", self.probe_steps, minimum=0)
         check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
         if self.target_sampling not in TARGET_SAMPLING:

@@ -207,12 +207,12 @@ class HACLOptionWrapper(gym.Wrapper):
         previous = state.previous
         if reached and state.subgoal is not None:  # a planned subgoal outside the target set is no context
             state.previous = state.subgoal
-        # (a planning HC-exploit env heading for a frontier target before any reward explores too, but
-        # its attempts do not count for the curriculum: counting them was slower on the tuning seeds)
-        explore = self.role == EXPLORE and state.target is not None
+        # a planning HC-exploit env heading for a frontier target before any reward explores too; its
+        # attempts count for the curriculum with config.wanderer_attempts
+        explore = state.target is not None and (self.role == EXPLORE or self.config.wanderer_attempts)
         hl_end = episode_end or (explore and state.target_hit)
         report = OptionReport(
-            role=self.role,
+            role=EXPLORE if explore else self.role,
             target=state.target if explore else 0,  # type: ignore[arg-type]
             target_macro=self.learner.macro_of_slot(state.target) if explore else -1,  # type: ignore[arg-type]
             previous=previous,
