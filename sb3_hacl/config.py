@@ -299,11 +299,18 @@ PRESETS: dict[str, HACLConfig] = {
 # (Maze30: 401 free cells, Maze40: 732) and a target set that can cover them.
 PRESETS["maze30"] = PRESETS["maze20"].replace(max_macros=512, max_targets=192)
 PRESETS["maze40"] = PRESETS["maze20"].replace(max_macros=1024, max_targets=384)
-#: The graph planner with frontier probes (``planning``), and 5 seeding walks instead of 200: chosen
-#: on tuning seeds 100-103 of Maze15 and Maze20 (docs/results/tuning/hacl-frames.jsonl, runs
-#: "plan-seed5"; the alternatives tried there: 20 or 1 walks, probes of 3x15 or 6x30, windows of 2,
-#: 3 or 10, 4 HC-explore envs, count-based target sampling).
-PLANNING: dict[str, Any] = {"planning": True, "seed_episodes": 5, "probe_distance": 4.0, "probe_steps": 20}
+#: The graph planner with frontier probes (``planning``), 5 seeding walks instead of 200, and every
+#: explorer's arrivals counted by the curriculum: chosen on tuning seeds 100-103 of Maze15 and
+#: Maze20 (docs/results/tuning/hacl-frames.jsonl, run "plan-seed5-wander-v2"; the alternatives
+#: measured there: 20 or 1 walks, probes of 3x15 or 6x30, windows of 2, 3 or 10, K = 10, 4 HC-explore
+#: envs, count-based target sampling; scripts/frames_breakdown.py tabulates them).
+PLANNING: dict[str, Any] = {
+    "planning": True,
+    "seed_episodes": 5,
+    "probe_distance": 4.0,
+    "probe_steps": 20,
+    "wanderer_attempts": True,
+}
 for _maze in ("maze15", "maze20", "maze30", "maze40"):
     PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
 
