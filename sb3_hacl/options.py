@@ -197,7 +197,7 @@ def _plan(
         if role != EXPLORE:
             state.target = None  # the conductor decides: this option is HC-exploit's, not an exploration
         return False
-    if macro == nearest and state.target is None and config_goal_is_relative(learner):
+    if macro == nearest and state.target is None and _relative(learner):
         # HC-exploit in the reward's macro-state: the last approach aims at the reward's very point
         # (the macro-state itself would be "reached" by staying put, a reward for not finishing)
         state.subgoal, state.subgoal_macro, state.planned = None, REWARD, True
@@ -206,7 +206,7 @@ def _plan(
     return True
 
 
-def config_goal_is_relative(learner: HACLLearner) -> bool:
+def _relative(learner: HACLLearner) -> bool:
     """A point subgoal (a probe, the reward's point) needs the relative encoding."""
     return learner.config.goal_encoding == "relative"
 
