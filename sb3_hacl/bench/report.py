@@ -311,7 +311,8 @@ def write_report(
         "",
         f"- Cells run with: `{command}`"
         if command
-        else "- Cells run with: `bash scripts/bench_grid.sh` (each JSON's `command` reruns its cell)",
+        else "- Cells run with: `bash scripts/bench_compare.sh` (the comparison) and `bash scripts/bench_grid.sh` "
+        "(the reproduction); each JSON's `command` reruns its cell",
         f"- Machines: {', '.join(machines)}",
         f"- Dates: {dates[0]} to {dates[-1]}",
         f"- Software: {', '.join(f'{k} {v}' for k, v in versions.items())}",
@@ -338,7 +339,9 @@ def write_report(
         "",
         "```bash",
         "pip install -e '.[bench]'                       # Ray and scipy",
-        "bash scripts/bench_grid.sh                       # the full grid; rerun to resume",
+        "bash scripts/sweep_baselines.sh                  # the baselines' tuning sweeps (tuning seeds 100+)",
+        "bash scripts/bench_compare.sh                    # the comparison; rerun to resume",
+        "bash scripts/bench_grid.sh                       # the reproduction grid; rerun to resume",
         "sb3-hacl bench run --tasks maze15 --methods hacl ppo --seeds 0 1 2 3 4   # any sub-grid",
         "sb3-hacl bench run --address 10.0.0.5:6379 ...   # on a cluster started with `ray start --head`",
         "sb3-hacl bench report docs/results/bench        # this page",
