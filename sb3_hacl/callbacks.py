@@ -18,7 +18,7 @@ from typing import Any, Optional, Union
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner, set_active_learner
@@ -102,7 +102,7 @@ class HACLCallback(BaseCallback):
             raise ValueError(f"n_explore={self.config.n_explore} exceeds the number of envs ({n_envs})")
         for index in range(n_envs):
             venv.env_method("hacl_set_role", EXPLORE if index < self.config.n_explore else EXPLOIT, indices=[index])
-        self._shared = isinstance(_innermost(venv), DummyVecEnv)
+        self._shared = isinstance(venv.unwrapped, DummyVecEnv)
         if self._shared:
             venv.env_method("hacl_attach", self.learner)
         set_active_learner(self.learner)
@@ -221,9 +221,3 @@ class HACLCallback(BaseCallback):
             for name in self._keypoints[-1]:
                 values = [float(game[name]) for game in self._keypoints if name in game]
                 record(f"hacl/keypoint/{name}" if name != "rooms" else "hacl/rooms_visited", float(np.mean(values)))
-
-
-def _innermost(venv: VecEnv) -> VecEnv:
-    while hasattr(venv, "venv"):
-        venv = venv.venv  # type: ignore[attr-defined]
-    return venv

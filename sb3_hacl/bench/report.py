@@ -84,12 +84,10 @@ _NEVER = 1e150
 
 
 def interquartile_mean(values: np.ndarray) -> float:
-    """The mean of the middle 50% (rliable's IQM), with ``inf`` allowed in the tails."""
-    ordered = np.sort(values)
-    n = len(ordered)
-    low, high = int(np.floor(0.25 * n)), int(np.ceil(0.75 * n))
-    middle = ordered[low:high] if high > low else ordered
-    return float(np.mean(middle))
+    """The mean of the middle 50% (rliable's IQM: scipy's ``trim_mean(values, 0.25)``), ``inf`` allowed."""
+    from scipy.stats import trim_mean
+
+    return float(trim_mean(np.asarray(values, dtype=float), 0.25))
 
 
 def iqm_interval(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> tuple[float, float]:
