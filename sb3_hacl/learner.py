@@ -86,7 +86,7 @@ class HACLLearner:
         self.best_reward_position: Optional[tuple[float, ...]] = None
         #: HC-explore's arrivals at each target slot (``target_sampling="count"`` draws by them)
         self.arrivals = np.zeros(config.max_targets, dtype=np.int64)
-        self._pending: dict[int, list[Decision]] = {}
+        self._pending: dict[tuple[int, str], list[Decision]] = {}  # by (env, role): a conductor trains on its own decisions
         self._option_stats: deque[tuple[bool, int]] = deque(maxlen=500)
         self._capacity_warned = False
 
@@ -215,7 +215,7 @@ class HACLLearner:
             explore_reward(report.target_reached, report.extrinsic, self.config.c1) if role == EXPLORE else report.extrinsic
         )
         decision = Decision(report.target, report.previous, report.action, report.n_live, reward)  # type: ignore[arg-type]
-        pending = self._pending.setdefault(env_index, [])
+        pending = self._pending.setdefault((env_index, role), [])
         pending.append(decision)
         self.targets.record_decisions(1)
         conductor = self.conductors[role]
@@ -260,10 +260,6 @@ class HACLLearner:
                 self._capacity_warned = True
             return ()
         return self.targets.maybe_expand(self.graph, frames=frames)
-
-    def forget_pending(self, env_index: int) -> None:
-        """Drop an env's untrained decisions (e.g. when its role changes)."""
-        self._pending.pop(env_index, None)
 
     # --- statistics -------------------------------------------------------------------------------------
     def option_statistics(self) -> tuple[float, float]:
