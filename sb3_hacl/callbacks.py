@@ -18,11 +18,12 @@ from typing import Any, Optional, Union
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.envs.adapter import METRICS_KEY
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner, set_active_learner
-from sb3_hacl.montezuma import KEYPOINTS_KEY
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
@@ -71,7 +72,7 @@ class HACLCallback(BaseCallback):
         self._dirty = False
         self._steps_since_sync = 0
         self._returns: deque[float] = deque(maxlen=100)
-        self._keypoints: deque[dict[str, Any]] = deque(maxlen=100)
+        self._metrics: deque[dict[str, Any]] = deque(maxlen=100)  # a task family's per-episode metrics
 
     @property
     def frames(self) -> int:
@@ -148,9 +149,9 @@ class HACLCallback(BaseCallback):
             episode = info.get("episode")
             if episode is not None:
                 self._returns.append(float(episode["r"]))
-            keypoints = info.get(KEYPOINTS_KEY)
-            if keypoints is not None:
-                self._keypoints.append(keypoints)
+            metrics = info.get(METRICS_KEY)
+            if metrics is not None:
+                self._metrics.append(metrics)
         self._steps_since_sync += 1
         if not self._shared and self._dirty and self._steps_since_sync >= self.config.sync_interval:
             self._sync()
@@ -190,7 +191,7 @@ class HACLCallback(BaseCallback):
         task_space = venv.get_attr("layout", indices=[0])[0].task_space
         spec = venv.get_attr("spec", indices=[0])[0]
         metadata = {"env_id": spec.id if spec is not None else None, "frames": self.frames, "seed": self.seed}
-        with contextlib.suppress(AttributeError):  # Montezuma: the saved agent rebuilds the executor's view
+        with contextlib.suppress(AttributeError):  # a task family's executor view: the saved agent rebuilds it
             metadata["executor_view"] = venv.get_attr("executor_view_name", indices=[0])[0]
         HierarchicalPolicy(self.model, self.learner, metadata, task_space).save(save_path)
         return save_path
@@ -217,7 +218,7 @@ class HACLCallback(BaseCallback):
         record("hacl/option_length", option_length)
         if self._returns:
             record("hacl/ep_return", float(np.mean(self._returns)))
-        if self._keypoints:  # Montezuma's key points (MontezumaKeyPoints), over the last 100 games
-            for name in self._keypoints[-1]:
-                values = [float(game[name]) for game in self._keypoints if name in game]
-                record(f"hacl/keypoint/{name}" if name != "rooms" else "hacl/rooms_visited", float(np.mean(values)))
+        if self._metrics:  # the task adapter's info metrics (e.g. Montezuma's key points), over the last 100 episodes
+            for name in self._metrics[-1]:
+                values = [float(episode[name]) for episode in self._metrics if name in episode]
+                record(f"hacl/{name}", float(safe_mean(values)))

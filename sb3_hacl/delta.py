@@ -17,9 +17,9 @@ import gymnasium as gym
 
 from sb3_hacl.analysis import false_transitions, full_curriculum
 from sb3_hacl.envs import make_task_env
+from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.io_utils import atomic_write_text
-from sb3_hacl.montezuma import LifeLossEndsEpisode, is_montezuma, room_background
 from sb3_hacl.plotting import plot_state_graph
 from sb3_hacl.random_walk import collect_random_walks
 from sb3_hacl.validation import check_float, check_int
@@ -52,13 +52,9 @@ class DeltaReport:
 
 
 def task_background(task: gym.Env) -> Optional[Any]:
-    """The picture to draw a task's graph over: the task's ``background_image()``, Montezuma's room 1, or ``None``."""
-    unwrapped = task.unwrapped
-    if hasattr(unwrapped, "background_image"):
-        return unwrapped.background_image()
-    if is_montezuma(task):
-        return room_background(task)
-    return None
+    """The picture to draw a task's graph over, from its family's adapter (a maze's walls, Montezuma's room 1), or ``None``."""
+    adapter = adapter_for(task)
+    return None if adapter is None or adapter.background is None else adapter.background(task)
 
 
 def choose_delta(
@@ -95,8 +91,9 @@ def choose_delta(
     check_int("n_episodes", n_episodes, minimum=1)
     task = make_task_env(env) if isinstance(env, str) else env
     name = env if isinstance(env, str) else type(task.unwrapped).__name__
-    if is_montezuma(task):
-        task = LifeLossEndsEpisode(task)  # an episode is a life: a death ends it, and the clip applies
+    adapter = adapter_for(task)
+    if adapter is not None:
+        task = adapter.wrap_walk(task)  # e.g. Montezuma: an episode is a life, and the clip applies
     walks = collect_random_walks(task, n_episodes, seed=seed)
     unwrapped = task.unwrapped
     background = task_background(task)

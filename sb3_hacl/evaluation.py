@@ -5,10 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, Optional
 
-import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv, is_optimal_chain_policy, is_optimal_maze_policy
+from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.validation import check_float, check_int
@@ -16,25 +15,13 @@ from sb3_hacl.validation import check_float, check_int
 
 def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityResult]:
     """
-    Exact optimality of ``policy`` on the chain or a maze (``None`` for other tasks).
-
-    The chain check walks every situation the deterministic agent can reach (its state is the
-    option: previous subgoal, subgoal, steps); the maze check walks the one deterministic episode.
+    Exact optimality of ``policy`` on ``task_env``, by its task family's check (the chain's and the
+    mazes', :func:`~sb3_hacl.envs.native.exact_optimality`); ``None`` for a task without one.
     """
-    unwrapped = task_env.unwrapped
-    if isinstance(unwrapped, StochasticChainEnv):
-
-        def chain_obs(state: int) -> dict[str, Any]:
-            return {"observation": state, "agent_position": np.array([float(state)])}
-
-        return is_optimal_chain_policy(policy.step_fn(chain_obs), n_states=unwrapped.n_states)
-    if isinstance(unwrapped, GridMazeEnv):
-
-        def maze_obs(obs: Any) -> dict[str, Any]:
-            return {"observation": obs, "agent_position": unwrapped.agent_position()}
-
-        return is_optimal_maze_policy(policy.step_fn(maze_obs), task_env)
-    return None
+    adapter = adapter_for(task_env)
+    if adapter is None or adapter.optimality is None:
+        return None
+    return adapter.optimality(policy.step_fn, task_env)  # type: ignore[no-any-return]
 
 
 class SolveChecks(BaseCallback):

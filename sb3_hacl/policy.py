@@ -14,11 +14,11 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_hacl._version import package_version
+from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
 from sb3_hacl.learner import EXPLOIT, HACLLearner
 from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionState, advance, decide, subgoal_point
-from sb3_hacl.positions import PositionFn
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 
 FORMAT = "sb3-hacl/hierarchical-policy"
@@ -115,7 +115,10 @@ class HierarchicalPolicy:
             )
         self.task_observation_space = task_space
         self._layout = ExecutorObservation(layout, task_space, self.encoder.spaces())
-        self._montezuma_view = self.metadata.get("executor_view") == "montezuma"
+        view = self.metadata.get("executor_view")  # a task family's executor view, rebuilt here
+        self._saved_view = None if view is None else get_adapter(view).saved_view
+        if view is not None and self._saved_view is None:
+            raise ValueError(f"the saved agent's executor view {view!r} has no saved_view in its task adapter")
         self._rng = np.random.default_rng(0)
 
     @property
@@ -182,10 +185,11 @@ class HierarchicalPolicy:
             achieved.append(agent)
             slot = -1 if option.subgoal is None else option.subgoal
             new_state[i] = (option.previous, slot, option.subgoal_macro, option.steps + 1)
-        if self._montezuma_view:  # the executor saw the painted, scaled frame of MontezumaExecutorObservation
+        if self._saved_view is not None:  # the executor saw its task family's view (e.g. a painted, scaled frame)
+            view = self._saved_view
             raw_batch = np.stack(
                 [
-                    self._montezuma_image(frame, option_row, position)
+                    view(frame, subgoal_point(self.learner, int(option_row[2]), None), position)
                     for frame, option_row, position in zip(raw_batch, new_state, positions, strict=True)
                 ]
             )
@@ -194,13 +198,6 @@ class HierarchicalPolicy:
         if single:
             return actions[0], (new_state,)
         return actions, (new_state,)
-
-    def _montezuma_image(self, frame: np.ndarray, option_row: np.ndarray, position: np.ndarray) -> np.ndarray:
-        from sb3_hacl.montezuma import executor_view, global_to_room
-
-        goal = subgoal_point(self.learner, int(option_row[2]), None)
-        place = global_to_room(position)
-        return executor_view(frame, goal, -1 if place is None else place[0])
 
     def step_fn(self, to_observation: Any = None):
         """

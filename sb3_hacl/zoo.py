@@ -27,8 +27,8 @@ from typing import Any, Optional
 import gymnasium as gym
 
 from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.learner import EXPLOIT
-from sb3_hacl.montezuma import LifeLossEndsEpisode, MontezumaKeyPoints, is_montezuma
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 
@@ -49,8 +49,8 @@ class HACLZooWrapper(HACLOptionWrapper):
 
     :param env: the task env (rl-zoo3 has wrapped it in ``Monitor`` already)
     :param config: a preset name (e.g. ``maze15``, ``chain-paper``) or a dict of config fields
-    :param position_fn: ``"native"``, ``"minigrid"``, ``"montezuma"``, or a ``"module:function"``
-        path; detected if omitted
+    :param position_fn: a task adapter's name (``"native"``, ``"minigrid"``, ``"montezuma"``, ...) or
+        a ``"module:function"`` path; detected if omitted
     :param seed: seed of the subgoal sampling
     :param overrides: any :class:`~sb3_hacl.config.HACLConfig` field, e.g. ``delta: 2.0``
     """
@@ -64,8 +64,9 @@ class HACLZooWrapper(HACLOptionWrapper):
         **overrides: Any,
     ) -> None:
         resolved = zoo_config(config, **overrides)
-        if is_montezuma(env):
-            env = LifeLossEndsEpisode(MontezumaKeyPoints(env))  # above rl-zoo3's Monitor, as make_hacl_env does
+        adapter = adapter_for(env)
+        if adapter is not None:
+            env = adapter.wrap_task(env)  # above rl-zoo3's Monitor, as make_hacl_env does
         inner = GraphRecorder(AgentPositionWrapper(env, position_fn), clip_length=resolved.clip_length)
         super().__init__(inner, resolved, role=EXPLOIT, seed=seed)
         self.follow_active_learner = True

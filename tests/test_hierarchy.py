@@ -298,18 +298,20 @@ def test_learner_expands_on_successful_explore_episodes():
     assert learner.conductors[EXPLORE].updates == 2
 
 
-
 def test_each_conductor_trains_only_on_its_own_roles_decisions():
     """An explore decision still pending when the same env reports an exploit episode's end stays with HC-explore."""
     learner = corridor_learner(n_explore=1)
-    common = dict(previous=0, extrinsic=0.0, reached=False, target_reached=False, steps=1, next_previous=0)
-    explore = OptionReport(role=EXPLORE, target=2, target_macro=2, action=1, n_live=3, hl_end=False, hl_terminal=False, **common)
+    common = {"previous": 0, "extrinsic": 0.0, "reached": False, "target_reached": False, "steps": 1, "next_previous": 0}
+    explore = OptionReport(
+        role=EXPLORE, target=2, target_macro=2, action=1, n_live=3, hl_end=False, hl_terminal=False, **common
+    )
     exploit = OptionReport(role=EXPLOIT, target=0, target_macro=0, action=0, n_live=3, hl_end=True, hl_terminal=True, **common)
     learner.apply_option(0, explore)
     learner.apply_option(0, exploit)
     assert learner.conductors[EXPLOIT].updates == 1 and learner.conductors[EXPLORE].updates == 0
     learner.apply_option(0, dataclasses.replace(explore, hl_end=True, hl_terminal=True))
     assert learner.conductors[EXPLORE].updates == 1  # both explore decisions, none of exploit's
+
 
 # --- config -------------------------------------------------------------------------------------------
 def test_presets_follow_table_b4():

@@ -10,7 +10,7 @@ gym.register_envs(ale_py)
 from stable_baselines3.common.monitor import Monitor  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv  # noqa: E402
 
-from sb3_hacl.montezuma import (  # noqa: E402
+from sb3_hacl.envs.montezuma import (  # noqa: E402
     FLOOR_Y,
     KEY_BIT,
     KEYPOINTS_KEY,
@@ -18,8 +18,9 @@ from sb3_hacl.montezuma import (  # noqa: E402
     MontezumaKeyPoints,
     agent_pixel_box,
     global_to_room,
+    montezuma_global_position,
+    montezuma_position,
 )
-from sb3_hacl.positions import montezuma_global_position, montezuma_position  # noqa: E402
 from sb3_hacl.wrappers import TRAJECTORY_KEY, AgentPositionWrapper, GraphRecorder  # noqa: E402
 
 NOOP, RIGHT, LEFT = 0, 3, 4
@@ -214,7 +215,7 @@ def test_the_hacl_stack_on_montezuma_passes_the_env_checkers_and_paints_the_subg
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
     from sb3_hacl.config import get_preset
-    from sb3_hacl.montezuma import MontezumaExecutorObservation
+    from sb3_hacl.envs.montezuma import MontezumaExecutorObservation
     from sb3_hacl.wrappers import make_hacl_env
 
     # the raw AtariEnv, without gym.make's spec: gymnasium's checker cannot rebuild a spec whose
@@ -254,7 +255,7 @@ def test_a_short_hacl_ppo_run_on_montezuma_logs_the_key_points(tmp_path):
 
 
 def test_room_background_places_positions_over_the_sprite():
-    from sb3_hacl.montezuma import room_background
+    from sb3_hacl.envs.montezuma import room_background
 
     frame, (x0, x1, y1, y0) = room_background(make_mr())
     assert frame.shape == (210, 160, 3) and (x1 - x0, y1 - y0) == (160, 210)

@@ -8,7 +8,7 @@ pytest.importorskip("ale_py")
 pytest.importorskip("cv2")
 
 from sb3_hacl.bench import montezuma as bench
-from sb3_hacl.montezuma import KEYPOINTS
+from sb3_hacl.envs.montezuma import KEYPOINTS
 
 
 def test_runs_write_their_curves_and_the_report_reads_them(tmp_path):

@@ -3,14 +3,10 @@ import numpy as np
 import pytest
 
 import sb3_hacl  # noqa: F401
-from sb3_hacl.positions import (
-    MONTEZUMA_ROOMS,
-    minigrid_position,
-    montezuma_global_position,
-    montezuma_position,
-    native_position,
-    resolve_position_fn,
-)
+from sb3_hacl.envs.minigrid import minigrid_position
+from sb3_hacl.envs.montezuma import MONTEZUMA_ROOMS, montezuma_global_position, montezuma_position
+from sb3_hacl.envs.native import native_position
+from sb3_hacl.positions import resolve_position_fn
 
 
 def test_native_positions_of_the_paper_tasks():

@@ -63,7 +63,7 @@ ALE/MontezumaRevenge-v5:
   env_wrapper:
     - sb3_hacl.zoo.HACLZooWrapper:
         config: montezuma        # montezuma-paper is Table B.4 as printed
-    - sb3_hacl.montezuma.MontezumaExecutorObservation
+    - sb3_hacl.envs.montezuma.MontezumaExecutorObservation
   callback:
     - sb3_hacl.callbacks.HACLCallback:
         seed: 0

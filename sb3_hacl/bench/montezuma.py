@@ -30,9 +30,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hacl.bench.cells import _versions, machine_description
 from sb3_hacl.envs import make_task_env
-from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
-from sb3_hacl.io_utils import atomic_write_text
-from sb3_hacl.montezuma import (
+from sb3_hacl.envs.montezuma import (
     KEYPOINTS,
     KEYPOINTS_KEY,
     START_ROOM,
@@ -40,6 +38,8 @@ from sb3_hacl.montezuma import (
     MontezumaKeyPoints,
     executor_view,
 )
+from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
+from sb3_hacl.io_utils import atomic_write_text
 
 ENV_ID = "ALE/MontezumaRevenge-v5"
 #: ``random``: uniform random actions on the same env, the reference for what play finds by chance

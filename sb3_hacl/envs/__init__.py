@@ -9,6 +9,10 @@ The paper's tasks, registered with gymnasium under the ``HACL`` namespace on ``i
   paths), step limits 2000 and 4000: about ten times the path, as for the paper's sizes
 
 A custom maze is ``gym.make("HACL/Maze15-v0", layout=ascii_text)``.
+
+Task families are adapters (:mod:`sb3_hacl.envs.adapter`), one file each: ``native``
+(:mod:`~sb3_hacl.envs.native`), ``minigrid`` (:mod:`~sb3_hacl.envs.minigrid`) and ``montezuma``
+(:mod:`~sb3_hacl.envs.montezuma`), registered here; the first one asked is the last registered.
 """
 
 from typing import Any
@@ -16,6 +20,8 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
+from sb3_hacl.envs import minigrid, montezuma, native  # noqa: F401  (registers the adapters: native asked first)
+from sb3_hacl.envs.adapter import METRICS_KEY, TaskAdapter, adapter_for, get_adapter, register_adapter
 from sb3_hacl.envs.chain import StochasticChainEnv
 from sb3_hacl.envs.maze import GridMazeEnv
 from sb3_hacl.envs.maze_layout import MazeLayout, generate_maze, load_shipped_layout, parse_layout
@@ -57,19 +63,24 @@ def register_envs() -> None:
 register_envs()
 
 __all__ = [
+    "METRICS_KEY",
     "TASKS",
     "GridMazeEnv",
     "MazeLayout",
     "OptimalityResult",
     "StochasticChainEnv",
+    "TaskAdapter",
+    "adapter_for",
     "chain_canonical_policy_return",
     "chain_optimal_return",
     "chain_optimal_return_infinite_horizon",
     "generate_maze",
+    "get_adapter",
     "is_optimal_chain_policy",
     "is_optimal_maze_policy",
     "load_shipped_layout",
     "make_task_env",
     "parse_layout",
+    "register_adapter",
     "register_envs",
 ]

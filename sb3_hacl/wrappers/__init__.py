@@ -14,6 +14,7 @@ import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.learner import EXPLOIT
 from sb3_hacl.positions import PositionFn
 from sb3_hacl.wrappers.option import REPORT_KEY, HACLOptionWrapper
@@ -32,11 +33,13 @@ def make_hacl_env(
 ) -> HACLOptionWrapper:
     """
     Wrap a task env for HACL training: ``Monitor`` (real episode statistics), the agent position,
-    graph recording (with the config's clip length), and the option wrapper. Montezuma's Revenge
-    also gets its key-point tracker and :class:`~sb3_hacl.montezuma.LifeLossEndsEpisode` above the ``Monitor`` (a lost
-    life ends the option episode, so the clip length drops the positions before a death), and the
-    executor's 80x80 view with the painted subgoal on top
-    (:class:`~sb3_hacl.montezuma.MontezumaExecutorObservation`).
+    graph recording (with the config's clip length), and the option wrapper. A task family's
+    adapter (:func:`~sb3_hacl.envs.adapter.adapter_for`) adds its task wrappers right above the
+    ``Monitor`` and, for the Dict layout, its executor view on top: Montezuma's Revenge gets its
+    key-point tracker and :class:`~sb3_hacl.envs.montezuma.LifeLossEndsEpisode` there (a lost life
+    ends the option episode, so the clip length drops the positions before a death), and the
+    executor's 80x80 view with the painted subgoal
+    (:class:`~sb3_hacl.envs.montezuma.MontezumaExecutorObservation`).
 
     :param env: the task env
     :param config: HACL hyperparameters (a config, a dict of fields, or a preset name)
@@ -47,28 +50,17 @@ def make_hacl_env(
     :param seed: seed of the subgoal sampling
     """
     resolved = resolve_config(config)
-    from sb3_hacl.montezuma import is_montezuma
-
-    montezuma = is_montezuma(env)
+    adapter = adapter_for(env)
     if monitor:
         env = Monitor(env, filename=monitor_file)
-    if montezuma:
-        env = _montezuma_task_stack(env)
+    if adapter is not None:
+        env = adapter.wrap_task(env)
     env = AgentPositionWrapper(env, position_fn)
     env = GraphRecorder(env, clip_length=resolved.clip_length)
     wrapped = HACLOptionWrapper(env, resolved, role=role, seed=seed)
-    if montezuma and wrapped.layout.layout == "dict":
-        from sb3_hacl.montezuma import MontezumaExecutorObservation
-
-        return MontezumaExecutorObservation(wrapped)  # type: ignore[return-value]
+    if adapter is not None and adapter.executor_view is not None and wrapped.layout.layout == "dict":
+        return adapter.executor_view(wrapped)  # type: ignore[return-value]
     return wrapped
-
-
-def _montezuma_task_stack(env: gym.Env) -> gym.Env:
-    """Per-game key points above the Monitor, then a lost life ends the episode (the clip's deaths)."""
-    from sb3_hacl.montezuma import LifeLossEndsEpisode, MontezumaKeyPoints
-
-    return LifeLossEndsEpisode(MontezumaKeyPoints(env))
 
 
 __all__ = [

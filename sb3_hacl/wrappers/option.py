@@ -12,6 +12,7 @@ import numpy as np
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner
 from sb3_hacl.options import (
     ExecutorObservation,
@@ -323,19 +324,15 @@ class HACLOptionWrapper(gym.Wrapper):
 def _find_walk_env(env: gym.Env) -> tuple[AgentPositionWrapper, gym.Env]:
     """
     The position wrapper, and the env random walks should run on: below any Monitor (they are not
-    training episodes), with a life-loss wrapper again if the training envs have one (a walk's
-    episode ends at a death there too, so the clip length drops the dead positions and no edge
-    joins a death to the respawn point).
+    training episodes), with the task family's walk wrappers (e.g. Montezuma's: a walk's episode
+    ends at a death there too, so the clip length drops the dead positions and no edge joins a
+    death to the respawn point).
     """
-    from sb3_hacl.montezuma import LifeLossEndsEpisode
-
     position_wrapper: Optional[AgentPositionWrapper] = None
-    life_loss = False
     current: gym.Env = env
     while True:
         if isinstance(current, AgentPositionWrapper) and position_wrapper is None:
             position_wrapper = current
-        life_loss = life_loss or isinstance(current, LifeLossEndsEpisode)
         if isinstance(current, Monitor):
             current = current.env
             break
@@ -345,4 +342,5 @@ def _find_walk_env(env: gym.Env) -> tuple[AgentPositionWrapper, gym.Env]:
     if position_wrapper is None:
         raise ValueError("no AgentPositionWrapper below the HACL wrapper")
     walk_env = current if isinstance(current, gym.Env) else position_wrapper.env
-    return position_wrapper, LifeLossEndsEpisode(walk_env) if life_loss else walk_env
+    adapter = adapter_for(walk_env)
+    return position_wrapper, walk_env if adapter is None else adapter.wrap_walk(walk_env)

@@ -8,8 +8,8 @@ from typing import Any, Optional, Union
 import gymnasium as gym
 import numpy as np
 
-from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv
-from sb3_hacl.positions import PositionFn, native_position, resolve_position_fn
+from sb3_hacl.envs.adapter import PositionFn, adapter_for
+from sb3_hacl.positions import resolve_position_fn
 
 POSITION_KEY = "agent_position"
 _PYTHON_CHECK_MAX_DIM = 8
@@ -30,10 +30,11 @@ class AgentPositionWrapper(gym.Wrapper):
         super().__init__(env)
         self.position_fn = resolve_position_fn(env, position_fn)
         self._position_dim: Optional[int] = None
-        # Our own tasks: bind agent_position once instead of walking the wrapper chain each step,
-        # and trust it (it returns a finite 1-d float array); any other env's positions are checked.
-        own_task = isinstance(env.unwrapped, (GridMazeEnv, StochasticChainEnv))
-        self._bound = env.unwrapped.agent_position if own_task and self.position_fn is native_position else None  # type: ignore[attr-defined]
+        # A family's locator (our own tasks'): bound once instead of walking the wrapper chain each
+        # step, and trusted (a finite 1-d float array); any other env's positions are checked.
+        adapter = adapter_for(env)
+        trusted = adapter is not None and adapter.locator is not None and self.position_fn is adapter.position
+        self._bound = adapter.locator(env) if trusted else None  # type: ignore[union-attr,misc]
 
     @property
     def position_dim(self) -> int:
