@@ -7,7 +7,7 @@ from sb3_hacl.config import HACLConfig, get_preset
 from sb3_hacl.curriculum import ExponentialBudget, TargetSet, expand_targets
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.hacl import HACL
-from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+from sb3_hacl.policy import HierarchicalPolicy, OptionStates, make_eval_env
 
 __version__ = package_version()
 
@@ -17,6 +17,7 @@ __all__ = [
     "HACLCallback",
     "HACLConfig",
     "HierarchicalPolicy",
+    "OptionStates",
     "StateGraph",
     "TargetSet",
     "__version__",

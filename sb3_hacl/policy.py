@@ -6,7 +6,7 @@ import importlib
 import io
 import json
 import zipfile
-from typing import Any, Optional, Union
+from typing import Any, NamedTuple, Optional, Union
 
 import gymnasium as gym
 import numpy as np
@@ -57,6 +57,39 @@ class PositionObservation(gym.ObservationWrapper):
         return {"observation": observation, "agent_position": self._position}
 
 
+class OptionStates(NamedTuple):
+    """
+    Each env's option as :meth:`HierarchicalPolicy.predict` carries it from call to call, as
+    sb3-contrib's ``RNNStates`` carries an LSTM's: int arrays of shape ``(n_envs,)``.
+
+    :param previous: slot of the last reached subgoal (``max_targets`` before any)
+    :param subgoal: target slot of the current subgoal, or -1
+    :param subgoal_macro: the current subgoal's macro-state; -1 without one, -2 / -3 for the
+        planner's probe and reward points
+    :param steps: executor steps taken in the current option
+    """
+
+    previous: np.ndarray
+    subgoal: np.ndarray
+    subgoal_macro: np.ndarray
+    steps: np.ndarray
+
+    @classmethod
+    def initial(cls, n_envs: int, max_targets: int) -> OptionStates:
+        """The state before any decision: no subgoal reached, none chosen."""
+        return cls.from_array(np.tile(np.array([max_targets, -1, -1, 0], dtype=np.int64), (n_envs, 1)))
+
+    @classmethod
+    def from_array(cls, array: np.ndarray) -> OptionStates:
+        """From an ``(n_envs, 4)`` array, columns in field order."""
+        rows = np.asarray(array, dtype=np.int64).reshape(-1, 4)
+        return cls(*(rows[:, column].copy() for column in range(4)))
+
+    def as_array(self) -> np.ndarray:
+        """An ``(n_envs, 4)`` int array, columns in field order."""
+        return np.stack([np.asarray(field, dtype=np.int64).reshape(-1) for field in self], axis=1)
+
+
 def make_eval_env(env: gym.Env, position_fn: Union[str, PositionFn, None] = None, monitor: bool = True) -> gym.Env:
     """Wrap a task env for :class:`HierarchicalPolicy`: ``Monitor`` (episode stats), position, Dict observation."""
     from stable_baselines3.common.monitor import Monitor
@@ -66,14 +99,25 @@ def make_eval_env(env: gym.Env, position_fn: Union[str, PositionFn, None] = None
     return PositionObservation(AgentPositionWrapper(env, position_fn))
 
 
+def _option_states(state: Any, n_envs: int) -> OptionStates:
+    """``state`` as :class:`OptionStates`; an ``(n_envs, 4)`` array (or a one-element tuple of one) is read too."""
+    if isinstance(state, OptionStates):
+        array = state.as_array()
+    else:
+        array = np.asarray(state[0] if isinstance(state, tuple) and len(state) == 1 else state, dtype=np.int64)
+    if array.size != 4 * n_envs:
+        raise ValueError(f"state holds {array.size // 4} envs' options, but the observation has {n_envs} envs")
+    return OptionStates.from_array(array)
+
+
 class HierarchicalPolicy:
     """
     HC-exploit plus the trained executor (the paper's test phase: no target, no HC-explore, no graph
     growth).
 
-    :meth:`predict` has SB3's signature and carries each env's option in ``state``: a one-element
-    tuple holding an int array ``(n_envs, 4)`` (previous-subgoal slot, subgoal slot or -1, subgoal
-    macro-state or -1, steps in the option), as ``RecurrentPPO`` carries its LSTM state, so
+    :meth:`predict` has SB3's signature and carries each env's option in ``state``, an
+    :class:`OptionStates` (previous-subgoal slot, subgoal slot or -1, subgoal macro-state or -1,
+    steps in the option), as ``RecurrentPPO`` carries its LSTM state in ``RNNStates``, so
     ``stable_baselines3.common.evaluation.evaluate_policy`` works on an env built by :func:`make_eval_env`.
 
     :param executor: the trained SB3 model (observation ``Dict(observation, desired_goal, achieved_goal)``)
@@ -125,11 +169,9 @@ class HierarchicalPolicy:
     def config(self):
         return self.learner.config
 
-    def initial_state(self, n_envs: int) -> np.ndarray:
-        state = np.zeros((n_envs, 4), dtype=np.int64)
-        state[:, 0] = self.config.max_targets
-        state[:, 1:3] = -1
-        return state
+    def initial_state(self, n_envs: int) -> OptionStates:
+        """Each env's option before the first decision."""
+        return OptionStates.initial(n_envs, self.config.max_targets)
 
     def predict(
         self,
@@ -137,10 +179,10 @@ class HierarchicalPolicy:
         state: Optional[tuple[np.ndarray, ...]] = None,
         episode_start: Optional[np.ndarray] = None,
         deterministic: bool = True,
-    ) -> tuple[np.ndarray, Optional[tuple[np.ndarray, ...]]]:
+    ) -> tuple[np.ndarray, OptionStates]:
         """
         :param observation: ``{"observation": ..., "agent_position": ...}`` (batched or single)
-        :param state: the option state returned by the previous call (``None`` at the start)
+        :param state: the :class:`OptionStates` returned by the previous call (``None`` at the start)
         :param episode_start: which envs start a new episode (their option state is reset)
         :param deterministic: greedy conductor and executor (the default, as for evaluation)
         :return: the actions and the new state
@@ -154,13 +196,10 @@ class HierarchicalPolicy:
         raw = observation["observation"]
         raw_batch = np.asarray(raw)[None] if single else np.asarray(raw)
         n_envs = len(positions)
-        if state is None:
-            new_state = self.initial_state(n_envs)
-        else:
-            new_state = np.array(state[0] if isinstance(state, tuple) else state, dtype=np.int64).reshape(n_envs, 4)
+        new_state = (self.initial_state(n_envs) if state is None else _option_states(state, n_envs)).as_array()
         if episode_start is not None:
             starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-            new_state[starts] = self.initial_state(int(starts.sum()))
+            new_state[starts] = self.initial_state(int(starts.sum())).as_array()
         nearest, _ = self.learner.graph.nearest(positions)
         desired, achieved = [], []
         for i in range(n_envs):
@@ -195,9 +234,7 @@ class HierarchicalPolicy:
             )
         executor_obs = self._layout.make_batch(raw_batch, np.stack(desired), np.stack(achieved))
         actions, _ = self.executor.predict(executor_obs, deterministic=deterministic)
-        if single:
-            return actions[0], (new_state,)
-        return actions, (new_state,)
+        return (actions[0] if single else actions), OptionStates.from_array(new_state)
 
     def step_fn(self, to_observation: Any = None):
         """
@@ -210,10 +247,9 @@ class HierarchicalPolicy:
 
         def step(obs: Any, policy_state: Any) -> tuple[int, Any]:
             observation = to_observation(obs) if to_observation is not None else obs
-            state = None if policy_state is None else (np.array(policy_state, dtype=np.int64)[None],)
+            state = None if policy_state is None else OptionStates.from_array(np.array(policy_state)[None])
             action, new_state = self.predict(observation, state, deterministic=True)
-            assert new_state is not None
-            return int(np.asarray(action).reshape(-1)[0]), tuple(int(v) for v in new_state[0][0])
+            return int(np.asarray(action).reshape(-1)[0]), tuple(int(v) for v in new_state.as_array()[0])
 
         return step
 

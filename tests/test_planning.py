@@ -10,7 +10,7 @@ from sb3_hacl.envs import GridMazeEnv
 from sb3_hacl.envs.maze import RIGHT
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
 from sb3_hacl.options import PROBE, OptionState, advance, decide
-from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.policy import HierarchicalPolicy, OptionStates
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 CORRIDOR = """
@@ -146,7 +146,23 @@ def test_the_saved_agent_keeps_the_reward_and_plans_the_same(tmp_path):
     _, state = policy.predict(observation)
     _, loaded_state = loaded.predict(observation)
     # ExpandT made macro-states 0 and 2 the targets; the first of them on the way to the reward (3) is 2
-    assert state[0].tolist() == loaded_state[0].tolist() == [[8, 1, 2, 1]]
+    assert state.as_array().tolist() == loaded_state.as_array().tolist() == [[8, 1, 2, 1]]
+    assert (state.previous.tolist(), state.subgoal.tolist(), state.subgoal_macro.tolist(), state.steps.tolist()) == (
+        [8],
+        [1],
+        [2],
+        [1],
+    )
+    # the option state goes on from where it was: as OptionStates, or as the (n_envs, 4) array earlier versions returned
+    next_observation = {"observation": 8 * 1 + 2, "agent_position": np.array([2.0, 1.0])}
+    action, carried = policy.predict(next_observation, state)
+    legacy_action, legacy = policy.predict(next_observation, (state.as_array(),))
+    assert action == legacy_action and carried.as_array().tolist() == legacy.as_array().tolist()
+    assert carried.steps.tolist() == [2]  # one more step in the same option
+    _, restarted = policy.predict(next_observation, state, episode_start=np.array([True]))
+    assert restarted.steps.tolist() == [1]
+    with pytest.raises(ValueError, match="state holds 2 envs' options, but the observation has 1 envs"):
+        policy.predict(next_observation, OptionStates.initial(2, 8))
 
 
 @pytest.mark.parametrize(
