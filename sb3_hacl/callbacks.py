@@ -196,6 +196,18 @@ class HACLCallback(BaseCallback):
         HierarchicalPolicy(self.model, self.learner, metadata, task_space).save(save_path)
         return save_path
 
+    # --- persistence ------------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """What the callback keeps between steps: the last 100 episode returns and task-family metrics."""
+        return {"returns": [float(r) for r in self._returns], "metrics": [dict(m) for m in self._metrics]}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` (a checkpoint's; ``metrics`` may be missing from older ones)."""
+        self._returns.clear()
+        self._returns.extend(float(r) for r in state["returns"])
+        self._metrics.clear()
+        self._metrics.extend(dict(m) for m in state.get("metrics", []))
+
     # --- internals ------------------------------------------------------------------------------------------
     def _sync(self, force: bool = False) -> None:
         if self._shared:

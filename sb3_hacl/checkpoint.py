@@ -1,15 +1,18 @@
 """
-Checkpoints of a whole HACL run, and resuming from them.
+The checkpoint file of a whole HACL run: its format and the generic pieces of saving and loading
+it. Saving and resuming belong to the run, :meth:`HACL.save_checkpoint
+<sb3_hacl.hacl.HACL.save_checkpoint>` and :meth:`HACL.load_checkpoint
+<sb3_hacl.hacl.HACL.load_checkpoint>`; this module imports nothing above the policy.
 
 A checkpoint is one zip file, written atomically (temporary file, fsync, rename), so a run killed
 at any moment leaves either the previous checkpoint or the new one, never a torn file. It holds:
 
 - ``agent.zip``: the :class:`~sb3_hacl.policy.HierarchicalPolicy` (the executor in SB3's format,
   optimizer state included; the state graph; the target set with its stage history, decision
-  counter and success window; both conductors' tables; the config);
+  counter and success window; both conductors' tables; the learner's statistics; the config);
 - ``replay_buffer.pkl``: the off-policy executor's replay buffer, when asked for;
 - ``checkpoint.json``: the frame count, how to rebuild the run (the ``HACL`` arguments), the
-  learner's statistics, the callback's recent returns, the states of the random generators
+  callback's state (recent returns and metrics), the states of the random generators
   (Python, numpy, torch, each env's subgoal sampler and task ``np_random``), and the caller's
   ``extra`` values.
 
@@ -24,74 +27,39 @@ import io
 import json
 import random
 import zipfile
-from collections import deque
 from typing import Any, Optional
 
 import numpy as np
 import torch
-from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_hacl._version import package_version
-from sb3_hacl.config import HACLConfig
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
-from sb3_hacl.policy import HierarchicalPolicy, _import_class
+from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.validation import check_int
 
 FORMAT = "sb3-hacl/checkpoint"
 FORMAT_VERSION = 1
 
 
-def save_checkpoint(
-    agent: Any, path: PathLike, include_replay_buffer: bool = False, extra: Optional[dict[str, Any]] = None
-) -> None:
+def write_checkpoint(path: PathLike, meta: dict[str, Any], agent: bytes, replay_buffer: Optional[bytes] = None) -> None:
     """
-    Write a checkpoint of ``agent`` (a :class:`~sb3_hacl.hacl.HACL`) to ``path``, atomically.
+    Write a checkpoint file atomically.
 
-    :param agent: the run
     :param path: the checkpoint file (``.zip``)
-    :param include_replay_buffer: also store an off-policy executor's replay buffer (large)
-    :param extra: JSON-serialisable values to keep with it (e.g. a CLI's arguments)
+    :param meta: the JSON header (:data:`FORMAT` and :data:`FORMAT_VERSION` are added)
+    :param agent: the :class:`~sb3_hacl.policy.HierarchicalPolicy` file's bytes
+    :param replay_buffer: an off-policy executor's replay buffer, as SB3 saves it, or ``None``
     """
-    if agent.init_args["env"] is None:
-        raise ValueError("only runs on a gymnasium id can be checkpointed (the env factory cannot be saved)")
-    policy_bytes = io.BytesIO()
-    agent.policy().save(policy_bytes)
-    buffer_bytes: Optional[bytes] = None
-    if include_replay_buffer:
-        if not isinstance(agent.model, OffPolicyAlgorithm):
-            raise ValueError(f"include_replay_buffer: {type(agent.model).__name__} has no replay buffer")
-        stream = io.BytesIO()
-        agent.model.save_replay_buffer(stream)
-        buffer_bytes = stream.getvalue()
-    learner = agent.learner
-    meta = {
-        "format": FORMAT,
-        "format_version": FORMAT_VERSION,
-        "sb3_hacl_version": package_version(),
-        "frames": agent.frames,
-        "num_timesteps": int(agent.model.num_timesteps),
-        "init_args": _jsonable_init_args(agent.init_args),
-        "config": agent.config.to_dict(),
-        "option_stats": [[bool(r), int(s)] for r, s in learner._option_stats],
-        "capacity_warned": learner._capacity_warned,
-        "returns": list(agent.callback._returns),
-        "rng": {
-            "python": _encode(random.getstate()),
-            "numpy": _encode(np.random.get_state()),
-            "torch": base64.b64encode(torch.get_rng_state().numpy().tobytes()).decode("ascii"),
-            "envs": agent.env.env_method("hacl_rng_state"),
-        },
-        "extra": extra or {},
-    }
+    header = {"format": FORMAT, "format_version": FORMAT_VERSION, "sb3_hacl_version": package_version(), **meta}
 
     def write(stream: Any) -> None:
         with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-            archive.writestr("checkpoint.json", json.dumps(meta, indent=1))
-            archive.writestr("agent.zip", policy_bytes.getvalue())
-            if buffer_bytes is not None:
-                archive.writestr("replay_buffer.pkl", buffer_bytes)
+            archive.writestr("checkpoint.json", json.dumps(header, indent=1))
+            archive.writestr("agent.zip", agent)
+            if replay_buffer is not None:
+                archive.writestr("replay_buffer.pkl", replay_buffer)
 
     atomic_write(path, write)
 
@@ -106,63 +74,43 @@ def read_checkpoint(path: PathLike) -> tuple[dict[str, Any], HierarchicalPolicy,
     check_format(meta, path, "checkpoint", FORMAT, FORMAT_VERSION)
     agent_bytes, buffer_bytes = members["agent.zip"], members.get("replay_buffer.pkl")
     policy = HierarchicalPolicy.load(io.BytesIO(agent_bytes))
+    if "option_stats" in meta:  # checkpoints written before the policy file held the learner's statistics
+        policy.learner.load_statistics_state(
+            {"option_stats": meta["option_stats"], "capacity_warned": meta["capacity_warned"]}
+        )
     return meta, policy, buffer_bytes
 
 
-def load_checkpoint(path: PathLike, **overrides: Any) -> tuple[Any, dict[str, Any]]:
-    """
-    Rebuild the run saved at ``path``: a :class:`~sb3_hacl.hacl.HACL` whose executor, learner,
-    frame count and random generators are the checkpoint's.
+def capture_rng(env: VecEnv) -> dict[str, Any]:
+    """The states of the random generators a run draws from: Python's, numpy's, torch's and each env's."""
+    return {
+        "python": _encode(random.getstate()),
+        "numpy": _encode(np.random.get_state()),
+        "torch": base64.b64encode(torch.get_rng_state().numpy().tobytes()).decode("ascii"),
+        "envs": env.env_method("hacl_rng_state"),
+    }
 
-    :param path: a file written by :func:`save_checkpoint`
-    :param overrides: ``HACL`` arguments to give again (those a checkpoint cannot store, such as
-        ``algo_kwargs`` holding classes) or to change (``vec_env``, ``verbose``)
-    :return: ``(agent, extra)``: the run, ready for ``learn``, and the ``extra`` values saved with it
-    """
-    from sb3_hacl.callbacks import HACLCallback
-    from sb3_hacl.hacl import HACL
 
-    meta, policy, buffer_bytes = read_checkpoint(path)
-    args = dict(meta["init_args"])
-    unsaved = args.pop("unsaved", [])
-    missing = [name for name in unsaved if name not in overrides]
-    if missing:
-        raise ValueError(f"{path}: the run's {missing} could not be saved; pass them again to load_checkpoint")
-    args.update(overrides)
-    if isinstance(args["algo"], str) and ":" in args["algo"]:
-        args["algo"] = _import_class(args["algo"])
-    config = HACLConfig.from_dict(meta["config"])
-    agent = HACL(args.pop("env"), config=config, **args)
-    executor: BaseAlgorithm = policy.executor
-    if type(executor) is not type(agent.model):
-        raise ValueError(f"{path} holds a {type(executor).__name__} executor, the run builds {type(agent.model).__name__}")
-    agent.env.reset()  # consumes the construction seeds, so that the restored generator states stay
-    executor.set_env(agent.env)
-    executor.tensorboard_log = agent.model.tensorboard_log
-    agent.model = executor
-    if buffer_bytes is not None and isinstance(executor, OffPolicyAlgorithm):
-        executor.load_replay_buffer(io.BytesIO(buffer_bytes))
-    learner = policy.learner
-    learner._option_stats = deque(((bool(r), int(s)) for r, s in meta["option_stats"]), maxlen=learner._option_stats.maxlen)
-    learner._capacity_warned = bool(meta["capacity_warned"])
-    agent.learner = learner
-    agent.callback = HACLCallback(learner=learner, seed=agent.seed, verbose=agent.verbose)
-    agent.callback._returns.extend(float(r) for r in meta["returns"])
-    rng = meta["rng"]
-    random.setstate(_decode(rng["python"]))
-    np.random.set_state(_decode(rng["numpy"]))
-    torch.set_rng_state(torch.from_numpy(np.frombuffer(base64.b64decode(rng["torch"]), dtype=np.uint8).copy()))
-    for index, state in enumerate(rng["envs"][: agent.env.num_envs]):
-        agent.env.env_method("hacl_set_rng_state", state, indices=[index])
-    if agent.frames != meta["frames"]:
-        raise ValueError(f"{path}: restored {agent.frames} frames, the checkpoint says {meta['frames']}")
-    return agent, dict(meta["extra"])
+def restore_rng(state: dict[str, Any], env: VecEnv) -> None:
+    """Put back the generator states :func:`capture_rng` took (the first ``env.num_envs`` envs')."""
+    random.setstate(_decode(state["python"]))
+    np.random.set_state(_decode(state["numpy"]))
+    torch.set_rng_state(torch.from_numpy(np.frombuffer(base64.b64decode(state["torch"]), dtype=np.uint8).copy()))
+    for index, env_state in enumerate(state["envs"][: env.num_envs]):
+        env.env_method("hacl_set_rng_state", env_state, indices=[index])
+
+
+def save_checkpoint(
+    agent: Any, path: PathLike, include_replay_buffer: bool = False, extra: Optional[dict[str, Any]] = None
+) -> None:
+    """The function form of :meth:`HACL.save_checkpoint <sb3_hacl.hacl.HACL.save_checkpoint>`."""
+    agent.save_checkpoint(path, include_replay_buffer=include_replay_buffer, extra=extra)
 
 
 class HACLCheckpointCallback(BaseCallback):
     """
     Checkpoint a :class:`~sb3_hacl.hacl.HACL` run every ``checkpoint_freq`` executor steps and at
-    training end (see :func:`save_checkpoint`).
+    training end (see :meth:`HACL.save_checkpoint <sb3_hacl.hacl.HACL.save_checkpoint>`).
 
     :param agent: the run
     :param path: the checkpoint file, rewritten each time
@@ -201,12 +149,12 @@ class HACLCheckpointCallback(BaseCallback):
 
     def _save(self) -> None:
         extra = self.extra() if callable(self.extra) else self.extra
-        save_checkpoint(self.agent, self.path, self.include_replay_buffer, extra)
+        self.agent.save_checkpoint(self.path, self.include_replay_buffer, extra)
         self._last = self.num_timesteps
         self.saved += 1
 
 
-def _jsonable_init_args(init_args: dict[str, Any]) -> dict[str, Any]:
+def jsonable_init_args(init_args: dict[str, Any]) -> dict[str, Any]:
     """The ``HACL`` arguments as JSON; those that are not (classes in ``algo_kwargs``) are named in ``unsaved``."""
     saved: dict[str, Any] = {}
     unsaved = []
@@ -238,3 +186,18 @@ def _decode(value: Any) -> Any:
     if isinstance(value, list):
         return [_decode(item) for item in value]
     return value
+
+
+def __getattr__(name: str) -> Any:
+    if name == "load_checkpoint":  # moved onto the run it rebuilds
+        import warnings
+
+        from sb3_hacl.hacl import HACL
+
+        warnings.warn(
+            "sb3_hacl.checkpoint.load_checkpoint is HACL.load_checkpoint now; the old name goes in a later release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return HACL.load_checkpoint
+    raise AttributeError(f"module 'sb3_hacl.checkpoint' has no attribute {name!r}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import io
 from collections.abc import Callable
 from typing import Any, Optional, Union
 
@@ -10,12 +11,22 @@ import gymnasium as gym
 from stable_baselines3 import A2C, DQN, PPO, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from sb3_hacl.callbacks import HACLCallback
+from sb3_hacl.checkpoint import (
+    HACLCheckpointCallback,
+    capture_rng,
+    jsonable_init_args,
+    read_checkpoint,
+    restore_rng,
+    write_checkpoint,
+)
 from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
 from sb3_hacl.envs import make_task_env
+from sb3_hacl.io_utils import PathLike, import_class
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
@@ -224,8 +235,6 @@ class HACL:
             return self
         extra: list[BaseCallback] = [] if callback is None else [callback]
         if checkpoint_path is not None:
-            from sb3_hacl.checkpoint import HACLCheckpointCallback
-
             extra.append(HACLCheckpointCallback(self, checkpoint_path, checkpoint_freq, checkpoint_replay_buffer))
         callbacks: BaseCallback = CallbackList([self.callback, *extra]) if extra else self.callback
         self.model.learn(
@@ -243,10 +252,79 @@ class HACL:
         The run saved in a checkpoint (see :meth:`learn`'s ``checkpoint_path``), ready to
         ``learn`` on to a larger total. ``overrides``: ``HACL`` arguments to give again or change.
         """
-        from sb3_hacl.checkpoint import load_checkpoint
+        agent, _ = cls.load_checkpoint(checkpoint_path, **overrides)
+        return agent
 
-        agent, _ = load_checkpoint(checkpoint_path, **overrides)
-        return agent  # type: ignore[no-any-return]
+    # --- checkpoints ------------------------------------------------------------------------------------------
+    def save_checkpoint(
+        self, path: PathLike, include_replay_buffer: bool = False, extra: Optional[dict[str, Any]] = None
+    ) -> None:
+        """
+        Write a checkpoint of the whole run to ``path``, atomically (:mod:`sb3_hacl.checkpoint`).
+
+        :param path: the checkpoint file (``.zip``)
+        :param include_replay_buffer: also store an off-policy executor's replay buffer (large)
+        :param extra: JSON-serialisable values to keep with it (e.g. a CLI's arguments)
+        """
+        if self.init_args["env"] is None:
+            raise ValueError("only runs on a gymnasium id can be checkpointed (the env factory cannot be saved)")
+        policy_bytes = io.BytesIO()
+        self.policy().save(policy_bytes)
+        buffer_bytes: Optional[bytes] = None
+        if include_replay_buffer:
+            if not isinstance(self.model, OffPolicyAlgorithm):
+                raise ValueError(f"include_replay_buffer: {type(self.model).__name__} has no replay buffer")
+            stream = io.BytesIO()
+            self.model.save_replay_buffer(stream)
+            buffer_bytes = stream.getvalue()
+        meta = {
+            "frames": self.frames,
+            "num_timesteps": int(self.model.num_timesteps),
+            "init_args": jsonable_init_args(self.init_args),
+            "config": self.config.to_dict(),
+            "callback": self.callback.state_dict(),
+            "rng": capture_rng(self.env),
+            "extra": extra or {},
+        }
+        write_checkpoint(path, meta, policy_bytes.getvalue(), buffer_bytes)
+
+    @classmethod
+    def load_checkpoint(cls, path: PathLike, **overrides: Any) -> tuple[HACL, dict[str, Any]]:
+        """
+        Rebuild the run saved at ``path``: executor, learner, frame count and random generators
+        are the checkpoint's.
+
+        :param path: a file written by :meth:`save_checkpoint`
+        :param overrides: ``HACL`` arguments to give again (those a checkpoint cannot store, such as
+            ``algo_kwargs`` holding classes) or to change (``vec_env``, ``verbose``)
+        :return: ``(agent, extra)``: the run, ready for ``learn``, and the ``extra`` values saved with it
+        """
+        meta, policy, buffer_bytes = read_checkpoint(path)
+        args = dict(meta["init_args"])
+        unsaved = args.pop("unsaved", [])
+        missing = [name for name in unsaved if name not in overrides]
+        if missing:
+            raise ValueError(f"{path}: the run's {missing} could not be saved; pass them again to load_checkpoint")
+        args.update(overrides)
+        if isinstance(args["algo"], str) and ":" in args["algo"]:
+            args["algo"] = import_class(args["algo"], "algo")
+        agent = cls(args.pop("env"), config=HACLConfig.from_dict(meta["config"]), **args)
+        executor: BaseAlgorithm = policy.executor
+        if type(executor) is not type(agent.model):
+            raise ValueError(f"{path} holds a {type(executor).__name__} executor, the run builds {type(agent.model).__name__}")
+        agent.env.reset()  # consumes the construction seeds, so that the restored generator states stay
+        executor.set_env(agent.env)
+        executor.tensorboard_log = agent.model.tensorboard_log
+        agent.model = executor
+        if buffer_bytes is not None and isinstance(executor, OffPolicyAlgorithm):
+            executor.load_replay_buffer(io.BytesIO(buffer_bytes))
+        agent.learner = policy.learner
+        agent.callback = HACLCallback(learner=agent.learner, seed=agent.seed, verbose=agent.verbose)
+        agent.callback.load_state_dict(meta.get("callback") or {"returns": meta["returns"]})
+        restore_rng(meta["rng"], agent.env)
+        if agent.frames != meta["frames"]:
+            raise ValueError(f"{path}: restored {agent.frames} frames, the checkpoint says {meta['frames']}")
+        return agent, dict(meta["extra"])
 
     def policy(self) -> HierarchicalPolicy:
         """The trained agent: HC-exploit plus the executor."""

@@ -1,10 +1,15 @@
-"""Atomic file writes: a reader never sees a half-written file, a crash never leaves one."""
+"""
+Generic save helpers, as SB3's ``save_util``: atomic file writes (a reader never sees a
+half-written file, a crash never leaves one), zip archives with a JSON header, and class import
+by name. Imports nothing of sb3_hacl.
+"""
 
 from __future__ import annotations
 
 import io
 import json
 import os
+import pkgutil
 import tempfile
 import zipfile
 from collections.abc import Callable
@@ -81,3 +86,24 @@ def check_format(meta: Any, path: object, kind: str, expected: str, version: int
         raise ValueError(f"{path} is not an sb3-hacl {kind} (format {found!r})")
     if meta.get("format_version") != version:
         raise ValueError(f"{path} has {kind} format version {meta.get('format_version')}, this sb3-hacl reads {version}")
+
+
+#: the packages a saved file may name classes from
+TRUSTED_PACKAGES = ("stable_baselines3", "sb3_contrib", "sb3_hacl")
+
+
+def import_class(path: str, what: str = "executor class") -> Any:
+    """
+    The object ``"package.module:Qual.Name"`` names (``pkgutil.resolve_name``), from a trusted package only.
+
+    :raises ValueError: for a path outside :data:`TRUSTED_PACKAGES`, or one that does not resolve
+    """
+    if not path.split(":", 1)[0].startswith(TRUSTED_PACKAGES):
+        raise ValueError(
+            f"refusing to import {what} {path!r} from outside stable_baselines3/sb3_contrib/sb3_hacl; "
+            "load the executor yourself and build HierarchicalPolicy(executor, learner)"
+        )
+    try:
+        return pkgutil.resolve_name(path)
+    except (ImportError, AttributeError, ValueError) as error:
+        raise ValueError(f"{what} {path!r} cannot be imported: {error}") from None

@@ -320,9 +320,25 @@ class HACLLearner:
                     digest.update(np.ascontiguousarray(table, dtype=float).tobytes())
         return digest.hexdigest()[:16]
 
+    def statistics_state(self) -> dict[str, Any]:
+        """The running statistics (the last options' outcomes, the capacity warning), as JSON values."""
+        return {
+            "option_stats": [[bool(reached), int(steps)] for reached, steps in self._option_stats],
+            "capacity_warned": bool(self._capacity_warned),
+        }
+
+    def load_statistics_state(self, state: Optional[dict[str, Any]]) -> None:
+        """Restore :meth:`statistics_state` (``None``: files written before it existed; nothing is known)."""
+        if state is None:
+            return
+        self._option_stats.clear()
+        self._option_stats.extend((bool(reached), int(steps)) for reached, steps in state["option_stats"])
+        self._capacity_warned = bool(state["capacity_warned"])
+
     def state_dict(self) -> dict[str, Any]:
         """Everything, for saving (graph and tables in full)."""
         return {
+            "statistics": self.statistics_state(),
             "config": self.config.to_dict(),
             "graph": self.graph.state_dict(),
             "targets": self.targets.state_dict(),
@@ -343,6 +359,7 @@ class HACLLearner:
             learner.conductors[role].load_state_dict(conductor_state)
         learner.seed_frames = int(state["seed_frames"])
         learner.load_reward_state(state.get("reward"))
+        learner.load_statistics_state(state.get("statistics"))
         arrivals = state.get("arrivals")
         if arrivals is not None:
             if len(arrivals) != config.max_targets or min(arrivals, default=0) < 0:

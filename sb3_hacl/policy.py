@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import io
 import json
 import zipfile
@@ -16,7 +15,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from sb3_hacl._version import package_version
 from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
-from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
+from sb3_hacl.io_utils import PathLike, atomic_write, check_format, import_class, read_archive
 from sb3_hacl.learner import EXPLOIT, HACLLearner
 from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionState, advance, decide, subgoal_point
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
@@ -282,6 +281,7 @@ class HierarchicalPolicy:
             "seed_frames": state["seed_frames"],
             "reward": state["reward"],
             "arrivals": state["arrivals"],
+            "statistics": state["statistics"],
             "metadata": self.metadata,
             "task_observation_space": _space_to_json(self.task_observation_space),
         }
@@ -333,9 +333,10 @@ class HierarchicalPolicy:
             "seed_frames": meta["seed_frames"],
             "reward": meta.get("reward"),
             "arrivals": meta.get("arrivals"),
+            "statistics": meta.get("statistics"),
         }
         learner = HACLLearner.from_state_dict(state)
-        executor_class = _import_class(meta["executor_class"])
+        executor_class = import_class(meta["executor_class"])
         executor = executor_class.load(io.BytesIO(executor_bytes), device=device, custom_objects=custom_objects)
         task_space = meta.get("task_observation_space")
         return cls(executor, learner, meta.get("metadata"), None if task_space is None else _space_from_json(task_space))
@@ -365,16 +366,3 @@ def _space_from_json(value: dict[str, Any]) -> spaces.Space:
     if kind == "Box":
         return spaces.Box(np.array(value["low"]), np.array(value["high"]), dtype=np.dtype(value["dtype"]))
     raise ValueError(f"unknown saved observation space {value!r}")
-
-
-def _import_class(path: str) -> type[BaseAlgorithm]:
-    module_name, _, qualname = path.partition(":")
-    if not module_name.startswith(("stable_baselines3", "sb3_contrib", "sb3_hacl")):
-        raise ValueError(
-            f"refusing to import executor class {path!r} from outside stable_baselines3/sb3_contrib/sb3_hacl; "
-            "load the executor yourself and build HierarchicalPolicy(executor, learner)"
-        )
-    target: Any = importlib.import_module(module_name)
-    for part in qualname.split("."):
-        target = getattr(target, part)
-    return target

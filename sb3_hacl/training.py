@@ -14,7 +14,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger
 
-from sb3_hacl.checkpoint import HACLCheckpointCallback, load_checkpoint
+from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
 from sb3_hacl.envs import make_task_env
@@ -90,7 +90,7 @@ def train_command(args: argparse.Namespace) -> int:
     checkpoint = os.path.join(out, CHECKPOINT_FILE)
     solved_state: dict[str, Any] = {}
     if args.resume:
-        agent, extra = load_checkpoint(checkpoint, vec_env=args.vec_env)
+        agent, extra = HACL.load_checkpoint(checkpoint, vec_env=args.vec_env)
         solved_state = extra.get("solved", {})
         learner = agent.learner
         print(

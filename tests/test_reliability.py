@@ -112,6 +112,47 @@ def _checkpoint_frames(path):
         return None
 
 
+def test_each_owner_saves_and_restores_its_own_state(tmp_path):
+    """The learner's statistics travel in the policy file, the callback's in the checkpoint; both come back whole."""
+    agent = small_run()
+    agent.learn(agent.seed_graph() + 600)
+    statistics = agent.learner.statistics_state()
+    assert statistics["option_stats"]  # options ended, so there is something to lose
+    agent.save(str(tmp_path / "agent.zip"))
+    assert HierarchicalPolicy.load(str(tmp_path / "agent.zip")).learner.statistics_state() == statistics
+    callback_state = agent.callback.state_dict()
+    assert callback_state["returns"]  # real episodes ended
+    callback_state["metrics"] = [{"farthest": 3.0}]  # as a task family's wrapper would report
+    agent.callback.load_state_dict(callback_state)
+    agent.save_checkpoint(tmp_path / "c.zip")
+    resumed, extra = HACL.load_checkpoint(tmp_path / "c.zip")
+    assert extra == {} and resumed.callback.state_dict() == callback_state
+    assert resumed.learner.statistics_state() == statistics
+    assert resumed.learner.option_statistics() == agent.learner.option_statistics()
+    agent.close()
+    resumed.close()
+
+
+def test_saved_class_names_resolve_only_inside_the_trusted_packages():
+    from stable_baselines3 import PPO
+
+    from sb3_hacl.io_utils import import_class
+
+    assert import_class("stable_baselines3.ppo.ppo:PPO") is PPO
+    with pytest.raises(ValueError, match="refusing to import executor class 'os:system'"):
+        import_class("os:system")
+    with pytest.raises(ValueError, match="executor class 'stable_baselines3:NoSuchAlgo' cannot be imported"):
+        import_class("stable_baselines3:NoSuchAlgo")
+
+
+def test_the_old_checkpoint_function_still_loads_with_a_deprecation_warning(tmp_path):
+    import sb3_hacl.checkpoint as checkpoint
+
+    with pytest.warns(DeprecationWarning, match="HACL.load_checkpoint"):
+        load = checkpoint.load_checkpoint
+    assert load == HACL.load_checkpoint
+
+
 def test_sigkill_mid_run_then_resume_starts_from_the_last_checkpoint(tmp_path):
     out = tmp_path / "run"
     command = [*CLI, "train", "--env", "HACL/Maze15-v0", "--seed", "0", "--timesteps", "400000", "--threads", "1"]
