@@ -115,7 +115,7 @@ def _checkpoint_frames(path):
 def test_each_owner_saves_and_restores_its_own_state(tmp_path):
     """The learner's statistics travel in the policy file, the callback's in the checkpoint; both come back whole."""
     agent = small_run()
-    agent.learn(agent.seed_graph() + 600)
+    agent.learn(agent.seed_graph() + 1800)  # past the 500-step limit in each of the 3 envs
     statistics = agent.learner.statistics_state()
     assert statistics["option_stats"]  # options ended, so there is something to lose
     agent.save(str(tmp_path / "agent.zip"))
