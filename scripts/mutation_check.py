@@ -142,8 +142,8 @@ MUTANTS: dict[str, tuple[str, ...]] = {
     ),
     "hard reset: every option restarts the task": (
         "sb3_hacl/wrappers/option.py",
-        "            self._position = info.pop(POSITION_KEY)\n",
-        "            self._position = info.pop(POSITION_KEY)\n            self._needs_reset = True\n",
+        "        if self._needs_reset:\n            self._obs, info = self.env.reset(",
+        "        if True:\n            self._obs, info = self.env.reset(",
         *HIERARCHY_TESTS,
     ),
     "conductor's advantage sign flipped": (

@@ -135,6 +135,16 @@ def test_success_rule_needs_a_full_window_at_threshold():
     assert targets.expansion_reason() is None  # the window restarts at each stage
 
 
+def test_a_success_rate_exactly_at_the_threshold_expands():
+    graph = path_graph(12)
+    targets = make_targets(success_threshold=0.5, success_window=4)
+    targets.initialize(graph)
+    for reached in (True, False, True, False):
+        targets.record_attempt(2, reached)
+    assert targets.success_rate == 0.5
+    assert targets.expansion_reason() == "success"  # "reaches p": at p, not only above it
+
+
 def test_failures_below_threshold_do_not_expand_and_old_targets_are_ignored():
     graph = path_graph(12)
     targets = make_targets(sample_window=1)

@@ -298,6 +298,36 @@ def test_learner_expands_on_successful_explore_episodes():
     assert learner.conductors[EXPLORE].updates == 2
 
 
+@pytest.mark.parametrize("terminal", [True, False])
+def test_the_conductor_bootstraps_from_the_next_state_only_if_the_high_level_episode_goes_on(terminal):
+    import copy
+
+    learner = corridor_learner(n_explore=0)
+    conductor = learner.conductors[EXPLOIT]
+    conductor.values[:] = 5.0  # a value the update would carry over if it bootstrapped
+    expected = copy.deepcopy(conductor)
+    start = learner.config.max_targets
+    report = OptionReport(
+        role=EXPLOIT,
+        target=0,
+        target_macro=0,
+        previous=start,
+        action=1,
+        n_live=len(learner.targets),
+        extrinsic=1.0,
+        reached=True,
+        target_reached=False,
+        steps=3,
+        hl_end=True,
+        hl_terminal=terminal,
+        next_previous=1,
+    )
+    learner.apply_option(0, report)
+    bootstrap = 0.0 if terminal else expected.value(0, 1)
+    expected.update([Decision(0, start, 1, len(learner.targets), 1.0)], bootstrap)
+    assert np.array_equal(conductor.values, expected.values) and np.array_equal(conductor.logits, expected.logits)
+
+
 def test_each_conductor_trains_only_on_its_own_roles_decisions():
     """An explore decision still pending when the same env reports an exploit episode's end stays with HC-explore."""
     learner = corridor_learner(n_explore=1)
