@@ -79,7 +79,9 @@ MUTANTS: dict[str, tuple[str, ...]] = {
         "            if added or not self._adjacency[src[moved], dst[moved]].all():\n"
         "                self._version += 1\n"
         "            self._adjacency[src[moved], dst[moved]] = True\n"
-        "            self._adjacency[dst[moved], src[moved]] = True\n",
+        "            self._adjacency[dst[moved], src[moved]] = True\n"
+        "        elif added:\n"
+        "            self._version += 1\n",
         SINGLE_PASS,
     ),
     "edge pass reuses the first pass's nearest macro-states after adding new ones": (
@@ -202,9 +204,10 @@ def main(only: str = "") -> int:
         finally:
             path.write_text(original)
         caught = [line.split()[1] for line in proc.stdout.splitlines() if line.startswith("FAILED")]
-        if proc.returncode == 0:
+        if not caught:  # passed, or broke the import (a mutant that does not run checks nothing)
             missed += 1
-        print(("CAUGHT " if caught else "MISSED ") + name + (f": {len(caught)} tests, e.g. {caught[0]}" if caught else ""))
+        verdict = "CAUGHT " if caught else ("MISSED " if proc.returncode == 0 else "BROKEN ")
+        print(verdict + name + (f": {len(caught)} tests, e.g. {caught[0]}" if caught else ""))
     return 1 if missed else 0
 
 
