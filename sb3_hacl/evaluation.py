@@ -1,15 +1,21 @@
-"""Is the task solved? Exact optimality of a trained agent, and the callback that records when (CLI and benchmark alike)."""
+"""
+Is the task solved? Exact optimality of a trained agent, the callback that records when (CLI and
+benchmark alike), and SB3's ``evaluate_policy`` on real task episodes.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any, Optional
 
+import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.evaluation import evaluate_policy
 
+from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult
-from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
 from sb3_hacl.validation import check_float, check_int
 
 
@@ -22,6 +28,47 @@ def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityR
     if adapter is None or adapter.optimality is None:
         return None
     return adapter.optimality(policy.step_fn, task_env)  # type: ignore[no-any-return]
+
+
+def evaluate_agent(
+    policy: HierarchicalPolicy,
+    env_id: str,
+    episodes: int,
+    deterministic: bool = True,
+    seed: int = 0,
+    env_kwargs: Optional[dict[str, Any]] = None,
+) -> dict[str, float]:
+    """
+    SB3's ``evaluate_policy`` on real task episodes (an env from :func:`~sb3_hacl.policy.make_eval_env`);
+    success is the task's ``info["is_success"]`` at episode end.
+
+    :param policy: the trained agent
+    :param env_id: the task's gymnasium id
+    :param episodes: episodes to run
+    :param deterministic: greedy actions
+    :param seed: seed of the first reset
+    :param env_kwargs: keyword arguments of ``gym.make``
+    :return: ``episodes``, ``mean_return``, ``std_return``, ``success_rate`` (NaN if the task reports none), ``mean_length``
+    """
+    env = make_eval_env(make_task_env(env_id, **(env_kwargs or {})))
+    env.reset(seed=seed)
+    successes: list[bool] = []
+
+    def on_step(local_vars: dict[str, Any], _globals: dict[str, Any]) -> None:
+        if local_vars["done"]:
+            successes.append(bool(local_vars["info"].get("is_success", False)))
+
+    returns, lengths = evaluate_policy(
+        policy, env, n_eval_episodes=episodes, deterministic=deterministic, return_episode_rewards=True, callback=on_step
+    )
+    env.close()
+    return {
+        "episodes": episodes,
+        "mean_return": float(np.mean(returns)),
+        "std_return": float(np.std(returns)),
+        "success_rate": float(np.mean(successes)) if successes else float("nan"),
+        "mean_length": float(np.mean(lengths)),
+    }
 
 
 class SolveChecks(BaseCallback):

@@ -17,7 +17,8 @@ from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format, import_class, read_archive
 from sb3_hacl.learner import EXPLOIT, HACLLearner
-from sb3_hacl.options import ExecutorObservation, GoalEncoder, OptionState, advance, decide, subgoal_point
+from sb3_hacl.options import OptionState, advance, decide, end_option, subgoal_point
+from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 
 FORMAT = "sb3-hacl/hierarchical-policy"
@@ -212,8 +213,7 @@ class HierarchicalPolicy:
                 # the previous step ended here: did it end the option?
                 option.steps -= 1
                 reached, exceeded = advance(self.learner, option, int(nearest[i]), 0.0, positions[i])
-                if reached and option.subgoal is not None:
-                    option.previous = option.subgoal
+                end_option(option, reached)
                 if reached or exceeded:
                     option.subgoal, option.subgoal_macro = None, -1
             if option.subgoal_macro == -1:

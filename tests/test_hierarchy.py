@@ -422,7 +422,7 @@ def test_normalised_advantage_step_by_hand():
 def test_flat_layout_is_the_dict_in_sorted_key_order_and_its_fast_path_agrees():
     from gymnasium import spaces as gym_spaces
 
-    from sb3_hacl.options import ExecutorObservation, GoalEncoder
+    from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 
     learner = corridor_learner(goal_encoding="relative", goal_scale=0.5)
     encoder = GoalEncoder("relative", 16, 2, 0.5)
@@ -451,7 +451,7 @@ def test_flat_layout_is_the_dict_in_sorted_key_order_and_its_fast_path_agrees():
 def test_auto_layout_is_flat_for_vectors_and_dict_for_images():
     from gymnasium import spaces as gym_spaces
 
-    from sb3_hacl.options import resolve_observation_layout
+    from sb3_hacl.wrappers.observation import resolve_observation_layout
 
     assert resolve_observation_layout("auto", gym_spaces.Discrete(5)) == "flat"
     assert resolve_observation_layout("auto", gym_spaces.MultiDiscrete([2, 3])) == "flat"

@@ -210,7 +210,8 @@ def test_arrivals_are_counted_from_reports_and_saved_with_the_learner():
 
 
 def test_in_the_rewards_macro_state_hc_exploit_aims_at_the_rewards_very_point():
-    from sb3_hacl.options import REWARD, GoalEncoder, subgoal_point
+    from sb3_hacl.options import REWARD, subgoal_point
+    from sb3_hacl.wrappers.observation import GoalEncoder
 
     learner = planning_learner(chain_graph(4), [0, 1, 2, 3], goal_encoding="relative", goal_scale=1.0)
     learner.best_reward, learner.best_reward_position = 1.0, (6.7, 0.0)  # in macro-state 3 (x = 6)

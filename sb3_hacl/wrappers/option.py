@@ -14,18 +14,10 @@ from stable_baselines3.common.monitor import Monitor
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner
-from sb3_hacl.options import (
-    ExecutorObservation,
-    GoalEncoder,
-    OptionReport,
-    OptionState,
-    advance,
-    decide,
-    new_episode,
-    subgoal_point,
-)
+from sb3_hacl.options import OptionReport, OptionState, advance, decide, end_option, new_episode, subgoal_point
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
+from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
 
@@ -47,7 +39,7 @@ class HACLOptionWrapper(gym.Wrapper):
     The observation is ``Dict(observation, desired_goal, achieved_goal)`` (SB3's goal-env layout;
     :meth:`compute_reward` is vectorised, ``info["is_success"]`` is "subgoal reached"), or the same
     three parts in one ``Box`` (``config.observation_layout``; ``"auto"`` is flat for vector task
-    observations, see :class:`~sb3_hacl.options.ExecutorObservation`). At every
+    observations, see :class:`~sb3_hacl.wrappers.observation.ExecutorObservation`). At every
     option end, ``info["hacl"]`` reports the outcome for the learner.
 
     The env below must carry the agent position (:class:`AgentPositionWrapper`) and, for graph
@@ -206,8 +198,7 @@ class HACLOptionWrapper(gym.Wrapper):
             )
         state = self._state
         previous = state.previous
-        if reached and state.subgoal is not None:  # a planned subgoal outside the target set is no context
-            state.previous = state.subgoal
+        end_option(state, reached)
         # a planning HC-exploit env heading for a frontier target before any reward explores too; its
         # attempts count for the curriculum with config.wanderer_attempts
         explore = state.target is not None and (self.role == EXPLORE or self.config.wanderer_attempts)

@@ -6,7 +6,6 @@ import argparse
 import json
 import math
 import re
-import sys
 from collections.abc import Callable, Sequence
 from typing import Any, Optional
 
@@ -211,11 +210,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
         return bench_command(args)
     if args.command == "train":
-        from sb3_hacl.training import train_command
+        from sb3_hacl.cli.train import train_command
 
         return train_command(args)
     if args.command == "evaluate":
-        from sb3_hacl.training import evaluate_command
+        from sb3_hacl.cli.train import evaluate_command
 
         return evaluate_command(args)
     if args.command == "delta":
@@ -240,7 +239,3 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 f"{report.n_stages:7d} {false:>6} {strict:>6}  {report.image}"
             )
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,181 @@
+"""What ``sb3-hacl train`` and ``sb3-hacl evaluate`` do."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from typing import Any
+
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger
+
+from sb3_hacl.checkpoint import HACLCheckpointCallback
+from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
+from sb3_hacl.delta import task_background
+from sb3_hacl.envs import make_task_env
+from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, is_solved
+from sb3_hacl.hacl import HACL
+from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.plotting import plot_state_graph
+from sb3_hacl.policy import HierarchicalPolicy
+
+
+def parse_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``["key=value", ...]`` with JSON values (a bare word stays a string)."""
+    overrides: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise SystemExit(f"sb3-hacl: --set expects KEY=VALUE, got {pair!r}")
+        try:
+            overrides[key] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key] = value
+    return overrides
+
+
+TRAIN_ARGS_FILE = "train_args.json"
+CHECKPOINT_FILE = "checkpoint.zip"
+
+
+def train_command(args: argparse.Namespace) -> int:
+    if args.resume:
+        args = _resumed_args(args)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    preset = args.preset or TASK_PRESETS.get(args.env)
+    config = get_preset(preset) if preset else None
+    if config is None:
+        raise SystemExit(f"sb3-hacl: no preset for {args.env}; pass --preset (one of sb3_hacl.config.PRESETS)")
+    config = apply_ablation(config.replace(**parse_overrides(args.set)), args.ablation)
+    out = args.out or os.path.join("runs", f"{args.env.replace('/', '_')}-{args.algo}-{args.seed}")
+    os.makedirs(out, exist_ok=True)
+    checkpoint = os.path.join(out, CHECKPOINT_FILE)
+    solved_state: dict[str, Any] = {}
+    if args.resume:
+        agent, extra = HACL.load_checkpoint(checkpoint, vec_env=args.vec_env)
+        solved_state = extra.get("solved", {})
+        learner = agent.learner
+        print(
+            f"resumed from {checkpoint} at {agent.frames} frames: {learner.graph.n_macros} macro-states, "
+            f"targets {learner.targets.targets}, stage {learner.targets.stage}, state {learner.fingerprint()}"
+        )
+        _keep_previous_metrics(out)
+    else:
+        agent = HACL(args.env, algo=args.algo, config=config, n_envs=args.n_envs, vec_env=args.vec_env, seed=args.seed)
+        atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(vars(args), indent=1) + "\n")
+    agent.model.set_logger(Logger(out, [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]))
+    solved = SolvedCallback(
+        agent.callback,
+        make_task_env(args.env),
+        check_freq=args.check_freq,
+        stop_on_solve=args.stop_on_solve,
+        rule=getattr(args, "rule", "stays-solved"),
+    )
+    solved.load_state_dict(solved_state)
+    callbacks: list[BaseCallback] = [solved]
+    if args.checkpoint_freq:
+        callbacks.append(
+            HACLCheckpointCallback(agent, checkpoint, args.checkpoint_freq, extra=lambda: {"solved": solved.state_dict()})
+        )
+    start = time.time()
+    agent.learn(args.timesteps, callback=CallbackList(callbacks), progress_bar=not args.no_progress_bar)
+    wall = time.time() - start
+    agent.save(os.path.join(out, "agent.zip"))
+    graph = agent.learner.graph
+    background = task_background(make_task_env(args.env))
+    plot_state_graph(
+        graph,
+        os.path.join(out, "graph.png"),
+        targets=agent.learner.targets.targets,
+        background=background,
+        title=f"{args.env}: {graph.n_macros} macro-states, {len(agent.learner.targets)} targets after {agent.frames} frames",
+    )
+    policy = agent.policy()
+    result = is_solved(policy, make_task_env(args.env))
+    evaluation = evaluate_agent(policy, args.env, episodes=args.eval_episodes, seed=args.seed)
+    summary = {
+        "env": args.env,
+        "algo": args.algo,
+        "seed": args.seed,
+        "preset": preset,
+        "ablation": args.ablation,
+        "config": config.to_dict(),
+        "frames": agent.frames,
+        "seed_frames": agent.learner.seed_frames,
+        "wall_seconds": round(wall, 1),
+        "rule": solved_rule(solved),
+        "solved_at_frames": solved.solved_at,
+        "first_optimal_frames": solved.first_optimal,
+        "lost_solves": solved.lost,
+        "optimal_at_end": None if result is None else result.optimal,
+        "curriculum": [record.__dict__ for record in agent.learner.targets.history],
+        "evaluation": evaluation,
+    }
+    atomic_write_text(os.path.join(out, "summary.json"), json.dumps(summary, indent=1, default=float) + "\n")
+    agent.close()
+    print(
+        f"frames {agent.frames} ({agent.learner.seed_frames} seeding), {wall:.0f} s; "
+        f"optimal: {summary['optimal_at_end']} (solved at {solved.solved_at} frames by the {summary['rule']} rule, "
+        f"first optimal at {solved.first_optimal}); "
+        f"success rate {evaluation['success_rate']:.2f}, return {evaluation['mean_return']:.3f}; saved to {out}/"
+    )
+    return 0
+
+
+def solved_rule(solved: SolvedCallback) -> str:
+    return "stays-solved" if solved.stays_solved else "first-optimal"
+
+
+def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:
+    """The interrupted run's arguments; ``--timesteps`` and the runtime options may change."""
+    folder = args.resume
+    path = os.path.join(folder, TRAIN_ARGS_FILE)
+    if not os.path.exists(path) or not os.path.exists(os.path.join(folder, CHECKPOINT_FILE)):
+        raise SystemExit(f"sb3-hacl: --resume {folder}: no {TRAIN_ARGS_FILE} and {CHECKPOINT_FILE} there")
+    with open(path) as stream:
+        saved = json.load(stream)
+    for runtime in ("timesteps", "threads", "vec_env", "checkpoint_freq"):
+        if getattr(args, runtime) is not None:
+            saved[runtime] = getattr(args, runtime)
+    saved["no_progress_bar"] = saved.get("no_progress_bar", False) or args.no_progress_bar
+    saved.update(out=folder, resume=folder)
+    return argparse.Namespace(**saved)
+
+
+def _keep_previous_metrics(out: str) -> None:
+    """A resumed run writes a new metrics.csv; the earlier one becomes metrics-part<k>.csv."""
+    current = os.path.join(out, "metrics.csv")
+    if not os.path.exists(current):
+        return
+    part = 1
+    while os.path.exists(os.path.join(out, f"metrics-part{part}.csv")):
+        part += 1
+    os.replace(current, os.path.join(out, f"metrics-part{part}.csv"))
+
+
+def evaluate_command(args: argparse.Namespace) -> int:
+    policy = HierarchicalPolicy.load(args.path)
+    env_id = args.env or policy.metadata.get("env_id")
+    if not env_id:
+        raise SystemExit("sb3-hacl: the agent does not say which env it was trained on; pass --env")
+    result = evaluate_agent(
+        policy,
+        env_id,
+        args.episodes,
+        deterministic=not args.stochastic,
+        seed=args.seed,
+        env_kwargs=policy.metadata.get("env_kwargs") if args.env is None else None,
+    )
+    optimal = is_solved(policy, make_task_env(env_id))
+    print(
+        f"{env_id}: {args.episodes} episodes, success rate {result['success_rate']:.2f}, "
+        f"return {result['mean_return']:.3f} +- {result['std_return']:.3f}, length {result['mean_length']:.1f}"
+        + ("" if optimal is None else f", optimal policy: {optimal.optimal}")
+    )
+    return 0
