@@ -131,7 +131,9 @@ def test_misspelt_hacl_kwarg_fails_naming_it(tmp_path, monkeypatch):
 
 def test_rl_zoo3_optuna_search_runs_on_a_hacl_config(tmp_path):
     conf = write_fast_copy("ppo", tmp_path, "HACL/Maze15-v0")
-    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "HACL/Maze15-v0"]
+    # --seed fixes the random sampler's draws: these two trials sample n_steps = 32 (a random seed can
+    # draw 4096 steps x 20 epochs per trial, and the test's work would depend on the draw); about 15 s
+    command = [sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", "HACL/Maze15-v0", "--seed", "2"]
     command += ["--gym-packages", "sb3_hacl", "-conf", str(conf), "-n", "600", "-optimize", "--n-trials", "2"]
     command += ["--n-jobs", "1", "--sampler", "random", "--pruner", "none", "--n-evaluations", "1"]
     command += ["--eval-episodes", "1", "--log-folder", str(tmp_path / "logs"), "-params", "n_envs:2"]
