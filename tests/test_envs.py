@@ -27,6 +27,32 @@ def test_registered_tasks_pass_both_env_checkers(env_id):
     sb3_check_env(gym.make(env_id), warn=True, skip_render_check=True)
 
 
+@pytest.mark.parametrize("env_id", sorted(TASKS))
+def test_the_step_limit_is_the_specs_time_limit_and_gym_make_can_change_it(env_id):
+    limit = TASKS[env_id][1]["max_episode_steps"]
+    env = gym.make(env_id)
+    assert env.spec.max_episode_steps == limit and isinstance(env, gym.wrappers.TimeLimit)
+    assert env.unwrapped.max_episode_steps is None  # one limit, not two
+    longer = gym.make(env_id, max_episode_steps=limit + 7)  # past the default: not cut at the default
+    assert longer.spec.max_episode_steps == limit + 7
+    if not isinstance(longer.unwrapped, GridMazeEnv):
+        return  # the chain ends at s0 whatever the policy: no episode runs into its limit for sure
+    longer.reset(seed=0)
+    steps, done = 0, False
+    while not done:
+        _, _, terminated, truncated, _ = longer.step(0)  # UP / LEFT: never reaches a goal
+        steps, done = steps + 1, terminated or truncated
+    assert (steps, truncated, terminated) == (limit + 7, True, False)
+
+
+def test_a_directly_built_task_keeps_its_own_limit_and_refuses_a_bad_one():
+    env = GridMazeEnv(max_episode_steps=3)
+    env.reset(seed=0)
+    assert [env.step(0)[3] for _ in range(3)] == [False, False, True]
+    with pytest.raises(ValueError, match="max_episode_steps must be None or an integer >= 1, got 0"):
+        GridMazeEnv(max_episode_steps=0)
+
+
 @pytest.mark.parametrize(
     "kwargs", [{"layout": SMALL_MAZE}, {"observation_mode": "xy"}, {"layout": "maze20", "observation_mode": "xy"}]
 )

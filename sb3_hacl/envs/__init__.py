@@ -34,7 +34,7 @@ from sb3_hacl.envs.optimality import (
     is_optimal_maze_policy,
 )
 
-#: gymnasium id -> (entry point, default kwargs)
+#: gymnasium id -> (entry point, default kwargs; ``max_episode_steps`` is the registered ``TimeLimit``)
 TASKS: dict[str, tuple[str, dict[str, Any]]] = {
     "HACL/StochasticChain-v0": ("sb3_hacl.envs.chain:StochasticChainEnv", {"n_states": 17, "max_episode_steps": 500}),
     "HACL/Maze15-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze15", "max_episode_steps": 500}),
@@ -54,10 +54,15 @@ def make_task_env(env_id: str, **kwargs: Any) -> gym.Env:
 
 
 def register_envs() -> None:
-    """Register the tasks with gymnasium (idempotent)."""
+    """
+    Register the tasks with gymnasium (idempotent). The step limit is the spec's
+    ``max_episode_steps``, applied by gymnasium's ``TimeLimit``; the env's own limit is off
+    (``max_episode_steps=None``), so ``gym.make(id, max_episode_steps=n)`` sets the one limit there is.
+    """
     for env_id, (entry_point, kwargs) in TASKS.items():
         if env_id not in registry:
-            register(id=env_id, entry_point=entry_point, kwargs=dict(kwargs))
+            env_kwargs = {**kwargs, "max_episode_steps": None}
+            register(id=env_id, entry_point=entry_point, kwargs=env_kwargs, max_episode_steps=kwargs["max_episode_steps"])
 
 
 register_envs()

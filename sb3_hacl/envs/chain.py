@@ -32,7 +32,9 @@ class StochasticChainEnv(gym.Env):
     makes the optimal policy representable.
 
     :param n_states: number of states N (the paper uses 17); at least 3
-    :param max_episode_steps: step limit after which the episode is truncated
+    :param max_episode_steps: step limit after which the episode is truncated, or ``None`` for none
+        (``gym.make`` passes ``None`` and puts the registered limit in a ``TimeLimit``, so that
+        ``env.spec.max_episode_steps`` is the limit)
     :param render_mode: ``None`` or ``"rgb_array"``
     """
 
@@ -41,17 +43,17 @@ class StochasticChainEnv(gym.Env):
     def __init__(
         self,
         n_states: int = 17,
-        max_episode_steps: int = 500,
+        max_episode_steps: Optional[int] = 500,
         render_mode: Optional[str] = None,
     ) -> None:
         if not isinstance(n_states, (int, np.integer)) or n_states < 3:
             raise ValueError(f"n_states must be an integer >= 3, got {n_states!r}")
-        if not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+        if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.n_states = int(n_states)
-        self.max_episode_steps = int(max_episode_steps)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.render_mode = render_mode
         self.observation_space = spaces.Discrete(self.n_states)
         self.action_space = spaces.Discrete(2)
@@ -104,7 +106,7 @@ class StochasticChainEnv(gym.Env):
         reward = 0.0
         if terminated:
             reward = HIGH_REWARD if self._visited_end else LOW_REWARD
-        truncated = not terminated and self._steps >= self.max_episode_steps
+        truncated = not terminated and self.max_episode_steps is not None and self._steps >= self.max_episode_steps
         info = {"visited_end": self._visited_end, "is_success": terminated and self._visited_end}
         return self._state, reward, terminated, truncated, info
 

@@ -31,7 +31,9 @@ class GridMazeEnv(gym.Env):
 
     :param layout: a shipped layout name (``"maze15"``, ``"maze20"``) or an ASCII layout string
         (``#`` wall, ``.`` free, ``S`` start, ``G`` goal; see :mod:`sb3_hacl.envs.maze_layout`)
-    :param max_episode_steps: step limit after which the episode is truncated
+    :param max_episode_steps: step limit after which the episode is truncated, or ``None`` for none
+        (``gym.make`` passes ``None`` and puts the registered limit in a ``TimeLimit``, so that
+        ``env.spec.max_episode_steps`` is the limit)
     :param observation_mode: ``"index"``: ``Discrete(height * width)``, the cell index
         ``row * width + column`` (SB3 one-hot encodes it: the paper's tabular input);
         ``"xy"``: ``Box`` float32 ``[x, y]``
@@ -44,7 +46,7 @@ class GridMazeEnv(gym.Env):
     def __init__(
         self,
         layout: str = "maze15",
-        max_episode_steps: int = 500,
+        max_episode_steps: Optional[int] = 500,
         observation_mode: str = "index",
         render_mode: Optional[str] = None,
         cell_pixels: int = 8,
@@ -57,15 +59,15 @@ class GridMazeEnv(gym.Env):
             self.layout = load_shipped_layout(layout)
         else:
             raise ValueError(f"layout must be one of {sorted(SHIPPED)} or a multi-line ASCII layout, got {layout!r}")
-        if not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+        if max_episode_steps is not None and (not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or an integer >= 1, got {max_episode_steps!r}")
         if observation_mode not in ("index", "xy"):
             raise ValueError(f"observation_mode must be 'index' or 'xy', got {observation_mode!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if not isinstance(cell_pixels, (int, np.integer)) or cell_pixels < 1:
             raise ValueError(f"cell_pixels must be an integer >= 1, got {cell_pixels!r}")
-        self.max_episode_steps = int(max_episode_steps)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.observation_mode = observation_mode
         self.render_mode = render_mode
         self.cell_pixels = int(cell_pixels)
@@ -143,7 +145,7 @@ class GridMazeEnv(gym.Env):
             self._cell = target
         self._steps += 1
         terminated = bool(self._cell[0] == self.layout.goal[0] and self._cell[1] == self.layout.goal[1])
-        truncated = not terminated and self._steps >= self.max_episode_steps
+        truncated = not terminated and self.max_episode_steps is not None and self._steps >= self.max_episode_steps
         reward = 1.0 if terminated else 0.0
         return self._observation(), reward, terminated, truncated, {"is_success": terminated}
 
