@@ -25,7 +25,7 @@ FORMAT = "sb3-hacl/hierarchical-policy"
 FORMAT_VERSION = 1
 
 
-class PositionObservation(gym.ObservationWrapper):
+class PositionObservation(gym.ObservationWrapper[dict[str, Any], Any, Any], gym.utils.RecordConstructorArgs):
     """
     The evaluation wrapper: ``Dict(observation=task observation, agent_position=position)``, the
     input :class:`HierarchicalPolicy` needs (it must know where the agent is to track its options).
@@ -33,6 +33,7 @@ class PositionObservation(gym.ObservationWrapper):
     """
 
     def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         dim = int(env.get_wrapper_attr("position_dim"))
         self.observation_space = spaces.Dict(

@@ -63,6 +63,7 @@ class HACLZooWrapper(HACLOptionWrapper):
         seed: Optional[int] = None,
         **overrides: Any,
     ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, config=config, position_fn=position_fn, seed=seed, **overrides)
         resolved = zoo_config(config, **overrides)
         adapter = adapter_for(env)
         if adapter is not None:

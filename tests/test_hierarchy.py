@@ -460,3 +460,14 @@ def test_auto_layout_is_flat_for_vectors_and_dict_for_images():
     assert resolve_observation_layout("dict", gym_spaces.Discrete(5)) == "dict"
     with pytest.raises(ValueError, match="observation_layout"):
         HACLConfig(observation_layout="flattened")
+
+
+def test_the_wrappers_record_their_arguments_in_the_spec():
+    env = make_hacl_env(gym.make("HACL/Maze15-v0"), get_preset("maze15").replace(seed_episodes=1), seed=3)
+    wrappers = {spec.name: spec.kwargs for spec in env.spec.additional_wrappers}
+    assert wrappers["AgentPositionWrapper"] == {"position_fn": None}
+    assert wrappers["GraphRecorder"] == {"clip_length": 0, "chunk_size": 256}
+    option = wrappers["HACLOptionWrapper"]
+    assert (option["role"], option["seed"]) == (EXPLOIT, 3)
+    assert HACLConfig.from_dict(option["config"]) == get_preset("maze15").replace(seed_episodes=1)
+    assert env.spec.max_episode_steps == 500  # the registered TimeLimit below them

@@ -191,3 +191,9 @@ def test_a_following_env_without_a_learner_warns_once():
             _, _, terminated, truncated, _ = env.step(0)
             if terminated or truncated:
                 env.reset()
+
+
+def test_the_zoo_wrapper_records_its_yaml_arguments_in_the_spec():
+    env = HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=5)
+    (spec,) = [w for w in env.spec.additional_wrappers if w.name == "HACLZooWrapper"]
+    assert spec.kwargs == {"config": "maze15", "position_fn": None, "seed": None, "seed_episodes": 5}

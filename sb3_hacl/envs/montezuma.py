@@ -96,7 +96,7 @@ def global_to_room(position: np.ndarray) -> Optional[tuple[int, float, float]]:
     return None
 
 
-class MontezumaKeyPoints(gym.Wrapper):
+class MontezumaKeyPoints(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
     """
     Track the paper's four key points (Fig. 5) over each real game and report them at its end in
     ``info["hacl_keypoints"]``, with the number of rooms visited (and as the metrics
@@ -114,6 +114,7 @@ class MontezumaKeyPoints(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         if not hasattr(env.unwrapped, "ale"):
             raise ValueError("MontezumaKeyPoints needs an ALE env (ALE/MontezumaRevenge-v5)")
@@ -165,7 +166,7 @@ class MontezumaKeyPoints(gym.Wrapper):
         return obs, float(reward), terminated, truncated, info
 
 
-class MontezumaExecutorObservation(gym.ObservationWrapper):
+class MontezumaExecutorObservation(gym.ObservationWrapper[Any, Any, Any], gym.utils.RecordConstructorArgs):
     """
     The executor's view of Montezuma's Revenge (the paper's Appendix B.3): the subgoal painted as a
     white square at its place on the screen (when it is in the agent's room), the top 30 rows (the
@@ -186,6 +187,7 @@ class MontezumaExecutorObservation(gym.ObservationWrapper):
     executor_view_name = "montezuma"
 
     def __init__(self, env: gym.Env, size: int = 80, square: int = 6) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, size=size, square=square)
         super().__init__(env)
         space = env.observation_space
         if not isinstance(space, gym.spaces.Dict) or "observation" not in space.spaces:
@@ -236,7 +238,7 @@ def executor_view(frame: np.ndarray, goal: Optional[np.ndarray], room: int, size
     return cv2.resize(grey, (size, size), interpolation=cv2.INTER_AREA)[:, :, None]  # type: ignore[no-any-return]
 
 
-class LifeLossEndsEpisode(gym.Wrapper):
+class LifeLossEndsEpisode(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
     """
     A lost life ends the episode (``terminated``), as SB3's ``EpisodicLifeEnv`` does, so that the
     option ends and the graph recorder's clip length drops the positions before the death.
@@ -252,6 +254,7 @@ class LifeLossEndsEpisode(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         if not hasattr(env.unwrapped, "ale"):
             raise ValueError("LifeLossEndsEpisode needs an ALE env")

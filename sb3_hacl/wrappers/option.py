@@ -25,7 +25,7 @@ REPORT_KEY = "hacl"
 ROLES = (EXPLORE, EXPLOIT)
 
 
-class HACLOptionWrapper(gym.Wrapper):
+class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
     """
     Turn a task env into the executor's env: **an option is an episode**.
 
@@ -65,6 +65,8 @@ class HACLOptionWrapper(gym.Wrapper):
     ) -> None:
         super().__init__(env)
         self.config = resolve_config(config if config is not None else (learner.config if learner else HACLConfig()))
+        # the spec records the config (as a dict), not the learner object a rebuilt stack would not share
+        gym.utils.RecordConstructorArgs.__init__(self, config=self.config.to_dict(), role=role, seed=seed)
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, got {role!r}")
         try:

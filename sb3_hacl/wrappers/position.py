@@ -15,7 +15,7 @@ POSITION_KEY = "agent_position"
 _PYTHON_CHECK_MAX_DIM = 8
 
 
-class AgentPositionWrapper(gym.Wrapper):
+class AgentPositionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
     """
     Put the agent's position (a 1-d float array) in ``info["agent_position"]`` at every reset and
     step.
@@ -27,6 +27,7 @@ class AgentPositionWrapper(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, position_fn: Union[str, PositionFn, None] = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, position_fn=position_fn)
         super().__init__(env)
         self.position_fn = resolve_position_fn(env, position_fn)
         self._position_dim: Optional[int] = None

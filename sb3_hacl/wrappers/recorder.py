@@ -14,7 +14,7 @@ from sb3_hacl.wrappers.position import POSITION_KEY
 TRAJECTORY_KEY = "hacl_trajectory"
 
 
-class GraphRecorder(gym.Wrapper):
+class GraphRecorder(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
     """
     Buffer the agent's positions (from :class:`AgentPositionWrapper`) over each real episode and
     report them as trajectory chunks ``(positions, clip_length)`` in ``info["hacl_trajectory"]``.
@@ -33,6 +33,7 @@ class GraphRecorder(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, clip_length: int = 0, chunk_size: int = 256, graph: Optional[StateGraph] = None) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self, clip_length=clip_length, chunk_size=chunk_size)  # not the graph
         super().__init__(env)
         self.clip_length = check_int("clip_length", clip_length, minimum=0)
         self.chunk_size = check_int("chunk_size", chunk_size, minimum=1)
