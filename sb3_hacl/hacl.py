@@ -141,31 +141,60 @@ class HACL:
             "verbose": verbose,
             "tensorboard_log": tensorboard_log,
         }
-        check_int("n_envs", n_envs, minimum=1)
-        if vec_env not in ("auto", "dummy", "subproc"):
-            raise ValueError(f"vec_env must be 'auto', 'dummy' or 'subproc', got {vec_env!r}")
-        if vec_env == "auto":
-            vec_env = "subproc" if isinstance(env, str) and env.startswith("ALE/") else "dummy"
-        self.vec_env = vec_env
-        if config is None and isinstance(env, str) and env in TASK_PRESETS:
-            config = TASK_PRESETS[env]
-        self.config = _layout_for_replay_buffer(resolve_config(config), algo_kwargs or {})
-        if self.config.n_explore > n_envs:
-            raise ValueError(f"config.n_explore={self.config.n_explore} exceeds n_envs={n_envs}")
+        self.config = self._resolve_config(env, config, n_envs, algo_kwargs)
+        self.vec_env = self._resolve_vec_env(env, vec_env)
         self.algo_class = _resolve_algo(algo)
         self.env_id = env if isinstance(env, str) else getattr(env, "__name__", "custom")
         self.seed = seed
-        env_kwargs = dict(env_kwargs or {})
-        self.env_kwargs = env_kwargs
-        make_task: Callable[[], gym.Env] = (lambda: make_task_env(env, **env_kwargs)) if isinstance(env, str) else env
-        self.make_task = make_task
-        config_ = self.config
+        self.env_kwargs = dict(env_kwargs or {})
+        env_kwargs_ = self.env_kwargs
+        self.make_task: Callable[[], gym.Env] = (lambda: make_task_env(env, **env_kwargs_)) if isinstance(env, str) else env
+        self.env: VecEnv = self._make_envs(n_envs, position_fn)
+        self.model = self._make_executor(algo_kwargs, verbose, tensorboard_log)
+        self.learner = HACLLearner(self.config)
+        self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
+        self.verbose = verbose
+
+    # --- construction, step by step -------------------------------------------------------------------
+    @staticmethod
+    def _resolve_config(
+        env: Union[str, Callable[[], gym.Env]],
+        config: Union[HACLConfig, dict[str, Any], str, None],
+        n_envs: int,
+        algo_kwargs: Optional[dict[str, Any]],
+    ) -> HACLConfig:
+        """The config: the given one, else the task's preset, else the defaults; checked against ``n_envs``."""
+        check_int("n_envs", n_envs, minimum=1)
+        if config is None and isinstance(env, str) and env in TASK_PRESETS:
+            config = TASK_PRESETS[env]
+        resolved = _layout_for_replay_buffer(resolve_config(config), algo_kwargs or {})
+        if resolved.n_explore > n_envs:
+            raise ValueError(f"config.n_explore={resolved.n_explore} exceeds n_envs={n_envs}")
+        return resolved
+
+    @staticmethod
+    def _resolve_vec_env(env: Union[str, Callable[[], gym.Env]], vec_env: str) -> str:
+        if vec_env not in ("auto", "dummy", "subproc"):
+            raise ValueError(f"vec_env must be 'auto', 'dummy' or 'subproc', got {vec_env!r}")
+        if vec_env == "auto":
+            return "subproc" if isinstance(env, str) and env.startswith("ALE/") else "dummy"
+        return vec_env
+
+    def _make_envs(self, n_envs: int, position_fn: Union[str, PositionFn, None]) -> VecEnv:
+        """The training envs: the first ``config.n_explore`` run HC-explore, the rest HC-exploit; seeded."""
+        config, seed = self.config, self.seed
         factories: list[Callable[[], gym.Env]] = [
-            _EnvFactory(make_task, config_, EXPLORE if i < config_.n_explore else EXPLOIT, position_fn, seed + i)
+            _EnvFactory(self.make_task, config, EXPLORE if i < config.n_explore else EXPLOIT, position_fn, seed + i)
             for i in range(n_envs)
         ]
-        self.env: VecEnv = SubprocVecEnv(factories) if vec_env == "subproc" else DummyVecEnv(factories)
-        self.env.seed(seed)
+        envs: VecEnv = SubprocVecEnv(factories) if self.vec_env == "subproc" else DummyVecEnv(factories)
+        envs.seed(seed)
+        return envs
+
+    def _make_executor(
+        self, algo_kwargs: Optional[dict[str, Any]], verbose: int, tensorboard_log: Optional[str]
+    ) -> BaseAlgorithm:
+        """The SB3 algorithm on the envs: the policy the observation layout needs, our defaults under ``algo_kwargs``."""
         layout = self.env.get_attr("layout", indices=[0])[0].layout
         table = IMAGE_EXECUTOR_DEFAULTS if _has_image(self.env.observation_space) else EXECUTOR_DEFAULTS
         kwargs = {**table.get(self.algo_class.__name__.lower(), {}), **(algo_kwargs or {})}
@@ -176,17 +205,9 @@ class HACL:
                 f"{self.algo_class.__name__} has no {policy_name}, which the {layout!r} observation layout needs; "
                 f"pick another executor or set config.observation_layout to {'flat' if layout == 'dict' else 'dict'!r}"
             )
-        self.model = self.algo_class(
-            policy_name,
-            self.env,
-            seed=seed,
-            verbose=verbose,
-            tensorboard_log=tensorboard_log,
-            **kwargs,
+        return self.algo_class(
+            policy_name, self.env, seed=self.seed, verbose=verbose, tensorboard_log=tensorboard_log, **kwargs
         )
-        self.learner = HACLLearner(self.config)
-        self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
-        self.verbose = verbose
 
     @property
     def frames(self) -> int:

@@ -192,49 +192,69 @@ class HierarchicalPolicy:
             raise ValueError("HierarchicalPolicy needs observations with the agent position: build the env with make_eval_env")
         positions = np.asarray(observation["agent_position"], dtype=float)
         single = positions.ndim == 1
-        if single:
-            positions = positions[None]
-        raw = observation["observation"]
-        raw_batch = np.asarray(raw)[None] if single else np.asarray(raw)
-        n_envs = len(positions)
-        new_state = (self.initial_state(n_envs) if state is None else _option_states(state, n_envs)).as_array()
-        if episode_start is not None:
-            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-            new_state[starts] = self.initial_state(int(starts.sum())).as_array()
+        positions = positions[None] if single else positions
+        raw_batch = np.asarray(observation["observation"])[None] if single else np.asarray(observation["observation"])
+        options = self._options_at_start(state, episode_start, len(positions))
         nearest, _ = self.learner.graph.nearest(positions)
         desired, achieved = [], []
-        for i in range(n_envs):
-            option = OptionState(
-                previous=int(new_state[i, 0]),
-                subgoal=None if new_state[i, 1] < 0 else int(new_state[i, 1]),
-                subgoal_macro=int(new_state[i, 2]),
-                steps=int(new_state[i, 3]),
-            )
-            if option.subgoal_macro != -1 and option.steps > 0:
-                # the previous step ended here: did it end the option?
-                option.steps -= 1
-                reached, exceeded = advance(self.learner, option, int(nearest[i]), 0.0, positions[i])
-                end_option(option, reached)
-                if reached or exceeded:
-                    option.subgoal, option.subgoal_macro = None, -1
-            if option.subgoal_macro == -1:
-                decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=int(nearest[i]), position=positions[i])
-            goal, agent = self.encoder.encode(self.learner, option.subgoal_macro, positions[i], int(nearest[i]))
+        for i in range(len(positions)):
+            goal, agent = self._step_option(options, i, int(nearest[i]), positions[i], deterministic)
             desired.append(goal)
             achieved.append(agent)
-            slot = -1 if option.subgoal is None else option.subgoal
-            new_state[i] = (option.previous, slot, option.subgoal_macro, option.steps + 1)
-        if self._saved_view is not None:  # the executor saw its task family's view (e.g. a painted, scaled frame)
-            view = self._saved_view
-            raw_batch = np.stack(
-                [
-                    view(frame, subgoal_point(self.learner, int(option_row[2]), None), position)
-                    for frame, option_row, position in zip(raw_batch, new_state, positions, strict=True)
-                ]
-            )
-        executor_obs = self._layout.make_batch(raw_batch, np.stack(desired), np.stack(achieved))
+        executor_obs = self._layout.make_batch(
+            self._task_view(raw_batch, options, positions), np.stack(desired), np.stack(achieved)
+        )
         actions, _ = self.executor.predict(executor_obs, deterministic=deterministic)
-        return (actions[0] if single else actions), OptionStates.from_array(new_state)
+        return (actions[0] if single else actions), OptionStates.from_array(options)
+
+    # --- predict, step by step ------------------------------------------------------------------------------
+    def _options_at_start(self, state: Any, episode_start: Optional[np.ndarray], n_envs: int) -> np.ndarray:
+        """Each env's option as an ``(n_envs, 4)`` array: the carried state, reset where an episode starts."""
+        options = (self.initial_state(n_envs) if state is None else _option_states(state, n_envs)).as_array()
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            options[starts] = self.initial_state(int(starts.sum())).as_array()
+        return options
+
+    def _step_option(
+        self, options: np.ndarray, i: int, nearest: int, position: np.ndarray, deterministic: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Env ``i``'s option after its last step (ended? then HC-exploit decides again), written back
+        into ``options``; returns the executor's goal pair for this step.
+        """
+        row = options[i]
+        option = OptionState(
+            previous=int(row[0]), subgoal=None if row[1] < 0 else int(row[1]), subgoal_macro=int(row[2]), steps=int(row[3])
+        )
+        if option.subgoal_macro != -1 and option.steps > 0:  # the previous step ended here: did it end the option?
+            option.steps -= 1
+            reached, exceeded = advance(self.learner, option, nearest, 0.0, position)
+            end_option(option, reached)
+            if reached or exceeded:
+                option.subgoal, option.subgoal_macro = None, -1
+        if option.subgoal_macro == -1:
+            decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=nearest, position=position)
+        goal, agent = self.encoder.encode(self.learner, option.subgoal_macro, position, nearest)
+        options[i] = (
+            option.previous,
+            -1 if option.subgoal is None else option.subgoal,
+            option.subgoal_macro,
+            option.steps + 1,
+        )
+        return goal, agent
+
+    def _task_view(self, raw_batch: np.ndarray, options: np.ndarray, positions: np.ndarray) -> np.ndarray:
+        """The task observations as the executor saw them in training (a task family's view, e.g. a painted frame)."""
+        if self._saved_view is None:
+            return raw_batch
+        view = self._saved_view
+        return np.stack(
+            [
+                view(frame, subgoal_point(self.learner, int(row[2]), None), position)
+                for frame, row, position in zip(raw_batch, options, positions, strict=True)
+            ]
+        )
 
     def step_fn(self, to_observation: Any = None):
         """
