@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import small_hacl
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl  # noqa: F401
@@ -20,13 +21,11 @@ from sb3_hacl.config import get_preset
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.wrappers import make_hacl_env
 
-TINY_PPO = {"n_steps": 32, "batch_size": 96, "n_epochs": 1}
 CLI = [sys.executable, "-c", "import sys; from sb3_hacl.cli import main; sys.exit(main())"]
 
 
 def small_run(seed=0, **config_changes):
-    config = get_preset("maze15").replace(seed_episodes=20, n_explore=1, **config_changes)
-    return HACL("HACL/Maze15-v0", config=config, n_envs=3, seed=seed, algo_kwargs=TINY_PPO)
+    return small_hacl(seed=seed, **config_changes)
 
 
 class RecordActions(BaseCallback):

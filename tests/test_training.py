@@ -4,6 +4,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import FAST, small_hacl, tiny_ppo
 from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_hacl  # noqa: F401
@@ -12,19 +13,13 @@ from sb3_hacl.config import get_preset
 from sb3_hacl.hacl import HACL
 from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
 
-FAST = {"seed_episodes": 10, "sync_interval": 32}
-TINY_PPO = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
-
-
-def small_agent(algo="ppo", vec_env="dummy", n_envs=3, env="HACL/Maze15-v0", **kwargs):
-    config = get_preset("maze15" if "Maze" in env else "chain").replace(n_explore=1, **FAST)
-    algo_kwargs = {"ppo": TINY_PPO, "a2c": {"n_steps": 5}, "dqn": {"learning_starts": 200, "buffer_size": 5000}}[algo]
-    return HACL(env, algo=algo, config=config, n_envs=n_envs, vec_env=vec_env, seed=0, algo_kwargs=algo_kwargs, **kwargs)
+TINY_PPO = tiny_ppo(3)
+small_agent = small_hacl
 
 
 @pytest.mark.parametrize("algo", ["ppo", "a2c", "dqn"])
 def test_learn_runs_with_each_executor_and_counts_seeding_frames(algo, tmp_path):
-    agent = small_agent(algo)
+    agent = small_agent(algo=algo)
     agent.learn(8000)
     assert agent.learner.seed_frames == 10 * 500
     assert agent.frames >= 8000 and agent.model.num_timesteps == agent.frames - 5000
@@ -249,7 +244,7 @@ def test_solved_callback_checks_the_policy_in_either_layout(layout):
     from sb3_hacl.evaluation import SolvedCallback
 
     config = get_preset("chain").replace(n_explore=1, observation_layout=layout, **FAST)
-    agent = HACL("HACL/StochasticChain-v0", config=config, n_envs=2, seed=0, algo_kwargs=TINY_PPO)
+    agent = HACL("HACL/StochasticChain-v0", config=config, n_envs=2, seed=0, algo_kwargs=tiny_ppo(2))
     solved = SolvedCallback(agent.callback, gym.make("HACL/StochasticChain-v0"), check_freq=400, stop_on_solve=False)
     agent.learn(agent.seed_graph() + 1200, callback=solved)
     assert len(solved.checks) == 3  # at 400, 800 and 1200 executor steps (2 envs)
