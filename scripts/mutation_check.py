@@ -18,7 +18,13 @@ import sys
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 TESTS = ["tests/test_graph.py", "tests/test_curriculum.py", "tests/test_delta.py"]
-HIERARCHY_TESTS = ["tests/test_hierarchy.py", "tests/test_curriculum.py"]
+HIERARCHY_TESTS = [
+    "tests/test_rewards.py",
+    "tests/test_option_wrapper.py",
+    "tests/test_conductor.py",
+    "tests/test_config.py",
+    "tests/test_curriculum.py",
+]
 
 SINGLE_PASS = """        added, previous = 0, None
         for point in used:

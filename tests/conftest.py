@@ -1,10 +1,16 @@
 import os
 
+import gymnasium as gym
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
+from stable_baselines3.common.monitor import Monitor
 
-from sb3_hacl import HACL
-from sb3_hacl.config import get_preset
+from sb3_hacl import HACL, StateGraph
+from sb3_hacl.config import HACLConfig, get_preset
+from sb3_hacl.envs import GridMazeEnv
+from sb3_hacl.learner import EXPLOIT, HACLLearner
+from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("dev", max_examples=200, deadline=None)
@@ -47,3 +53,64 @@ def small_hacl(*, env="HACL/Maze15-v0", algo="ppo", n_envs=3, vec_env="dummy", s
     config = get_preset("maze15" if "Maze" in env else "chain").replace(n_explore=1, **{**FAST, **config_changes})
     algo_kwargs = {"ppo": tiny_ppo(n_envs), "a2c": {"n_steps": 5}, "dqn": {"learning_starts": 200, "buffer_size": 5000}}[algo]
     return HACL(env, algo=algo, config=config, n_envs=n_envs, vec_env=vec_env, seed=seed, algo_kwargs=algo_kwargs)
+
+
+CORRIDOR = """
+#########
+#S......#
+#######G#
+#########
+"""
+
+
+# --- a hand-made learner on a corridor (the option wrapper's and the conductors' tests) ---------
+def corridor_learner(option_steps=40, n_explore=0, **overrides):
+    """Macro-states at x = 1, 3, 5, 7 of the corridor's row 1 (delta 1), all of them targets."""
+    fields = {"goal_encoding": "onehot", "observation_layout": "dict", **overrides}
+    config = HACLConfig(
+        delta=1.0,
+        max_macros=16,
+        max_targets=8,
+        initial_targets=4,
+        option_steps=option_steps,
+        n_explore=n_explore,
+        seed_episodes=0,
+        **fields,
+    )
+    graph = StateGraph(1.0, max_macros=16)
+    graph.update(np.array([[1.0, 1.0], [3.0, 1.0], [5.0, 1.0], [7.0, 1.0]]))
+    learner = HACLLearner(config, graph)
+    learner.targets.targets = [0, 1, 2, 3]
+    learner.targets.history = []
+    learner.targets._record(graph, (0, 1, 2, 3), "initial", 0)
+    return learner
+
+
+def force_choice(learner, role, previous, slot):
+    """Make the conductor choose `slot` from context `previous` (with certainty, up to 1e-40)."""
+    conductor = learner.conductors[role]
+    conductor.logits[:, previous, :] = -100.0
+    conductor.logits[:, previous, slot] = 100.0
+
+
+def corridor_env(learner, role=EXPLOIT):
+    counter = StepCounter(GridMazeEnv(layout=CORRIDOR, max_episode_steps=30))
+    monitored = Monitor(counter)
+    env = HACLOptionWrapper(GraphRecorder(AgentPositionWrapper(monitored)), learner.config, role=role, learner=learner, seed=0)
+    return env, counter, monitored
+
+
+class StepCounter(gym.Wrapper):
+    """Counts real resets and steps of the task env."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.resets, self.steps = 0, 0
+
+    def reset(self, **kwargs):
+        self.resets += 1
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        self.steps += 1
+        return self.env.step(action)

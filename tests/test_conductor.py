@@ -1,0 +1,117 @@
+"""The conductors (Eqs. 3-5) and how the learner trains them: A2C steps by hand, bootstraps, per-role queues, expansion."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from conftest import corridor_learner
+
+import sb3_hacl  # noqa: F401
+from sb3_hacl.conductor import Decision, RandomConductor, TabularConductor
+from sb3_hacl.learner import EXPLOIT, EXPLORE
+from sb3_hacl.options import OptionReport
+
+
+def test_a2c_update_matches_a_hand_computation():
+    conductor = TabularConductor(max_targets=3, n_target_contexts=1, learning_rate=0.5, gamma=0.9, entropy=0.0)
+    conductor.update([Decision(0, 3, 1, 2, 1.0), Decision(0, 1, 0, 2, 2.0)], bootstrap=0.0)
+    # second decision first: R = 2, V = 0 -> advantage 2, probs (0.5, 0.5)
+    assert conductor.logits[0, 1, :2].tolist() == pytest.approx([0.5 * 2 * 0.5, -0.5 * 2 * 0.5])
+    assert conductor.values[0, 1] == pytest.approx(1.0)
+    # first: R = 1 + 0.9 * 2 = 2.8
+    assert conductor.logits[0, 3, :2].tolist() == pytest.approx([-0.5 * 2.8 * 0.5, 0.5 * 2.8 * 0.5])
+    assert conductor.logits[0, 3, 2] == 0.0  # a masked slot is untouched
+    assert conductor.values[0, 3] == pytest.approx(1.4)
+
+
+def test_entropy_pulls_towards_uniform_and_greedy_acts_on_live_slots():
+    conductor = TabularConductor(max_targets=4, n_target_contexts=1, learning_rate=1.0, gamma=0.9, entropy=1.0)
+    conductor.logits[0, 0, :3] = [2.0, 0.0, 0.0]
+    conductor.values[0, 0] = 0.0
+    conductor.update([Decision(0, 0, 1, 3, 0.0)])  # zero advantage: only the entropy term acts
+    assert conductor.logits[0, 0, 0] < 2.0
+    conductor.logits[0, 0, 3] = 50.0  # not live
+    assert conductor.act(0, 0, 3, np.random.default_rng(0), deterministic=True) == 0
+    draws = {conductor.act(0, 0, 3, np.random.default_rng(s)) for s in range(100)}
+    assert draws <= {0, 1, 2}
+    assert {RandomConductor(4, 1, 1.0, 0.9, 0.0).act(0, 0, 3, np.random.default_rng(s)) for s in range(60)} == {0, 1, 2}
+
+
+def test_learner_expands_on_successful_explore_episodes():
+    learner = corridor_learner(n_explore=1, success_window=2, success_threshold=0.5)
+    graph = learner.graph
+    graph.update(np.array([[7.0, 1.0], [9.0, 1.0], [11.0, 1.0]]))  # more macro-states beyond
+    report = OptionReport(
+        role=EXPLORE,
+        target=3,
+        target_macro=3,
+        previous=8,
+        action=3,
+        n_live=4,
+        extrinsic=0.0,
+        reached=True,
+        target_reached=True,
+        steps=5,
+        hl_end=True,
+        hl_terminal=True,
+        next_previous=3,
+    )
+    assert learner.apply_option(0, report) == ()
+    assert learner.apply_option(0, report, frames=99) == (5,)
+    assert learner.targets.history[-1].frames == 99
+    assert learner.conductors[EXPLORE].updates == 2
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+def test_the_conductor_bootstraps_from_the_next_state_only_if_the_high_level_episode_goes_on(terminal):
+    import copy
+
+    learner = corridor_learner(n_explore=0)
+    conductor = learner.conductors[EXPLOIT]
+    conductor.values[:] = 5.0  # a value the update would carry over if it bootstrapped
+    expected = copy.deepcopy(conductor)
+    start = learner.config.max_targets
+    report = OptionReport(
+        role=EXPLOIT,
+        target=0,
+        target_macro=0,
+        previous=start,
+        action=1,
+        n_live=len(learner.targets),
+        extrinsic=1.0,
+        reached=True,
+        target_reached=False,
+        steps=3,
+        hl_end=True,
+        hl_terminal=terminal,
+        next_previous=1,
+    )
+    learner.apply_option(0, report)
+    bootstrap = 0.0 if terminal else expected.value(0, 1)
+    expected.update([Decision(0, start, 1, len(learner.targets), 1.0)], bootstrap)
+    assert np.array_equal(conductor.values, expected.values) and np.array_equal(conductor.logits, expected.logits)
+
+
+def test_each_conductor_trains_only_on_its_own_roles_decisions():
+    """An explore decision still pending when the same env reports an exploit episode's end stays with HC-explore."""
+    learner = corridor_learner(n_explore=1)
+    common = {"previous": 0, "extrinsic": 0.0, "reached": False, "target_reached": False, "steps": 1, "next_previous": 0}
+    explore = OptionReport(
+        role=EXPLORE, target=2, target_macro=2, action=1, n_live=3, hl_end=False, hl_terminal=False, **common
+    )
+    exploit = OptionReport(role=EXPLOIT, target=0, target_macro=0, action=0, n_live=3, hl_end=True, hl_terminal=True, **common)
+    learner.apply_option(0, explore)
+    learner.apply_option(0, exploit)
+    assert learner.conductors[EXPLOIT].updates == 1 and learner.conductors[EXPLORE].updates == 0
+    learner.apply_option(0, dataclasses.replace(explore, hl_end=True, hl_terminal=True))
+    assert learner.conductors[EXPLORE].updates == 1  # both explore decisions, none of exploit's
+
+
+def test_normalised_advantage_step_by_hand():
+    conductor = TabularConductor(2, 1, learning_rate=0.5, gamma=0.9, entropy=0.0, normalize_advantage=True)
+    conductor.update([Decision(0, 0, 0, 2, 10.0)])
+    rms = math.sqrt(0.99 * 1.0 + 0.01 * 100.0)
+    assert conductor.advantage_rms == pytest.approx(rms)
+    assert conductor.logits[0, 0, :2].tolist() == pytest.approx([0.5 * (10 / rms) * 0.5, -0.5 * (10 / rms) * 0.5])
+    assert conductor.values[0, 0] == pytest.approx(5.0)  # the critic learns on the raw return
