@@ -5,7 +5,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import sb3_hacl
-from sb3_hacl.envs import TASKS, GridMazeEnv, StochasticChainEnv, generate_maze, load_shipped_layout, parse_layout
+from sb3_hacl.envs import REGISTRATIONS, GridMazeEnv, StochasticChainEnv, generate_maze, load_shipped_layout, parse_layout
 from sb3_hacl.envs.chain import LEFT, RIGHT
 from sb3_hacl.envs.maze import DOWN, UP
 from sb3_hacl.envs.maze import RIGHT as MAZE_RIGHT
@@ -20,16 +20,16 @@ SMALL_MAZE = """
 """
 
 
-@pytest.mark.parametrize("env_id", sorted(TASKS))
+@pytest.mark.parametrize("env_id", sorted(REGISTRATIONS))
 def test_registered_tasks_pass_both_env_checkers(env_id):
     env = gym.make(env_id, render_mode="rgb_array")
     gym_check_env(env.unwrapped)
     sb3_check_env(gym.make(env_id), warn=True, skip_render_check=True)
 
 
-@pytest.mark.parametrize("env_id", sorted(TASKS))
+@pytest.mark.parametrize("env_id", sorted(REGISTRATIONS))
 def test_the_step_limit_is_the_specs_time_limit_and_gym_make_can_change_it(env_id):
-    limit = TASKS[env_id][1]["max_episode_steps"]
+    limit = REGISTRATIONS[env_id][1]["max_episode_steps"]
     env = gym.make(env_id)
     assert env.spec.max_episode_steps == limit and isinstance(env, gym.wrappers.TimeLimit)
     assert env.unwrapped.max_episode_steps is None  # one limit, not two

@@ -35,7 +35,7 @@ from sb3_hacl.envs.optimality import (
 )
 
 #: gymnasium id -> (entry point, default kwargs; ``max_episode_steps`` is the registered ``TimeLimit``)
-TASKS: dict[str, tuple[str, dict[str, Any]]] = {
+REGISTRATIONS: dict[str, tuple[str, dict[str, Any]]] = {
     "HACL/StochasticChain-v0": ("sb3_hacl.envs.chain:StochasticChainEnv", {"n_states": 17, "max_episode_steps": 500}),
     "HACL/Maze15-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze15", "max_episode_steps": 500}),
     "HACL/Maze20-v0": ("sb3_hacl.envs.maze:GridMazeEnv", {"layout": "maze20", "max_episode_steps": 800}),
@@ -59,7 +59,7 @@ def register_envs() -> None:
     ``max_episode_steps``, applied by gymnasium's ``TimeLimit``; the env's own limit is off
     (``max_episode_steps=None``), so ``gym.make(id, max_episode_steps=n)`` sets the one limit there is.
     """
-    for env_id, (entry_point, kwargs) in TASKS.items():
+    for env_id, (entry_point, kwargs) in REGISTRATIONS.items():
         if env_id not in registry:
             env_kwargs = {**kwargs, "max_episode_steps": None}
             register(id=env_id, entry_point=entry_point, kwargs=env_kwargs, max_episode_steps=kwargs["max_episode_steps"])
@@ -67,9 +67,23 @@ def register_envs() -> None:
 
 register_envs()
 
+
+def __getattr__(name: str) -> Any:
+    if name == "TASKS":  # renamed: the benchmark's tasks are sb3_hacl.bench.tasks.TASKS
+        import warnings
+
+        warnings.warn(
+            "sb3_hacl.envs.TASKS is sb3_hacl.envs.REGISTRATIONS now (sb3_hacl.bench.tasks.TASKS are the benchmark's tasks)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return REGISTRATIONS
+    raise AttributeError(f"module 'sb3_hacl.envs' has no attribute {name!r}")
+
+
 __all__ = [
     "METRICS_KEY",
-    "TASKS",
+    "REGISTRATIONS",
     "GridMazeEnv",
     "MazeLayout",
     "OptimalityResult",
