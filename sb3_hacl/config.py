@@ -61,7 +61,8 @@ class HACLConfig:
         ``MultiDiscrete``, ``MultiBinary``, 1-d ``Box``), ``"dict"`` otherwise (images) and whenever
         :class:`~sb3_hacl.hacl.HACL` is given a ``HerReplayBuffer``
     :param conductor: ``"tabular"`` or ``"random"`` (the paper's HACL-random)
-    :param seed_episodes: random-walk episodes that seed the graph before training
+    :param seed_episodes: random-walk episodes that seed the graph before training; 0: none, and
+        the executor's first trajectory chunk seeds the graph and ``ExpandT(m1)`` instead
     :param conductor_n_steps: conductor updates at least every this many decisions per env
     :param sync_interval: steps between state pushes to out-of-process envs
     :param fixed_targets: NoCL: a fixed target set (macro indices of ``fixed_graph``), never expanded

@@ -174,10 +174,17 @@ class HACLLearner:
 
     # --- reports from the envs ------------------------------------------------------------------------
     def apply_trajectory(self, positions: np.ndarray, clip_length: int) -> int:
-        """A trajectory chunk from a :class:`~sb3_hacl.wrappers.GraphRecorder`; returns macro-states added."""
+        """
+        A trajectory chunk from a :class:`~sb3_hacl.wrappers.GraphRecorder`; returns macro-states
+        added. Without seeding walks (``seed_episodes=0``) the first chunk seeds the graph instead:
+        ``ExpandT(m1)`` runs on the executor's own first steps.
+        """
         if self.fixed_targets:
             return 0
-        return self.graph.update(positions, clip_length=clip_length)
+        added = self.graph.update(positions, clip_length=clip_length)
+        if self.config.seed_episodes == 0 and not self.ready and self.graph.n_macros > 0:
+            self.targets.initialize(self.graph)
+        return added
 
     def apply_option(self, env_index: int, report: OptionReport, frames: Optional[int] = None) -> tuple[int, ...]:
         """
