@@ -251,13 +251,15 @@ def comparison_section(
     if not cells:
         return [], []
     headline = comparison_rows(cells, HEADLINE_TASKS)
+    freqs = sorted({int(cell["check_freq"]) for runs in cells.values() for cell in runs if "check_freq" in cell})
+    every = " or ".join(f"{freq:,}" for freq in freqs) or "12,000"
     lines = [
         "## HACL against the strongest baselines",
         "",
         "Solved means **optimal at a check and still optimal at the first check at least max(200k, 50% of",
         'the frames so far) later**; the frames are those of the first of the two checks. "Ever optimal"',
         'counts runs that were optimal at some check; "solves lost" counts first checks that the second',
-        "one did not confirm. Every method: the same budget, the same checks every 12,000 steps, every",
+        f"one did not confirm. Every method: the same budget, the same checks every {every} steps, every",
         "environment step counted (graph seeding and RND's warm-up included); seeds 0-9.",
         "",
         comparison_table(headline),

@@ -320,6 +320,13 @@ def write_report(
         "",
         *comparison,
         *_analysis(out, "analysis.md"),
+    ]
+    if not rows:  # a page of comparison cells only (e.g. a re-measurement): no reproduction, no extras
+        text = "\n".join(page)
+        atomic_write_text(markdown_path, text)
+        atomic_write_text(os.path.join(out, "summary.json"), json.dumps(comparison_summary, indent=1, default=float) + "\n")
+        return text
+    page += [
         "## The paper's Table 1, reproduced (first-optimal rule)",
         "",
         "The reproduction grid of the paper's Table 1 and ablations, 5 seeds for HACL's variants and 3",
