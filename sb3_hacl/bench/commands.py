@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from typing import Any
 
 from sb3_hacl.bench.grid import make_cells, pending_cells, run_grid
@@ -11,7 +12,14 @@ from sb3_hacl.bench.report import write_report
 
 def bench_command(args: argparse.Namespace) -> int:
     if args.bench_command == "report":
-        write_report(args.dir, args.markdown, args.img, command=args.run_command)
+        write_report(
+            args.dir,
+            args.markdown,
+            args.img,
+            command=args.run_command,
+            throughput=[path for path in args.throughput if os.path.exists(path)],
+            montezuma=args.montezuma or None,
+        )
         print(f"wrote {args.markdown} and its plots in {args.img}")
         return 0
     cells = make_cells(

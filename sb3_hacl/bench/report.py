@@ -285,10 +285,10 @@ def write_report(
     """
     Write the markdown page (and its plots) from the cells under ``out``; returns the page.
 
-    :param throughput: result files of ``scripts/throughput.py`` (default: ours under docs/results)
+    :param throughput: result files of ``scripts/throughput.py`` to show (default: none)
     :param montezuma: folder of the Montezuma benchmark (:mod:`sb3_hacl.bench.montezuma`), whose
-        ``report.md`` and hand-written ``analysis.md`` become the page's last section
-        (default: docs/results/montezuma, if it has a report)
+        ``report.md`` and hand-written ``analysis.md`` become the page's last section, if it has a
+        report (default: none)
     """
     everything = load_results(out)
     if not everything:
@@ -363,9 +363,9 @@ def write_report(
     page += _analysis(out, "reproduction.md")
     for image in images:
         page += [f"![{os.path.basename(image)}]({os.path.join(relative, os.path.basename(image))})", ""]
-    default_throughput = ["docs/results/throughput.json", "docs/results/throughput-chain.json"]
-    page += throughput_section(throughput if throughput is not None else default_throughput)
-    page += montezuma_section(montezuma if montezuma is not None else "docs/results/montezuma")
+    page += throughput_section(throughput or [])
+    if montezuma is not None:
+        page += montezuma_section(montezuma)
     text = "\n".join(page)
     atomic_write_text(markdown_path, text)
     summary = comparison_summary + [{"section": "reproduction", **row} for row in rows]

@@ -189,6 +189,17 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--markdown", default="docs/benchmarks.md", help="page to write (default: docs/benchmarks.md)")
     report.add_argument("--img", default="docs/img", help="folder of the plots (default: docs/img)")
     report.add_argument("--run-command", default="", help="the run command to state on the page")
+    report.add_argument(
+        "--throughput",
+        nargs="*",
+        default=["docs/results/throughput.json", "docs/results/throughput-chain.json"],
+        help="results of scripts/throughput.py to show (default: this repository's; none: --throughput)",
+    )
+    report.add_argument(
+        "--montezuma",
+        default="docs/results/montezuma",
+        help="folder of the Montezuma benchmark whose report ends the page (default: this repository's; '' for none)",
+    )
 
     evaluate = commands.add_parser("evaluate", help="evaluate a saved agent with SB3's evaluate_policy")
     evaluate.add_argument("path", help="agent file written by 'sb3-hacl train' (agent.zip)")
