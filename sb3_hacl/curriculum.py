@@ -253,6 +253,19 @@ class TargetSet:
         self._record(graph, added, reason, frames)
         return added
 
+    def fix(self, graph: StateGraph, targets: Sequence[int]) -> None:
+        """
+        A fixed target set (HACL-NoCL): ``targets`` as stage 0, recorded as ``"fixed"``; it never expands.
+
+        :raises ValueError: for a target that is not a macro-state of ``graph``
+        """
+        for target in targets:
+            if not 0 <= target < graph.n_macros:
+                raise ValueError(f"fixed target {target} is not a macro-state of the fixed graph (0..{graph.n_macros - 1})")
+        self.targets = [int(t) for t in targets]
+        self.history = []
+        self._record(graph, tuple(self.targets), "fixed", 0)
+
     def _record(self, graph: StateGraph, added: tuple[int, ...], reason: str, frames: Optional[int]) -> None:
         self.history.append(
             StageRecord(

@@ -163,14 +163,7 @@ class HACLLearner:
             self.targets.initialize(self.graph, frames=self.seed_frames)
 
     def _install_fixed_targets(self, targets: Sequence[int]) -> None:
-        for target in targets:
-            if not 0 <= target < self.graph.n_macros:
-                raise ValueError(
-                    f"fixed target {target} is not a macro-state of the fixed graph (0..{self.graph.n_macros - 1})"
-                )
-        self.targets.targets = [int(t) for t in targets]
-        self.targets.history = []
-        self.targets._record(self.graph, tuple(self.targets.targets), "fixed", 0)
+        self.targets.fix(self.graph, targets)
 
     # --- reports from the envs ------------------------------------------------------------------------
     def apply_trajectory(self, positions: np.ndarray, clip_length: int) -> int:

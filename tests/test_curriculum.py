@@ -270,3 +270,12 @@ def test_on_the_17_chain_the_rewarding_end_is_a_target_only_with_fill_covered():
         if not targets.maybe_expand(chain):
             break
     assert sorted(targets.targets) == list(range(17))
+
+
+def test_a_fixed_target_set_is_stage_zero_and_refuses_a_target_outside_the_graph():
+    graph = path_graph(6)
+    targets = make_targets()
+    targets.fix(graph, [4, 1])
+    assert targets.targets == [4, 1] and [(r.stage, r.reason, r.targets) for r in targets.history] == [(0, "fixed", (4, 1))]
+    with pytest.raises(ValueError, match="fixed target 6 is not a macro-state of the fixed graph"):
+        make_targets().fix(graph, [0, 6])
