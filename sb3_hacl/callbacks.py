@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import METRICS_KEY
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner, set_active_learner
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel, active_learner, set_active_learner
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
@@ -50,7 +50,7 @@ class HACLCallback(BaseCallback):
     def __init__(
         self,
         config: Union[HACLConfig, dict[str, Any], str, None] = None,
-        learner: Optional[HACLLearner] = None,
+        learner: Optional[HighLevel] = None,
         seed: Optional[int] = None,
         log_interval: int = 64,
         save_path: Optional[str] = None,
@@ -60,7 +60,7 @@ class HACLCallback(BaseCallback):
         if learner is not None and config is not None:
             raise ValueError("give HACLCallback a config or a learner, not both (a learner carries its config)")
         self._config_from_envs = learner is None and config is None
-        self.learner = learner if learner is not None else HACLLearner(resolve_config(config))
+        self.learner = learner if learner is not None else HighLevel(resolve_config(config))
         self.config = self.learner.config
         self.seed = seed
         self.log_interval = check_int("log_interval", log_interval, minimum=1)
@@ -89,7 +89,7 @@ class HACLCallback(BaseCallback):
                 "HACLCallback needs envs wrapped by HACLOptionWrapper (see sb3_hacl.wrappers.make_hacl_env)"
             ) from None
         if self._config_from_envs and not self.learner.ready:
-            self.learner = HACLLearner(HACLConfig.from_dict(configs[0]))
+            self.learner = HighLevel(HACLConfig.from_dict(configs[0]))
             self.config = self.learner.config
         for index, values in enumerate(configs):
             difference = HACLConfig.from_dict(values).mismatch(self.config)

@@ -26,8 +26,8 @@ from sb3_hacl.checkpoint import (
 )
 from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
 from sb3_hacl.envs import make_task_env
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import PathLike, import_class
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
 from sb3_hacl.validation import check_int
@@ -151,7 +151,7 @@ class HACL:
         self.make_task: Callable[[], gym.Env] = (lambda: make_task_env(env, **env_kwargs_)) if isinstance(env, str) else env
         self.env: VecEnv = self._make_envs(n_envs, position_fn)
         self.model = self._make_executor(algo_kwargs, verbose, tensorboard_log)
-        self.learner = HACLLearner(self.config)
+        self.learner = HighLevel(self.config)
         self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
         self.verbose = verbose
 

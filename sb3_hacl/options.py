@@ -20,7 +20,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from sb3_hacl.learner import EXPLORE, HACLLearner
+from sb3_hacl.high_level import EXPLORE, HighLevel
 
 #: ``OptionState.subgoal_macro`` of a probe: a point beyond the known graph, not a macro-state
 PROBE = -2
@@ -106,7 +106,7 @@ class OptionState:
     probe_due: bool = False
 
 
-def new_episode(learner: HACLLearner, role: str, rng: np.random.Generator) -> OptionState:
+def new_episode(learner: HighLevel, role: str, rng: np.random.Generator) -> OptionState:
     """State at a real episode start; HC-explore draws a target from the last ``n`` targets."""
     state = OptionState(previous=learner.config.max_targets)
     if role == EXPLORE and learner.ready:
@@ -115,7 +115,7 @@ def new_episode(learner: HACLLearner, role: str, rng: np.random.Generator) -> Op
 
 
 def decide(
-    learner: HACLLearner,
+    learner: HighLevel,
     role: str,
     state: OptionState,
     rng: np.random.Generator,
@@ -154,7 +154,7 @@ def decide(
     state.subgoal_macro = learner.macro_of_slot(state.subgoal)
 
 
-def _start_probe(learner: HACLLearner, state: OptionState, rng: np.random.Generator, position: Optional[np.ndarray]) -> bool:
+def _start_probe(learner: HighLevel, state: OptionState, rng: np.random.Generator, position: Optional[np.ndarray]) -> bool:
     """Make the option a probe (see ``HACLConfig.probe_steps``); ``False`` where probes are off or impossible."""
     config = learner.config
     if position is None or config.probe_steps == 0 or config.goal_encoding != "relative":
@@ -168,7 +168,7 @@ def _start_probe(learner: HACLLearner, state: OptionState, rng: np.random.Genera
 
 
 def _plan(
-    learner: HACLLearner, role: str, state: OptionState, rng: np.random.Generator, deterministic: bool, nearest: int
+    learner: HighLevel, role: str, state: OptionState, rng: np.random.Generator, deterministic: bool, nearest: int
 ) -> bool:
     """
     The planner's subgoal: the first target (or the destination) on a shortest path from
@@ -205,12 +205,12 @@ def _plan(
     return True
 
 
-def _relative(learner: HACLLearner) -> bool:
+def _relative(learner: HighLevel) -> bool:
     """A point subgoal (a probe, the reward's point) needs the relative encoding."""
     return learner.config.goal_encoding == "relative"
 
 
-def _point_subgoal(learner: HACLLearner, state: OptionState) -> tuple[np.ndarray, float, int]:
+def _point_subgoal(learner: HighLevel, state: OptionState) -> tuple[np.ndarray, float, int]:
     """``(point, reach radius, step limit)`` of a point subgoal."""
     config = learner.config
     if state.subgoal_macro == PROBE:
@@ -218,7 +218,7 @@ def _point_subgoal(learner: HACLLearner, state: OptionState) -> tuple[np.ndarray
     return np.asarray(learner.best_reward_position, dtype=float), config.delta / 2, config.option_steps
 
 
-def subgoal_point(learner: HACLLearner, subgoal: int, probe: Optional[np.ndarray]) -> Optional[np.ndarray]:
+def subgoal_point(learner: HighLevel, subgoal: int, probe: Optional[np.ndarray]) -> Optional[np.ndarray]:
     """The position of a subgoal: a macro-state's, a probe's, the reward's (``None`` without a subgoal)."""
     if subgoal >= 0:
         return learner.graph.position_of(subgoal)
@@ -230,7 +230,7 @@ def subgoal_point(learner: HACLLearner, subgoal: int, probe: Optional[np.ndarray
 
 
 def advance(
-    learner: HACLLearner, state: OptionState, nearest: int, extrinsic: float, position: Optional[np.ndarray] = None
+    learner: HighLevel, state: OptionState, nearest: int, extrinsic: float, position: Optional[np.ndarray] = None
 ) -> tuple[bool, bool]:
     """
     Account for one executor step that ended with the agent nearest to macro-state ``nearest``

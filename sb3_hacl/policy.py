@@ -15,8 +15,8 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from sb3_hacl._version import package_version
 from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
+from sb3_hacl.high_level import EXPLOIT, HighLevel
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format, import_class, read_archive
-from sb3_hacl.learner import EXPLOIT, HACLLearner
 from sb3_hacl.options import OptionState, advance, decide, end_option, subgoal_point
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
@@ -131,7 +131,7 @@ class HierarchicalPolicy:
     def __init__(
         self,
         executor: BaseAlgorithm,
-        learner: HACLLearner,
+        learner: HighLevel,
         metadata: Optional[dict[str, Any]] = None,
         task_observation_space: Optional[spaces.Space] = None,
     ) -> None:
@@ -356,7 +356,7 @@ class HierarchicalPolicy:
             "arrivals": meta.get("arrivals"),
             "statistics": meta.get("statistics"),
         }
-        learner = HACLLearner.from_state_dict(state)
+        learner = HighLevel.from_state_dict(state)
         executor_class = import_class(meta["executor_class"])
         executor = executor_class.load(io.BytesIO(executor_bytes), device=device, custom_objects=custom_objects)
         task_space = meta.get("task_observation_space")

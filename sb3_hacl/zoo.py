@@ -28,7 +28,7 @@ import gymnasium as gym
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import adapter_for
-from sb3_hacl.learner import EXPLOIT
+from sb3_hacl.high_level import EXPLOIT
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 
@@ -45,7 +45,7 @@ class HACLZooWrapper(HACLOptionWrapper):
     """
     The HACL wrapper stack (agent position, graph recording, options) for rl-zoo3's
     ``env_wrapper``, from plain YAML values; it follows the active learner of the process (see
-    :func:`~sb3_hacl.learner.set_active_learner`).
+    :func:`~sb3_hacl.high_level.set_active_learner`).
 
     :param env: the task env (rl-zoo3 has wrapped it in ``Monitor`` already)
     :param config: a preset name (e.g. ``maze15``, ``chain-paper``) or a dict of config fields

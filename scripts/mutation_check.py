@@ -161,13 +161,13 @@ MUTANTS: dict[str, tuple[str, ...]] = {
         *HIERARCHY_TESTS,
     ),
     "conductor bootstraps past a terminal high-level step": (
-        "sb3_hacl/learner.py",
+        "sb3_hacl/high_level.py",
         "bootstrap = 0.0 if report.hl_terminal else conductor.value(report.target, report.next_previous)",
         "bootstrap = conductor.value(report.target, report.next_previous)",
         *HIERARCHY_TESTS,
     ),
     "one decision queue per env for both conductors": (
-        "sb3_hacl/learner.py",
+        "sb3_hacl/high_level.py",
         "pending = self._pending.setdefault((env_index, role), [])",
         "pending = self._pending.setdefault((env_index, EXPLORE), [])",
         *HIERARCHY_TESTS,

@@ -9,7 +9,7 @@ from stable_baselines3.common.monitor import Monitor
 from sb3_hacl import HACL, StateGraph
 from sb3_hacl.config import HACLConfig, get_preset
 from sb3_hacl.envs import GridMazeEnv
-from sb3_hacl.learner import EXPLOIT, HACLLearner
+from sb3_hacl.high_level import EXPLOIT, HighLevel
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 settings.register_profile("ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -79,7 +79,7 @@ def corridor_learner(option_steps=40, n_explore=0, **overrides):
     )
     graph = StateGraph(1.0, max_macros=16)
     graph.update(np.array([[1.0, 1.0], [3.0, 1.0], [5.0, 1.0], [7.0, 1.0]]))
-    learner = HACLLearner(config, graph)
+    learner = HighLevel(config, graph)
     learner.targets.targets = [0, 1, 2, 3]
     learner.targets.history = []
     learner.targets._record(graph, (0, 1, 2, 3), "initial", 0)

@@ -9,7 +9,7 @@ from conftest import corridor_learner
 
 import sb3_hacl  # noqa: F401
 from sb3_hacl.conductor import Decision, RandomConductor, TabularConductor
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.options import OptionReport
 
 
@@ -122,11 +122,11 @@ def test_without_seeding_walks_the_executors_first_trajectory_seeds_the_target_s
     from sb3_hacl.config import get_preset
 
     walk = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0], [4.0, 1.0], [5.0, 1.0]])
-    learner = HACLLearner(get_preset("maze15").replace(seed_episodes=0, initial_targets=2))
+    learner = HighLevel(get_preset("maze15").replace(seed_episodes=0, initial_targets=2))
     assert not learner.ready
     learner.apply_trajectory(walk, clip_length=0)
     assert learner.ready and learner.targets.history[0].reason == "initial"
     assert learner.targets.targets == expand_targets(learner.graph, [], 2)
-    seeded = HACLLearner(get_preset("maze15"))  # seeding walks to come: the executor's steps only grow the graph
+    seeded = HighLevel(get_preset("maze15"))  # seeding walks to come: the executor's steps only grow the graph
     seeded.apply_trajectory(walk, clip_length=0)
     assert seeded.graph.n_macros > 0 and not seeded.ready

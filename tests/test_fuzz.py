@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from sb3_hacl import StateGraph, TargetSet
 from sb3_hacl.config import HACLConfig
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.options import OptionReport
 
 coordinate = st.one_of(
@@ -137,7 +137,7 @@ def reports(draw, max_targets):
 @given(st.lists(st.tuples(st.integers(0, 5), reports(max_targets=8)), max_size=40))
 def test_learner_accepts_any_report_stream_or_refuses_a_report_by_name(stream):
     config = HACLConfig(delta=1.0, max_macros=64, max_targets=8, initial_targets=4, n_explore=1, decision_budget=10)
-    learner = HACLLearner(config)
+    learner = HighLevel(config)
     rng = np.random.default_rng(1)
     learner.seed([np.cumsum(rng.integers(-1, 2, size=(80, 2)), axis=0).astype(float)], frames=80)
     assume(len(learner.targets) >= 4)

@@ -17,3 +17,44 @@ def test_moved_names_stay_importable_from_their_old_places():
     from sb3_hacl.envs import make_task_env
 
     assert old is make_task_env
+
+
+def _module_imports():
+    """Each sb3_hacl module -> the sb3_hacl modules it imports at module level (not inside functions)."""
+    import ast
+    import pathlib
+
+    import sb3_hacl
+
+    root = pathlib.Path(sb3_hacl.__file__).parent
+    names = {}
+    for path in root.rglob("*.py"):
+        parts = ("sb3_hacl", *path.relative_to(root).with_suffix("").parts)
+        names[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    graph = {}
+    for name, path in names.items():
+        found = set()
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("sb3_hacl"):
+                found |= {node.module} | {f"{node.module}.{alias.name}" for alias in node.names}
+            elif isinstance(node, ast.Import):
+                found |= {alias.name for alias in node.names}
+        graph[name] = {other for other in found if other in names and other != name}
+    return graph
+
+
+def test_no_module_imports_a_module_that_imports_it_back():
+    graph = _module_imports()
+    assert "sb3_hacl.wrappers.option" in graph["sb3_hacl.wrappers"]  # the parser sees imports
+
+    def reaches(start, goal, seen):
+        for other in graph[start]:
+            # a package and its own submodules import each other by construction: not a cycle
+            if other.startswith(start + ".") or start.startswith(other + "."):
+                continue
+            if other == goal or (other not in seen and reaches(other, goal, seen | {other})):
+                return True
+        return False
+
+    cycles = [name for name in graph if reaches(name, name, {name})]
+    assert cycles == []

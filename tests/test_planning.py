@@ -8,7 +8,7 @@ from sb3_hacl import StateGraph
 from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs import GridMazeEnv
 from sb3_hacl.envs.maze import RIGHT
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.options import PROBE, OptionState, advance, decide
 from sb3_hacl.policy import HierarchicalPolicy, OptionStates
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
@@ -33,7 +33,7 @@ def planning_learner(graph, targets, **overrides):
     config = HACLConfig(
         delta=1.0, max_macros=32, max_targets=8, initial_targets=len(targets), seed_episodes=0, planning=True, **overrides
     )
-    learner = HACLLearner(config, graph)
+    learner = HighLevel(config, graph)
     learner.targets.targets = list(targets)
     return learner
 
@@ -104,7 +104,7 @@ def corridor_learner():
     config = HACLConfig(
         delta=1.0, max_macros=32, max_targets=8, initial_targets=4, seed_episodes=0, planning=True, option_steps=10
     )
-    learner = HACLLearner(config, graph)
+    learner = HighLevel(config, graph)
     learner.targets.initialize(graph)
     return learner
 
@@ -195,7 +195,7 @@ def test_count_sampling_draws_any_live_target_and_leaves_visited_ones():
 
 
 def test_arrivals_are_counted_from_reports_and_saved_with_the_learner():
-    from sb3_hacl.learner import HACLLearner as Learner
+    from sb3_hacl.high_level import HighLevel as Learner
     from sb3_hacl.options import OptionReport
 
     learner = planning_learner(chain_graph(6), [0, 2, 4, 5], target_sampling="count")

@@ -143,13 +143,13 @@ def test_rl_zoo3_optuna_search_runs_on_a_hacl_config(tmp_path):
 
 
 def test_an_unattached_zoo_wrapper_follows_the_active_compatible_learner():
-    from sb3_hacl.learner import HACLLearner, set_active_learner
+    from sb3_hacl.high_level import HighLevel, set_active_learner
 
     config = get_preset("maze15").replace(seed_episodes=5)
-    learner = HACLLearner(config)
+    learner = HighLevel(config)
     walker = HACLZooWrapper(gym.make("HACL/Maze15-v0"), config="maze15", seed_episodes=5)
     learner.seed(*_walks(walker))
-    other = HACLLearner(config.replace(goal_scale=0.25))  # another run's, incompatible
+    other = HighLevel(config.replace(goal_scale=0.25))  # another run's, incompatible
     try:
         set_active_learner(other)
         env = HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=5)

@@ -15,7 +15,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import adapter_for
-from sb3_hacl.learner import EXPLOIT
+from sb3_hacl.high_level import EXPLOIT
 from sb3_hacl.positions import PositionFn
 from sb3_hacl.wrappers.option import REPORT_KEY, HACLOptionWrapper
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper

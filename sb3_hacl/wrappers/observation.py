@@ -12,7 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_hacl.graph import StateGraph
-from sb3_hacl.learner import HACLLearner
+from sb3_hacl.high_level import HighLevel
 from sb3_hacl.options import subgoal_point
 
 #: Bound of the relative goal boxes (positions are scaled; anything sane is far inside).
@@ -70,7 +70,7 @@ class ExecutorObservation:
         self,
         observation: Any,
         encoder: GoalEncoder,
-        learner: HACLLearner,
+        learner: HighLevel,
         subgoal: int,
         position: np.ndarray,
         nearest: int,
@@ -147,7 +147,7 @@ class GoalEncoder:
         return self.max_macros if self.encoding == "onehot" else self.position_dim
 
     def encode(
-        self, learner: HACLLearner, subgoal: int, position: np.ndarray, nearest: int, probe: Optional[np.ndarray] = None
+        self, learner: HighLevel, subgoal: int, position: np.ndarray, nearest: int, probe: Optional[np.ndarray] = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """
         ``(desired_goal, achieved_goal)`` of the agent at ``position`` (nearest macro-state
@@ -161,7 +161,7 @@ class GoalEncoder:
 
     def encode_into(
         self,
-        learner: HACLLearner,
+        learner: HighLevel,
         subgoal: int,
         position: np.ndarray,
         nearest: int,
@@ -193,7 +193,7 @@ class GoalEncoder:
         scale = self.scale
         desired[:] = [(g - p) * scale for g, p in zip(goal, position.tolist(), strict=True)]
 
-    def _goal_position(self, learner: HACLLearner, macro: int) -> list[float]:
+    def _goal_position(self, learner: HighLevel, macro: int) -> list[float]:
         # The subgoal changes once per option, the agent every step: remember the last goal's
         # position. A macro-state never moves, so (graph object, macro index) identifies it.
         graph = learner.graph
@@ -202,7 +202,7 @@ class GoalEncoder:
             self._goal = graph.position_of(macro).tolist()
         return self._goal
 
-    def reached(self, learner: HACLLearner, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+    def reached(self, learner: HighLevel, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         """Vectorised: whether ``achieved`` is in the subgoal's macro-state (for ``compute_reward``)."""
         achieved = np.atleast_2d(achieved)
         desired = np.atleast_2d(desired)

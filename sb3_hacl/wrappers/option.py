@@ -13,7 +13,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import adapter_for
-from sb3_hacl.learner import EXPLOIT, EXPLORE, HACLLearner, active_learner
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel, active_learner
 from sb3_hacl.options import OptionReport, OptionState, advance, decide, end_option, new_episode, subgoal_point
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
@@ -60,7 +60,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         env: gym.Env,
         config: Union[HACLConfig, dict[str, Any], str, None] = None,
         role: str = EXPLOIT,
-        learner: Optional[HACLLearner] = None,
+        learner: Optional[HighLevel] = None,
         seed: Optional[int] = None,
     ) -> None:
         super().__init__(env)
@@ -77,7 +77,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
                 "and GraphRecorder first, or use sb3_hacl.wrappers.make_hacl_env"
             ) from None
         self.role = role
-        self.learner = learner if learner is not None else HACLLearner(self.config)
+        self.learner = learner if learner is not None else HighLevel(self.config)
         self.owns_learner = learner is None
         if (
             self.learner.config.goal_encoding != self.config.goal_encoding
@@ -240,7 +240,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
     def hacl_config(self) -> dict[str, Any]:
         return self.config.to_dict()
 
-    def hacl_attach(self, learner: HACLLearner) -> None:
+    def hacl_attach(self, learner: HighLevel) -> None:
         """Share the owner's learner (same process: the callback's object itself)."""
         self._check_compatible(learner.config)
         self.learner = learner
@@ -250,7 +250,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
     def hacl_sync(self, snapshot: dict[str, Any]) -> None:
         """Refresh a replica of the owner's learner (another process)."""
         if self.owns_learner:
-            self.learner = HACLLearner(self.config)
+            self.learner = HighLevel(self.config)
             self.owns_learner = False
         self.learner.load_snapshot(snapshot)
 

@@ -1,0 +1,369 @@
+"""
+The high level of the paper: the high-level conductors (HC-explore and HC-exploit) with the
+state graph and the target set they act on, and how reports from the envs change them.
+
+One :class:`HighLevel` is authoritative (the one :class:`~sb3_hacl.callbacks.HACLCallback`
+owns: the single writer). Envs in the same process hold a reference to it; envs in other
+processes hold a replica refreshed from :meth:`HighLevel.snapshot`. Macro-state indices and
+target slots are the owner's, so every env agrees on them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import warnings
+import weakref
+from collections import deque
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Optional
+
+import numpy as np
+
+from sb3_hacl.conductor import Decision, TabularConductor, make_conductor
+from sb3_hacl.config import HACLConfig
+from sb3_hacl.curriculum import TargetSet
+from sb3_hacl.graph import StateGraph
+from sb3_hacl.rewards import explore_reward
+
+if TYPE_CHECKING:
+    from sb3_hacl.options import OptionReport
+
+EXPLORE, EXPLOIT = "explore", "exploit"
+
+_active: Optional[weakref.ReferenceType[HighLevel]] = None
+
+
+def set_active_learner(learner: Optional[HighLevel]) -> None:
+    """
+    Make ``learner`` the one that wrappers with ``follow_active_learner`` use in this process
+    (``None`` clears it). :class:`~sb3_hacl.callbacks.HACLCallback` calls it at training start, so
+    that an evaluation env built like the training envs (rl-zoo3's) sees the live learner.
+    """
+    global _active
+    _active = weakref.ref(learner) if learner is not None else None
+
+
+def active_learner() -> Optional[HighLevel]:
+    """The learner of the HACL callback that started training last in this process, if alive."""
+    return _active() if _active is not None else None
+
+
+class HighLevel:
+    """
+    :param config: the hyperparameters
+    :param graph: a graph to start from (NoCL passes the saved one); a new empty graph otherwise
+    """
+
+    def __init__(self, config: HACLConfig, graph: Optional[StateGraph] = None) -> None:
+        self.config = config
+        if graph is None and config.fixed_graph is not None:
+            graph = StateGraph.load(config.fixed_graph)
+        self.graph = graph if graph is not None else StateGraph(config.delta, config.clip_length, config.max_macros)
+        self.targets = TargetSet(
+            config.initial_targets,
+            config.expand_count,
+            config.sample_window,
+            config.success_threshold,
+            config.success_window,
+            config.budget(),
+            config.fill_covered,
+        )
+        self.fixed_targets = config.fixed_targets is not None
+        if self.fixed_targets:
+            self._install_fixed_targets(config.fixed_targets)  # type: ignore[arg-type]
+        kind, lr = config.conductor, config.conductor_lr
+        self.conductors: dict[str, TabularConductor] = {
+            EXPLORE: make_conductor(
+                kind, config.max_targets, True, lr, config.gamma, config.entropy, config.normalize_advantage
+            ),
+            EXPLOIT: make_conductor(
+                kind, config.max_targets, False, lr, config.gamma, config.entropy, config.normalize_advantage
+            ),
+        }
+        self.seed_frames = 0
+        #: the best one-step extrinsic reward reported so far and where the agent was (the planner's destination)
+        self.best_reward = 0.0
+        self.best_reward_position: Optional[tuple[float, ...]] = None
+        #: HC-explore's arrivals at each target slot (``target_sampling="count"`` draws by them)
+        self.arrivals = np.zeros(config.max_targets, dtype=np.int64)
+        self._pending: dict[tuple[int, str], list[Decision]] = {}  # by (env, role): a conductor trains on its own decisions
+        self._option_stats: deque[tuple[bool, int]] = deque(maxlen=500)
+        self._capacity_warned = False
+
+    # --- read access used by the wrappers ------------------------------------------------------------
+    @property
+    def ready(self) -> bool:
+        """Whether there is a target set to choose subgoals from."""
+        return len(self.targets.targets) > 0
+
+    @property
+    def n_live(self) -> int:
+        return min(len(self.targets), self.config.max_targets)
+
+    def macro_of_slot(self, slot: int) -> int:
+        return self.targets.targets[slot]
+
+    def explore_slots(self) -> list[int]:
+        """Slots HC-explore draws its target from: the last ``n`` of the live target set."""
+        n_live = self.n_live
+        return list(range(max(0, n_live - self.config.sample_window), n_live))
+
+    def draw_explore_target(self, rng: np.random.Generator) -> int:
+        """HC-explore's next target slot, by ``config.target_sampling``."""
+        if self.config.target_sampling == "count":
+            weights = 1.0 / np.sqrt(1.0 + self.arrivals[: self.n_live])
+            return int(rng.choice(self.n_live, p=weights / weights.sum()))
+        slots = self.explore_slots()
+        return slots[int(rng.integers(len(slots)))]
+
+    def slot_of(self, macro: int) -> Optional[int]:
+        """The live target slot holding macro-state ``macro`` (``None`` if it is not a live target)."""
+        targets = self.targets.targets
+        for slot in range(self.n_live):
+            if targets[slot] == macro:
+                return slot
+        return None
+
+    # --- the planner (config.planning) ------------------------------------------------------------------
+    def reward_macro(self) -> int:
+        """The macro-state nearest where the best extrinsic reward was seen (-1 before any)."""
+        if self.best_reward_position is None or self.graph.n_macros == 0:
+            return -1
+        return self.graph.nearest_index(np.asarray(self.best_reward_position, dtype=float))
+
+    def next_on_path(self, start: int, destination: int) -> int:
+        """
+        The first live target, or ``destination`` itself, after ``start`` on a shortest path of
+        transitions from ``start`` to ``destination`` (``destination`` when they coincide; -1 when
+        no path joins them). Among equally short continuations the nearest macro-state is taken.
+        """
+        graph = self.graph
+        hops = graph.hops_to(destination)
+        if hops[start] < 0:
+            return -1
+        live = set(self.targets.targets[: self.n_live])
+        adjacency, positions = graph.adjacency, graph.positions
+        current = start
+        while current != destination:
+            closer = np.flatnonzero(adjacency[current] & (hops == hops[current] - 1))
+            offsets = positions[closer] - positions[current]
+            current = int(closer[np.argmin(np.einsum("ij,ij->i", offsets, offsets))])
+            if current in live:
+                return current
+        return destination
+
+    # --- seeding -----------------------------------------------------------------------------------
+    def seed(self, trajectories: Sequence[np.ndarray], frames: int) -> None:
+        """Algorithm 3, lines 1-3: build the first graph from random walks, then ExpandT(m1)."""
+        if not self.fixed_targets:
+            for trajectory in trajectories:
+                self.graph.update(trajectory)
+        self.seed_frames += int(frames)
+        if not self.targets.initialized and not self.fixed_targets:
+            self.targets.initialize(self.graph, frames=self.seed_frames)
+
+    def _install_fixed_targets(self, targets: Sequence[int]) -> None:
+        self.targets.fix(self.graph, targets)
+
+    # --- reports from the envs ------------------------------------------------------------------------
+    def apply_trajectory(self, positions: np.ndarray, clip_length: int) -> int:
+        """
+        A trajectory chunk from a :class:`~sb3_hacl.wrappers.GraphRecorder`; returns macro-states
+        added. Without seeding walks (``seed_episodes=0``) the first chunk seeds the graph instead:
+        ``ExpandT(m1)`` runs on the executor's own first steps.
+        """
+        if self.fixed_targets:
+            return 0
+        added = self.graph.update(positions, clip_length=clip_length)
+        if self.config.seed_episodes == 0 and not self.ready and self.graph.n_macros > 0:
+            self.targets.initialize(self.graph)
+        return added
+
+    def apply_option(self, env_index: int, report: OptionReport, frames: Optional[int] = None) -> tuple[int, ...]:
+        """
+        An option's outcome from an env: train the conductor at the end of its high-level episode
+        (or every ``conductor_n_steps`` decisions), count the decision, and on HC-explore episode
+        ends record the target attempt and apply the expansion rule.
+
+        :return: macro-states added to the target set (usually none)
+        """
+        self._check_report(report)
+        self._option_stats.append((bool(report.reached), int(report.steps)))
+        if report.reward > self.best_reward and report.reward_position is not None:
+            self.best_reward, self.best_reward_position = float(report.reward), tuple(report.reward_position)
+        if report.action is not None:
+            self._train_conductor(env_index, report)
+        elif report.planned:
+            self.targets.record_decisions(1)
+        else:  # no target set yet: nothing was decided
+            return ()
+        role = report.role
+        added: tuple[int, ...] = ()
+        if role == EXPLORE and report.target_reached:
+            self.arrivals[report.target] += 1
+        if role == EXPLORE and report.hl_end and not self.fixed_targets and report.target_macro >= 0:
+            self.targets.record_attempt(report.target_macro, bool(report.target_reached))
+            added = self._maybe_expand(frames)
+        elif role == EXPLOIT and report.hl_end and not self.fixed_targets and self.config.n_explore == 0:
+            added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
+        return added
+
+    def _train_conductor(self, env_index: int, report: OptionReport) -> None:
+        """Queue the decision; update the conductor at the end of its high-level episode or every ``conductor_n_steps``."""
+        role = report.role
+        reward = float(
+            explore_reward(report.target_reached, report.extrinsic, self.config.c1) if role == EXPLORE else report.extrinsic
+        )
+        decision = Decision(report.target, report.previous, report.action, report.n_live, reward)  # type: ignore[arg-type]
+        pending = self._pending.setdefault((env_index, role), [])
+        pending.append(decision)
+        self.targets.record_decisions(1)
+        conductor = self.conductors[role]
+        if report.hl_end or len(pending) >= self.config.conductor_n_steps:
+            bootstrap = 0.0 if report.hl_terminal else conductor.value(report.target, report.next_previous)
+            conductor.update(pending, bootstrap)
+            pending.clear()
+
+    def _check_report(self, report: OptionReport) -> None:
+        """Reports come from our wrappers; one that cannot be theirs is refused, naming the field."""
+        max_targets = self.config.max_targets
+        problem = None
+        if report.role not in (EXPLORE, EXPLOIT):
+            problem = f"role {report.role!r}"
+        elif not 0 <= report.previous <= max_targets or not 0 <= report.next_previous <= max_targets:
+            problem = f"previous {report.previous} / next_previous {report.next_previous} outside 0..{max_targets}"
+        elif report.steps < 1:
+            problem = f"steps {report.steps}"
+        elif not math.isfinite(report.extrinsic):
+            problem = f"extrinsic {report.extrinsic}"
+        elif report.action is not None:
+            n_live = len(self.targets)
+            if not 1 <= report.n_live <= n_live:
+                problem = f"n_live {report.n_live} outside 1..{n_live} (the target-set size)"
+            elif not 0 <= report.action < report.n_live:
+                problem = f"action {report.action} outside 0..{report.n_live - 1}"
+            elif report.role == EXPLORE and not 0 <= report.target < n_live:
+                problem = f"target {report.target} outside 0..{n_live - 1}"
+            elif report.role == EXPLOIT and report.target != 0:
+                problem = f"target {report.target} for HC-exploit, which has no target (0)"
+        if problem is not None:
+            raise ValueError(f"invalid option report: {problem}")
+
+    def _maybe_expand(self, frames: Optional[int]) -> tuple[int, ...]:
+        if len(self.targets) >= self.config.max_targets:
+            if not self._capacity_warned:
+                warnings.warn(
+                    f"the target set reached max_targets={self.config.max_targets} and stops growing; raise max_targets",
+                    RuntimeWarning,
+                    stacklevel=3,
+                )
+                self._capacity_warned = True
+            return ()
+        return self.targets.maybe_expand(self.graph, frames=frames)
+
+    # --- statistics -------------------------------------------------------------------------------------
+    def option_statistics(self) -> tuple[float, float]:
+        """Subgoal success rate and mean option length over the last 500 options."""
+        if not self._option_stats:
+            return float("nan"), float("nan")
+        reached, steps = zip(*self._option_stats, strict=True)
+        return float(np.mean(reached)), float(np.mean(steps))
+
+    # --- snapshots ----------------------------------------------------------------------------------------
+    def snapshot(self) -> dict[str, Any]:
+        """What a worker env needs to act: graph, targets, and the live part of the conductors."""
+        n_live = self.n_live
+        return {
+            "graph": self.graph.state_dict(),
+            "targets": list(self.targets.targets),
+            "conductors": {role: c.live_state(n_live) for role, c in self.conductors.items()},
+            "reward": self.reward_state(),
+            "arrivals": self.arrivals[:n_live].tolist(),
+        }
+
+    def load_snapshot(self, snapshot: dict[str, Any]) -> None:
+        """Replace this replica's state by the owner's snapshot."""
+        self.graph = StateGraph.from_state_dict(snapshot["graph"])
+        self.targets.targets = list(snapshot["targets"])
+        for role, state in snapshot["conductors"].items():
+            self.conductors[role].load_live_state(state)
+        self.load_reward_state(snapshot.get("reward"))
+        arrivals = snapshot.get("arrivals", [])
+        self.arrivals[:] = 0
+        self.arrivals[: len(arrivals)] = arrivals
+
+    def reward_state(self) -> dict[str, Any]:
+        """The best reward seen and where, as JSON-able values."""
+        position = None if self.best_reward_position is None else [float(v) for v in self.best_reward_position]
+        return {"value": self.best_reward, "position": position}
+
+    def load_reward_state(self, state: Optional[dict[str, Any]]) -> None:
+        """Restore :meth:`reward_state` (``None``: files written before it existed, no reward known)."""
+        if state is None or state.get("position") is None:
+            self.best_reward, self.best_reward_position = 0.0, None
+            return
+        position = tuple(float(v) for v in state["position"])
+        if not all(math.isfinite(v) for v in position) or not math.isfinite(float(state["value"])):
+            raise ValueError(f"the saved best reward {state!r} is not finite")
+        self.best_reward, self.best_reward_position = float(state["value"]), position
+
+    def fingerprint(self) -> str:
+        """A short digest of the graph, the target set and the conductor tables (to compare two learners)."""
+        digest = hashlib.sha256()
+        graph = self.graph.state_dict()
+        digest.update(np.ascontiguousarray(graph["positions"], dtype=float).tobytes())
+        digest.update(np.ascontiguousarray(graph["edges"], dtype=np.int64).tobytes())
+        digest.update(repr((self.targets.targets, self.targets.stage, self.targets.decisions_since_expansion)).encode())
+        for role in sorted(self.conductors):
+            for table in self.conductors[role].state_dict().values():
+                if isinstance(table, np.ndarray):
+                    digest.update(np.ascontiguousarray(table, dtype=float).tobytes())
+        return digest.hexdigest()[:16]
+
+    def statistics_state(self) -> dict[str, Any]:
+        """The running statistics (the last options' outcomes, the capacity warning), as JSON values."""
+        return {
+            "option_stats": [[bool(reached), int(steps)] for reached, steps in self._option_stats],
+            "capacity_warned": bool(self._capacity_warned),
+        }
+
+    def load_statistics_state(self, state: Optional[dict[str, Any]]) -> None:
+        """Restore :meth:`statistics_state` (``None``: files written before it existed; nothing is known)."""
+        if state is None:
+            return
+        self._option_stats.clear()
+        self._option_stats.extend((bool(reached), int(steps)) for reached, steps in state["option_stats"])
+        self._capacity_warned = bool(state["capacity_warned"])
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything, for saving (graph and tables in full)."""
+        return {
+            "statistics": self.statistics_state(),
+            "config": self.config.to_dict(),
+            "graph": self.graph.state_dict(),
+            "targets": self.targets.state_dict(),
+            "conductors": {role: c.state_dict() for role, c in self.conductors.items()},
+            "seed_frames": self.seed_frames,
+            "reward": self.reward_state(),
+            "arrivals": self.arrivals.tolist(),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> HighLevel:
+        config = HACLConfig.from_dict(state["config"])
+        learner = cls(config.replace(fixed_targets=None, fixed_graph=None), StateGraph.from_state_dict(state["graph"]))
+        learner.config = config
+        learner.fixed_targets = config.fixed_targets is not None
+        learner.targets.load_state_dict(state["targets"])
+        for role, conductor_state in state["conductors"].items():
+            learner.conductors[role].load_state_dict(conductor_state)
+        learner.seed_frames = int(state["seed_frames"])
+        learner.load_reward_state(state.get("reward"))
+        learner.load_statistics_state(state.get("statistics"))
+        arrivals = state.get("arrivals")
+        if arrivals is not None:
+            if len(arrivals) != config.max_targets or min(arrivals, default=0) < 0:
+                raise ValueError(f"saved arrivals must be {config.max_targets} counts >= 0, got {len(arrivals)} values")
+            learner.arrivals = np.asarray(arrivals, dtype=np.int64)
+        return learner
