@@ -18,3 +18,6 @@ ROBUSTNESS=$("$VENV/bin/python" -c "from sb3_hacl.bench.tasks import TASKS; prin
 "${BENCH[@]}" --tasks maze30 maze40 --methods hacl-plan ppo-count --seeds 0 1 2 --budget 5000000
 # the other baselines
 "${BENCH[@]}" --tasks maze15 maze20 --methods ppo-rnd dqn-her --seeds "${SEEDS[@]}" --budget 2000000
+# Maze15 again at a 3,000-step check resolution (its 12,000-step one cannot resolve the gap)
+"$VENV/bin/sb3-hacl" bench run --out docs/results/bench-resolution --max-parallel "${MAX_PARALLEL:-2}" \
+    --tasks maze15 --methods hacl-plan ppo-count --seeds "${SEEDS[@]}" --budget 2000000 --check-freq 3000
