@@ -130,7 +130,7 @@ def test_wrapper_needs_positions_below_it():
 
 def test_standalone_wrapper_seeds_and_updates_its_own_learner():
     env = make_hacl_env(GridMazeEnv(max_episode_steps=100), get_preset("maze15").replace(seed_episodes=5), seed=0)
-    assert env.seed_graph() == 500
+    assert env.seed_graph(seed=0) == 500  # seeded: with fresh entropy the walks could cover all the later steps reach
     macros = env.learner.graph.n_macros
     assert macros > 0 and env.learner.ready
     env.reset(seed=1)
