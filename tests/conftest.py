@@ -14,9 +14,7 @@ from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWra
 
 # "ci" (the default) draws the same examples every run, so a landing never depends on a lucky draw;
 # "dev" (HYPOTHESIS_PROFILE=dev) draws new ones each run, and more of them: run it to hunt for bugs
-settings.register_profile(
-    "ci", max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
-)
+settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("dev", max_examples=200, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 

@@ -164,3 +164,16 @@ def test_the_wrappers_record_their_arguments_in_the_spec():
     assert (option["role"], option["seed"]) == (EXPLOIT, 3)
     assert HACLConfig.from_dict(option["config"]) == get_preset("maze15").replace(seed_episodes=1)
     assert env.spec.max_episode_steps == 500  # the registered TimeLimit below them
+
+
+def test_a_callable_position_fn_is_named_in_the_spec_so_subprocess_envs_can_send_it():
+    import pickle
+
+    from sb3_hacl.wrappers import AgentPositionWrapper
+
+    env = AgentPositionWrapper(gym.make("HACL/Maze15-v0"), position_fn=lambda env: env.unwrapped.agent_position())
+    (spec,) = [w for w in env.spec.additional_wrappers if w.name == "AgentPositionWrapper"]
+    assert spec.kwargs["position_fn"].endswith(
+        ":test_a_callable_position_fn_is_named_in_the_spec_so_subprocess_envs_can_send_it.<locals>.<lambda>"
+    )
+    assert pickle.loads(pickle.dumps(env.spec)).additional_wrappers[-1].kwargs == spec.kwargs
