@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import importlib
 import warnings
-from typing import Any, Union
+from typing import Any, Optional, Union
 
 import gymnasium as gym
 
@@ -53,6 +53,16 @@ def resolve_position_fn(env: gym.Env, position_fn: Union[str, PositionFn, None] 
     return adapter.position
 
 
+def position_fn_name(position_fn: Union[str, PositionFn, None]) -> Optional[str]:
+    """
+    ``position_fn`` as a picklable value for an env's spec: a name or ``None`` as given, a callable
+    as ``"module:qualname"`` (how a YAML config names one; a lambda's cannot be imported back).
+    """
+    if position_fn is None or isinstance(position_fn, str):
+        return position_fn
+    return f"{getattr(position_fn, '__module__', '?')}:{getattr(position_fn, '__qualname__', type(position_fn).__name__)}"
+
+
 def _import_position_fn(path: str) -> PositionFn:
     module_name, _, name = path.partition(":")
     try:
@@ -87,4 +97,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'sb3_hacl.positions' has no attribute {name!r}")
 
 
-__all__ = ["PositionFn", "resolve_position_fn"]
+__all__ = ["PositionFn", "position_fn_name", "resolve_position_fn"]

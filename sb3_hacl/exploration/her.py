@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_hacl.positions import PositionFn, resolve_position_fn
+from sb3_hacl.positions import PositionFn, position_fn_name, resolve_position_fn
 from sb3_hacl.validation import check_float
 
 
@@ -50,7 +50,8 @@ class GoalPositionEnv(gym.Wrapper[dict[str, Any], Any, Any, Any], gym.utils.Reco
         position_fn: Union[str, PositionFn, None] = None,
         tolerance: float = 0.0,
     ) -> None:
-        gym.utils.RecordConstructorArgs.__init__(self, goal=goal, position_fn=position_fn, tolerance=tolerance)
+        named = position_fn_name(position_fn)
+        gym.utils.RecordConstructorArgs.__init__(self, goal=goal, position_fn=named, tolerance=tolerance)
         super().__init__(env)
         self.locate = resolve_position_fn(env, position_fn)
         self.goal = task_goal_position(env) if goal is None else np.asarray(goal, dtype=float).reshape(-1)

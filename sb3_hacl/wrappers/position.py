@@ -9,15 +9,10 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_hacl.envs.adapter import PositionFn, adapter_for
-from sb3_hacl.positions import resolve_position_fn
+from sb3_hacl.positions import position_fn_name, resolve_position_fn
 
 POSITION_KEY = "agent_position"
 _PYTHON_CHECK_MAX_DIM = 8
-
-
-def _name_of(function: PositionFn) -> str:
-    """``module:qualname`` of a callable (how a YAML config would name it)."""
-    return f"{getattr(function, '__module__', '?')}:{getattr(function, '__qualname__', type(function).__name__)}"
 
 
 class AgentPositionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstructorArgs):
@@ -33,7 +28,7 @@ class AgentPositionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordCons
 
     def __init__(self, env: gym.Env, position_fn: Union[str, PositionFn, None] = None) -> None:
         # the spec holds picklable values only (SubprocVecEnv sends it between processes): a callable by its name
-        named = position_fn if position_fn is None or isinstance(position_fn, str) else _name_of(position_fn)
+        named = position_fn_name(position_fn)
         gym.utils.RecordConstructorArgs.__init__(self, position_fn=named)
         super().__init__(env)
         self.position_fn = resolve_position_fn(env, position_fn)
