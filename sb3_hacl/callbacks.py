@@ -19,7 +19,7 @@ from typing import Any, Optional, Union
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.utils import safe_mean
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import METRICS_KEY
@@ -108,16 +108,27 @@ class HACLCallback(BaseCallback):
             venv.env_method("hacl_attach", self.learner)
         set_active_learner(self.learner)
 
+    def seed_graph(self, venv: VecEnv) -> int:
+        """
+        Algorithm 3, lines 1-3, once: ``seed_episodes`` random walks in the first env of ``venv``
+        build the first graph and ``ExpandT(m1)``. Returns the frames they took (0 if already done,
+        or with ``seed_episodes=0``, where the executor's first trajectory seeds the graph).
+        """
+        if self.learner.ready or self.config.seed_episodes == 0:
+            return 0
+        walks = venv.env_method("hacl_random_walks", self.config.seed_episodes, self.seed, indices=[0])[0]
+        self.learner.seed(walks.trajectories, walks.frames)
+        return int(walks.frames)
+
     def _on_training_start(self) -> None:
         seeded = False
-        if not self.learner.ready and self.config.seed_episodes > 0:
-            walks = self.training_env.env_method("hacl_random_walks", self.config.seed_episodes, self.seed, indices=[0])[0]
-            self.learner.seed(walks.trajectories, walks.frames)
+        frames = self.seed_graph(self.training_env)
+        if frames:
             seeded = True
             if self.verbose:
                 print(
                     f"HACL: seeded the graph with {self.config.seed_episodes} random-walk episodes "
-                    f"({walks.frames} frames): {self.learner.graph.n_macros} macro-states, "
+                    f"({frames} frames): {self.learner.graph.n_macros} macro-states, "
                     f"targets {self.learner.targets.targets}"
                 )
         self._sync(force=True)

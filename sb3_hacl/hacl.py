@@ -216,11 +216,7 @@ class HACL:
 
     def seed_graph(self) -> int:
         """Run the random-walk seeding now (otherwise the first ``learn`` does); returns its frames."""
-        if self.learner.ready or self.config.seed_episodes == 0:
-            return 0
-        walks = self.env.env_method("hacl_random_walks", self.config.seed_episodes, self.seed, indices=[0])[0]
-        self.learner.seed(walks.trajectories, walks.frames)
-        return walks.frames
+        return self.callback.seed_graph(self.env)
 
     def learn(
         self,
