@@ -35,7 +35,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_hacl._version import package_version
-from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
+from sb3_hacl.io_utils import PathLike, atomic_write, check_format, moved_names, read_archive
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.validation import check_int
 
@@ -188,16 +188,5 @@ def _decode(value: Any) -> Any:
     return value
 
 
-def __getattr__(name: str) -> Any:
-    if name == "load_checkpoint":  # moved onto the run it rebuilds
-        import warnings
-
-        from sb3_hacl.hacl import HACL
-
-        warnings.warn(
-            "sb3_hacl.checkpoint.load_checkpoint is HACL.load_checkpoint now; the old name goes in a later release",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return HACL.load_checkpoint
-    raise AttributeError(f"module 'sb3_hacl.checkpoint' has no attribute {name!r}")
+#: moved onto the run it rebuilds (resolved on access, so this module imports nothing above the policy)
+__getattr__ = moved_names("sb3_hacl.checkpoint", {"load_checkpoint": "sb3_hacl.hacl:HACL.load_checkpoint"})

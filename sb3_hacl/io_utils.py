@@ -11,6 +11,7 @@ import json
 import os
 import pkgutil
 import tempfile
+import warnings
 import zipfile
 from collections.abc import Callable
 from typing import IO, Any, Union
@@ -107,3 +108,25 @@ def import_class(path: str, what: str = "executor class") -> Any:
         return pkgutil.resolve_name(path)
     except (ImportError, AttributeError, ValueError) as error:
         raise ValueError(f"{what} {path!r} cannot be imported: {error}") from None
+
+
+def moved_names(module: str, moved: dict[str, str]) -> Callable[[str], Any]:
+    """
+    A module-level ``__getattr__`` for names that moved: ``moved`` maps each old name to where it
+    lives now (``"package.module:Qual.name"``, resolved with ``pkgutil.resolve_name`` on access),
+    and each access warns with a ``DeprecationWarning``.
+
+    :param module: the old module's name, for the messages
+    """
+
+    def __getattr__(name: str) -> Any:
+        if name not in moved:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        warnings.warn(
+            f"{module}.{name} moved to {moved[name].replace(':', '.')}; the old name goes in a later release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return pkgutil.resolve_name(moved[name])
+
+    return __getattr__

@@ -16,11 +16,12 @@ How the executor sees its subgoal (the observation layouts and goal encodings) i
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Optional
 
 import numpy as np
 
 from sb3_hacl.high_level import EXPLORE, HighLevel
+from sb3_hacl.io_utils import moved_names
 
 #: ``OptionState.subgoal_macro`` of a probe: a point beyond the known graph, not a macro-state
 PROBE = -2
@@ -265,18 +266,10 @@ def end_option(state: OptionState, reached: bool) -> None:
 
 
 #: names that moved to :mod:`sb3_hacl.wrappers.observation`; still importable from here, with a warning
-_MOVED = ("ExecutorObservation", "GoalEncoder", "resolve_observation_layout")
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        import importlib
-        import warnings
-
-        warnings.warn(
-            f"sb3_hacl.options.{name} moved to sb3_hacl.wrappers.observation.{name}; the old name goes in a later release",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return getattr(importlib.import_module("sb3_hacl.wrappers.observation"), name)
-    raise AttributeError(f"module 'sb3_hacl.options' has no attribute {name!r}")
+__getattr__ = moved_names(
+    "sb3_hacl.options",
+    {
+        name: f"sb3_hacl.wrappers.observation:{name}"
+        for name in ("ExecutorObservation", "GoalEncoder", "resolve_observation_layout")
+    },
+)

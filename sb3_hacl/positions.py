@@ -13,13 +13,13 @@ task family's function comes with its task adapter (:mod:`sb3_hacl.envs.adapter`
 
 from __future__ import annotations
 
-import importlib
-import warnings
-from typing import Any, Optional, Union
+import pkgutil
+from typing import Optional, Union
 
 import gymnasium as gym
 
 from sb3_hacl.envs.adapter import PositionFn, adapter_for, get_adapter, registered_adapters
+from sb3_hacl.io_utils import moved_names
 
 
 def resolve_position_fn(env: gym.Env, position_fn: Union[str, PositionFn, None] = None) -> PositionFn:
@@ -64,10 +64,9 @@ def position_fn_name(position_fn: Union[str, PositionFn, None]) -> Optional[str]
 
 
 def _import_position_fn(path: str) -> PositionFn:
-    module_name, _, name = path.partition(":")
     try:
-        function = getattr(importlib.import_module(module_name), name)
-    except (ImportError, AttributeError) as error:
+        function = pkgutil.resolve_name(path)
+    except (ImportError, AttributeError, ValueError) as error:
         raise ValueError(f"position_fn {path!r} cannot be imported: {error}") from None
     if not callable(function):
         raise ValueError(f"position_fn {path!r} is not callable")
@@ -75,26 +74,23 @@ def _import_position_fn(path: str) -> PositionFn:
 
 
 #: names that moved to their task adapters' modules; still importable from here, with a warning
-_MOVED = {
-    "native_position": "sb3_hacl.envs.native",
-    "minigrid_position": "sb3_hacl.envs.minigrid",
-    "montezuma_position": "sb3_hacl.envs.montezuma",
-    "montezuma_global_position": "sb3_hacl.envs.montezuma",
-    "montezuma_room_and_xy": "sb3_hacl.envs.montezuma",
-    "MONTEZUMA_ROOMS": "sb3_hacl.envs.montezuma",
-    "MONTEZUMA_ROOM_PITCH": "sb3_hacl.envs.montezuma",
-}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED:
-        warnings.warn(
-            f"sb3_hacl.positions.{name} moved to {_MOVED[name]}.{name}; the old name goes in a later release",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return getattr(importlib.import_module(_MOVED[name]), name)
-    raise AttributeError(f"module 'sb3_hacl.positions' has no attribute {name!r}")
+__getattr__ = moved_names(
+    "sb3_hacl.positions",
+    {
+        "native_position": "sb3_hacl.envs.native:native_position",
+        "minigrid_position": "sb3_hacl.envs.minigrid:minigrid_position",
+        **{
+            name: f"sb3_hacl.envs.montezuma:{name}"
+            for name in (
+                "montezuma_position",
+                "montezuma_global_position",
+                "montezuma_room_and_xy",
+                "MONTEZUMA_ROOMS",
+                "MONTEZUMA_ROOM_PITCH",
+            )
+        },
+    },
+)
 
 
 __all__ = ["PositionFn", "position_fn_name", "resolve_position_fn"]

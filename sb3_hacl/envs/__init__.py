@@ -33,6 +33,7 @@ from sb3_hacl.envs.optimality import (
     is_optimal_chain_policy,
     is_optimal_maze_policy,
 )
+from sb3_hacl.io_utils import moved_names
 
 #: gymnasium id -> (entry point, default kwargs; ``max_episode_steps`` is the registered ``TimeLimit``)
 REGISTRATIONS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -68,17 +69,8 @@ def register_envs() -> None:
 register_envs()
 
 
-def __getattr__(name: str) -> Any:
-    if name == "TASKS":  # renamed: the benchmark's tasks are sb3_hacl.bench.tasks.TASKS
-        import warnings
-
-        warnings.warn(
-            "sb3_hacl.envs.TASKS is sb3_hacl.envs.REGISTRATIONS now (sb3_hacl.bench.tasks.TASKS are the benchmark's tasks)",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return REGISTRATIONS
-    raise AttributeError(f"module 'sb3_hacl.envs' has no attribute {name!r}")
+#: renamed, so that TASKS means one thing: the benchmark's tasks (sb3_hacl.bench.tasks.TASKS)
+__getattr__ = moved_names("sb3_hacl.envs", {"TASKS": "sb3_hacl.envs:REGISTRATIONS"})
 
 
 __all__ = [
