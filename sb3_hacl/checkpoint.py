@@ -4,13 +4,15 @@ it. Saving and resuming belong to the run, :meth:`HACL.save_checkpoint
 <sb3_hacl.hacl.HACL.save_checkpoint>` and :meth:`HACL.load_checkpoint
 <sb3_hacl.hacl.HACL.load_checkpoint>`; this module imports nothing above the policy.
 
-A checkpoint is one zip file, written atomically (temporary file, fsync, rename), so a run killed
-at any moment leaves either the previous checkpoint or the new one, never a torn file. It holds:
+A checkpoint is one zip file with no pickle in it (format 2; format 1 loads only with
+``trust``), written atomically (temporary file, fsync, rename), so a run killed at any moment
+leaves either the previous checkpoint or the new one, never a torn file. It holds:
 
-- ``agent.zip``: the :class:`~sb3_hacl.policy.HierarchicalPolicy` (the executor in SB3's format,
+- ``agent.zip``: the :class:`~sb3_hacl.policy.HierarchicalPolicy` (the executor, pickle-free,
   optimizer state included; the state graph; the target set with its stage history, decision
   counter and success window; both conductors' tables; the learner's statistics; the config);
-- ``replay_buffer.pkl``: the off-policy executor's replay buffer, when asked for;
+- ``replay_buffer.json`` and ``replay_buffer.npz``: the off-policy executor's replay buffer, when
+  asked for (format 1 pickled it as ``replay_buffer.pkl``);
 - ``checkpoint.json``: the frame count, how to rebuild the run (the ``HACL`` arguments), the
   callback's state (recent returns and metrics), the states of the random generators
   (Python, numpy, torch, each env's subgoal sampler and task ``np_random``), and the caller's
@@ -27,6 +29,7 @@ import io
 import json
 import random
 import zipfile
+from collections.abc import Iterable
 from typing import Any, Optional
 
 import numpy as np
@@ -37,20 +40,24 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_hacl._version import package_version
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format, moved_names, read_archive
 from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.save_util import load_replay_buffer_parts
 from sb3_hacl.validation import check_int
 
 FORMAT = "sb3-hacl/checkpoint"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
-def write_checkpoint(path: PathLike, meta: dict[str, Any], agent: bytes, replay_buffer: Optional[bytes] = None) -> None:
+def write_checkpoint(
+    path: PathLike, meta: dict[str, Any], agent: bytes, replay_buffer: Optional[dict[str, bytes]] = None
+) -> None:
     """
     Write a checkpoint file atomically.
 
     :param path: the checkpoint file (``.zip``)
     :param meta: the JSON header (:data:`FORMAT` and :data:`FORMAT_VERSION` are added)
     :param agent: the :class:`~sb3_hacl.policy.HierarchicalPolicy` file's bytes
-    :param replay_buffer: an off-policy executor's replay buffer, as SB3 saves it, or ``None``
+    :param replay_buffer: an off-policy executor's replay buffer as
+        :func:`~sb3_hacl.save_util.replay_buffer_to_parts` gives it, or ``None``
     """
     header = {"format": FORMAT, "format_version": FORMAT_VERSION, "sb3_hacl_version": package_version(), **meta}
 
@@ -58,27 +65,92 @@ def write_checkpoint(path: PathLike, meta: dict[str, Any], agent: bytes, replay_
         with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_DEFLATED) as archive:
             archive.writestr("checkpoint.json", json.dumps(header, indent=1))
             archive.writestr("agent.zip", agent)
-            if replay_buffer is not None:
-                archive.writestr("replay_buffer.pkl", replay_buffer)
+            for name, data in (replay_buffer or {}).items():
+                archive.writestr(name, data)
 
     atomic_write(path, write)
 
 
-def read_checkpoint(path: PathLike) -> tuple[dict[str, Any], HierarchicalPolicy, Optional[bytes]]:
-    """
-    The checkpoint's metadata, its agent, and its replay buffer bytes (``None`` if not stored).
+#: the members of a checkpoint besides its header and agent
+BUFFER_MEMBERS = ("replay_buffer.json", "replay_buffer.npz", "replay_buffer.pkl")
+#: what a checkpoint's header must hold
+REQUIRED_KEYS = ("frames", "num_timesteps", "init_args", "config", "rng")
 
-    :raises ValueError: on a truncated, corrupt or foreign file, or another format version
+
+def open_checkpoint(path: PathLike, trust: bool = False) -> tuple[dict[str, Any], dict[str, bytes]]:
     """
-    meta, members = read_archive(path, "checkpoint", "checkpoint.json", ("agent.zip",), ("replay_buffer.pkl",))
-    check_format(meta, path, "checkpoint", FORMAT, FORMAT_VERSION)
-    agent_bytes, buffer_bytes = members["agent.zip"], members.get("replay_buffer.pkl")
-    policy = HierarchicalPolicy.load(io.BytesIO(agent_bytes))
+    A checkpoint's header and members, checked: its format and version, its header's keys;
+    format 1 (whose agent and replay buffer are pickled) only with ``trust``.
+
+    :raises ValueError: naming the file and what is wrong
+    """
+    meta, members = read_archive(path, "checkpoint", "checkpoint.json", ("agent.zip",), BUFFER_MEMBERS)
+    if isinstance(meta, dict) and meta.get("format") == FORMAT and meta.get("format_version") == 1:
+        if not trust:
+            raise ValueError(
+                f"{path} is an sb3-hacl checkpoint of format 1: its executor and replay buffer are pickled, "
+                "which can run any code on load. Resume it with trust=True (--trust) only if you trust where "
+                "it came from; its next checkpoint is written in the pickle-free format 2"
+            )
+    else:
+        check_format(meta, path, "checkpoint", FORMAT, FORMAT_VERSION)
+    missing = [key for key in REQUIRED_KEYS if key not in meta]
+    if missing:
+        raise ValueError(f"{path} is not a complete sb3-hacl checkpoint: checkpoint.json lacks {missing}")
+    if not isinstance(meta["init_args"], dict) or "env" not in meta["init_args"] or "algo" not in meta["init_args"]:
+        raise ValueError(f"{path}: checkpoint.json's init_args must name the run's env and algo")
+    return meta, members
+
+
+def checkpoint_policy(
+    meta: dict[str, Any],
+    members: dict[str, bytes],
+    path: PathLike,
+    env: Optional[VecEnv] = None,
+    trust: bool = False,
+    custom_classes: Iterable[type] = (),
+) -> HierarchicalPolicy:
+    """The agent of a checkpoint :func:`open_checkpoint` opened (its executor on ``env`` if given)."""
+    try:
+        policy = HierarchicalPolicy.load(io.BytesIO(members["agent.zip"]), trust=trust, custom_classes=custom_classes, env=env)
+    except ValueError as error:
+        raise ValueError(f"{path}: agent.zip: {error}") from None
     if "option_stats" in meta:  # checkpoints written before the policy file held the learner's statistics
         policy.learner.load_statistics_state(
             {"option_stats": meta["option_stats"], "capacity_warned": meta["capacity_warned"]}
         )
-    return meta, policy, buffer_bytes
+    return policy
+
+
+def load_replay_buffer(model: Any, members: dict[str, bytes], path: PathLike, trust: bool = False) -> bool:
+    """
+    Put a checkpoint's replay buffer into ``model`` (an off-policy executor on the run's envs);
+    format 1's pickled buffer only with ``trust``. Returns whether the checkpoint had one.
+    """
+    if "replay_buffer.json" in members:
+        load_replay_buffer_parts(model.replay_buffer, members, path)
+        if hasattr(model.replay_buffer, "truncate_last_trajectory"):  # HER: the envs start new episodes
+            model.replay_buffer.truncate_last_trajectory()
+        return True
+    if "replay_buffer.pkl" in members:
+        if not trust:
+            raise ValueError(f"{path}: its replay buffer is pickled (format 1); pass trust=True (--trust) to load it")
+        model.load_replay_buffer(io.BytesIO(members["replay_buffer.pkl"]))
+        return True
+    return False
+
+
+def read_checkpoint(
+    path: PathLike, trust: bool = False, custom_classes: Iterable[type] = ()
+) -> tuple[dict[str, Any], HierarchicalPolicy, dict[str, bytes]]:
+    """
+    The checkpoint's metadata, its agent (its executor without an env) and its members.
+
+    :raises ValueError: on a truncated, corrupt or foreign file, another format version, or a
+        format-1 file without ``trust``
+    """
+    meta, members = open_checkpoint(path, trust)
+    return meta, checkpoint_policy(meta, members, path, None, trust, custom_classes), members
 
 
 def capture_rng(env: VecEnv) -> dict[str, Any]:
@@ -98,6 +170,26 @@ def restore_rng(state: dict[str, Any], env: VecEnv) -> None:
     torch.set_rng_state(torch.from_numpy(np.frombuffer(base64.b64decode(state["torch"]), dtype=np.uint8).copy()))
     for index, env_state in enumerate(state["envs"][: env.num_envs]):
         env.env_method("hacl_set_rng_state", env_state, indices=[index])
+
+
+def capture_global_rng() -> dict[str, Any]:
+    """Python's, numpy's and torch's global generator states (restored when a resume fails)."""
+    return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+
+
+def restore_global_rng(state: dict[str, Any]) -> None:
+    random.setstate(state["python"])
+    np.random.set_state(state["numpy"])
+    torch.set_rng_state(state["torch"])
+
+
+def describe_space(space: Any) -> str:
+    """A space in a few words: its kind, shape and dtype (a Box's bounds can fill a screen)."""
+    if hasattr(space, "spaces") and isinstance(space.spaces, dict):
+        return "Dict(" + ", ".join(f"{key}: {describe_space(sub)}" for key, sub in space.spaces.items()) + ")"
+    if type(space).__name__ == "Discrete":
+        return f"Discrete({space.n})"
+    return f"{type(space).__name__}(shape={getattr(space, 'shape', None)}, dtype={getattr(space, 'dtype', None)})"
 
 
 def save_checkpoint(

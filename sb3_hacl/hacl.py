@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+import inspect
 import io
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any, Optional, Union
 
 import gymnasium as gym
@@ -18,18 +19,24 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from sb3_hacl.callbacks import HACLCallback
 from sb3_hacl.checkpoint import (
     HACLCheckpointCallback,
+    capture_global_rng,
     capture_rng,
+    checkpoint_policy,
+    describe_space,
     jsonable_init_args,
-    read_checkpoint,
+    load_replay_buffer,
+    open_checkpoint,
+    restore_global_rng,
     restore_rng,
     write_checkpoint,
 )
 from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
-from sb3_hacl.io_utils import PathLike, import_class
+from sb3_hacl.io_utils import PathLike
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
+from sb3_hacl.save_util import replay_buffer_to_parts, resolve_class
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers import make_hacl_env
 
@@ -264,36 +271,40 @@ class HACL:
         return self
 
     @classmethod
-    def resume(cls, checkpoint_path: str, **overrides: Any) -> HACL:
+    def resume(cls, checkpoint_path: str, *, trust: bool = False, **overrides: Any) -> HACL:
         """
         The run saved in a checkpoint (see :meth:`learn`'s ``checkpoint_path``), ready to
-        ``learn`` on to a larger total. ``overrides``: ``HACL`` arguments to give again or change.
+        ``learn`` on to a larger total. ``overrides``: ``HACL`` arguments to give again or change;
+        ``trust``: as :meth:`load_checkpoint`'s.
         """
-        agent, _ = cls.load_checkpoint(checkpoint_path, **overrides)
+        agent, _ = cls.load_checkpoint(checkpoint_path, trust=trust, **overrides)
         return agent
 
     # --- checkpoints ------------------------------------------------------------------------------------------
     def save_checkpoint(
-        self, path: PathLike, include_replay_buffer: bool = False, extra: Optional[dict[str, Any]] = None
+        self,
+        path: PathLike,
+        include_replay_buffer: bool = False,
+        extra: Optional[dict[str, Any]] = None,
+        custom_classes: Iterable[type] = (),
     ) -> None:
         """
-        Write a checkpoint of the whole run to ``path``, atomically (:mod:`sb3_hacl.checkpoint`).
+        Write a checkpoint of the whole run to ``path``, atomically and without pickle (:mod:`sb3_hacl.checkpoint`).
 
         :param path: the checkpoint file (``.zip``)
         :param include_replay_buffer: also store an off-policy executor's replay buffer (large)
         :param extra: JSON-serialisable values to keep with it (e.g. a CLI's arguments)
+        :param custom_classes: classes the executor names besides SB3's and sb3-contrib's
         """
         if self.init_args["env"] is None:
             raise ValueError("only runs on a gymnasium id can be checkpointed (the env factory cannot be saved)")
         policy_bytes = io.BytesIO()
-        self.policy().save(policy_bytes)
-        buffer_bytes: Optional[bytes] = None
+        self.policy().save(policy_bytes, custom_classes)
+        buffer_parts: Optional[dict[str, bytes]] = None
         if include_replay_buffer:
-            if not isinstance(self.model, OffPolicyAlgorithm):
+            if not isinstance(self.model, OffPolicyAlgorithm) or self.model.replay_buffer is None:
                 raise ValueError(f"include_replay_buffer: {type(self.model).__name__} has no replay buffer")
-            stream = io.BytesIO()
-            self.model.save_replay_buffer(stream)
-            buffer_bytes = stream.getvalue()
+            buffer_parts = replay_buffer_to_parts(self.model.replay_buffer)
         meta = {
             "frames": self.frames,
             "num_timesteps": int(self.model.num_timesteps),
@@ -303,45 +314,76 @@ class HACL:
             "rng": capture_rng(self.env),
             "extra": extra or {},
         }
-        write_checkpoint(path, meta, policy_bytes.getvalue(), buffer_bytes)
+        write_checkpoint(path, meta, policy_bytes.getvalue(), buffer_parts)
 
     @classmethod
-    def load_checkpoint(cls, path: PathLike, **overrides: Any) -> tuple[HACL, dict[str, Any]]:
+    def load_checkpoint(
+        cls, path: PathLike, *, trust: bool = False, custom_classes: Iterable[type] = (), **overrides: Any
+    ) -> tuple[HACL, dict[str, Any]]:
         """
         Rebuild the run saved at ``path``: executor, learner, frame count and random generators
-        are the checkpoint's.
+        are the checkpoint's. Everything is checked before training can start; on any error
+        the envs are closed and the global random generators are as they were.
 
         :param path: a file written by :meth:`save_checkpoint`
+        :param trust: load format-1 checkpoints (pickled) and import the modules the file names
+            (an ``algo``, ``position_fn`` or env id given as ``"module:name"``)
+        :param custom_classes: classes the file may name besides SB3's and sb3-contrib's
         :param overrides: ``HACL`` arguments to give again (those a checkpoint cannot store, such as
             ``algo_kwargs`` holding classes) or to change (``vec_env``, ``verbose``)
         :return: ``(agent, extra)``: the run, ready for ``learn``, and the ``extra`` values saved with it
+        :raises ValueError: naming the file and what is wrong with it
         """
-        meta, policy, buffer_bytes = read_checkpoint(path)
-        args = dict(meta["init_args"])
-        unsaved = args.pop("unsaved", [])
-        missing = [name for name in unsaved if name not in overrides]
-        if missing:
-            raise ValueError(f"{path}: the run's {missing} could not be saved; pass them again to load_checkpoint")
-        args.update(overrides)
-        if isinstance(args["algo"], str) and ":" in args["algo"]:
-            args["algo"] = import_class(args["algo"], "algo")
-        agent = cls(args.pop("env"), config=HACLConfig.from_dict(meta["config"]), **args)
+        meta, members = open_checkpoint(path, trust)
+        args = _checkpoint_args(meta, path, overrides, trust, custom_classes)
+        try:
+            config = HACLConfig.from_dict(meta["config"])
+        except (TypeError, KeyError, ValueError) as error:
+            raise ValueError(f"{path}: checkpoint.json's config is invalid: {error}") from None
+        saved_rng = capture_global_rng()
+        agent: Optional[HACL] = None
+        try:
+            agent = cls(args.pop("env"), config=config, **args)
+            agent._restore(meta, members, path, trust, custom_classes)
+        except BaseException:
+            if agent is not None:
+                agent.close()
+            restore_global_rng(saved_rng)
+            raise
+        return agent, dict(meta.get("extra") or {})
+
+    def _restore(
+        self, meta: dict[str, Any], members: dict[str, bytes], path: PathLike, trust: bool, custom_classes: Iterable[type]
+    ) -> None:
+        """Put a checkpoint's executor, replay buffer, learner, callback and generators into this freshly built run."""
+        policy = checkpoint_policy(meta, members, path, None, trust, custom_classes)
         executor: BaseAlgorithm = policy.executor
-        if type(executor) is not type(agent.model):
-            raise ValueError(f"{path} holds a {type(executor).__name__} executor, the run builds {type(agent.model).__name__}")
-        agent.env.reset()  # consumes the construction seeds, so that the restored generator states stay
-        executor.set_env(agent.env)
-        executor.tensorboard_log = agent.model.tensorboard_log
-        agent.model = executor
-        if buffer_bytes is not None and isinstance(executor, OffPolicyAlgorithm):
-            executor.load_replay_buffer(io.BytesIO(buffer_bytes))
-        agent.learner = policy.learner
-        agent.callback = HACLCallback(learner=agent.learner, seed=agent.seed, verbose=agent.verbose)
-        agent.callback.load_state_dict(meta.get("callback") or {"returns": meta["returns"]})
-        restore_rng(meta["rng"], agent.env)
-        if agent.frames != meta["frames"]:
-            raise ValueError(f"{path}: restored {agent.frames} frames, the checkpoint says {meta['frames']}")
-        return agent, dict(meta["extra"])
+        if type(executor) is not type(self.model):
+            raise ValueError(f"{path} holds a {type(executor).__name__} executor, the run builds {type(self.model).__name__}")
+        for what in ("observation_space", "action_space"):
+            saved, built = getattr(executor, what), getattr(self.model, what)
+            if saved != built:
+                raise ValueError(
+                    f"{path}: the checkpoint's executor has {what.replace('_', ' ')} {describe_space(saved)}, "
+                    f"but the run on {self.env_id} gives {describe_space(built)}: it is a checkpoint of another task"
+                )
+        if isinstance(executor, OffPolicyAlgorithm) and executor.replay_buffer is None:  # HER: its buffer needs the envs
+            executor = checkpoint_policy(meta, members, path, self.env, trust, custom_classes).executor
+        self.env.reset()  # consumes the construction seeds, so that the restored generator states stay
+        executor.set_env(self.env)
+        executor.tensorboard_log = self.model.tensorboard_log
+        self.model = executor
+        if isinstance(executor, OffPolicyAlgorithm):
+            load_replay_buffer(executor, members, path, trust)
+        self.learner = policy.learner
+        self.callback = HACLCallback(learner=self.learner, seed=self.seed, verbose=self.verbose)
+        try:
+            self.callback.load_state_dict(meta.get("callback") or {"returns": meta.get("returns", [])})
+            restore_rng(meta["rng"], self.env)
+        except (KeyError, TypeError, ValueError, IndexError) as error:
+            raise ValueError(f"{path}: checkpoint.json's callback or rng state is invalid: {error!r}") from None
+        if self.frames != meta["frames"]:
+            raise ValueError(f"{path}: restored {self.frames} frames, the checkpoint says {meta['frames']}")
 
     def policy(self) -> HierarchicalPolicy:
         """The trained agent: HC-exploit plus the executor."""
@@ -374,6 +416,33 @@ class _EnvFactory:
 
     def __call__(self) -> gym.Env:
         return make_hacl_env(self.make_task(), self.config, role=self.role, position_fn=self.position_fn, seed=self.seed)
+
+
+def _checkpoint_args(
+    meta: dict[str, Any], path: PathLike, overrides: dict[str, Any], trust: bool, custom_classes: Iterable[type]
+) -> dict[str, Any]:
+    """The ``HACL`` arguments a checkpoint records, with ``overrides``; names of modules resolve only with ``trust``."""
+    args = dict(meta["init_args"])
+    unsaved = args.pop("unsaved", [])
+    missing = [name for name in unsaved if name not in overrides]
+    if missing:
+        raise ValueError(f"{path}: the run's {missing} could not be saved; pass them again to load_checkpoint")
+    unknown = sorted(set(args) - set(inspect.signature(HACL.__init__).parameters))
+    if unknown:
+        raise ValueError(f"{path}: checkpoint.json's init_args has unknown arguments {unknown}")
+    for name in ("env", "position_fn"):
+        value = args.get(name)
+        if isinstance(value, str) and ":" in value and name not in overrides and not trust:
+            raise ValueError(
+                f"{path}: its {name} {value!r} names a module to import; pass {name}= again, "
+                "or trust=True (--trust) to import it (which runs its code)"
+            )
+    if not isinstance(args.get("env"), str) and "env" not in overrides:
+        raise ValueError(f"{path}: checkpoint.json's init_args env must be a gymnasium id, got {args.get('env')!r}")
+    args.update(overrides)
+    if isinstance(args["algo"], str) and ":" in args["algo"]:
+        args["algo"] = resolve_class(args["algo"], "algo", custom_classes, trust, path)
+    return args
 
 
 def _has_image(space: gym.Space) -> bool:

@@ -1,7 +1,7 @@
 """
 Generic save helpers, as SB3's ``save_util``: atomic file writes (a reader never sees a
 half-written file, a crash never leaves one), zip archives with a JSON header, and class import
-by name. Imports nothing of sb3_hacl.
+by name. Imports nothing of sb3_hacl (a moved name resolves on access).
 """
 
 from __future__ import annotations
@@ -89,27 +89,6 @@ def check_format(meta: Any, path: object, kind: str, expected: str, version: int
         raise ValueError(f"{path} has {kind} format version {meta.get('format_version')}, this sb3-hacl reads {version}")
 
 
-#: the packages a saved file may name classes from
-TRUSTED_PACKAGES = ("stable_baselines3", "sb3_contrib", "sb3_hacl")
-
-
-def import_class(path: str, what: str = "executor class") -> Any:
-    """
-    The object ``"package.module:Qual.Name"`` names (``pkgutil.resolve_name``), from a trusted package only.
-
-    :raises ValueError: for a path outside :data:`TRUSTED_PACKAGES`, or one that does not resolve
-    """
-    if not path.split(":", 1)[0].startswith(TRUSTED_PACKAGES):
-        raise ValueError(
-            f"refusing to import {what} {path!r} from outside stable_baselines3/sb3_contrib/sb3_hacl; "
-            "load the executor yourself and build HierarchicalPolicy(executor, learner)"
-        )
-    try:
-        return pkgutil.resolve_name(path)
-    except (ImportError, AttributeError, ValueError) as error:
-        raise ValueError(f"{what} {path!r} cannot be imported: {error}") from None
-
-
 def moved_names(module: str, moved: dict[str, str]) -> Callable[[str], Any]:
     """
     A module-level ``__getattr__`` for names that moved: ``moved`` maps each old name to where it
@@ -130,3 +109,7 @@ def moved_names(module: str, moved: dict[str, str]) -> Callable[[str], Any]:
         return pkgutil.resolve_name(moved[name])
 
     return __getattr__
+
+
+#: ``import_class`` trusted a prefix of the name; resolve_class takes known classes only (or ``trust``)
+__getattr__ = moved_names("sb3_hacl.io_utils", {"import_class": "sb3_hacl.save_util:resolve_class"})

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+from collections.abc import Iterable
 from typing import Any, NamedTuple, Optional, Union
 
 import gymnasium as gym
@@ -16,13 +17,14 @@ from sb3_hacl._version import package_version
 from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, HighLevel
-from sb3_hacl.io_utils import PathLike, atomic_write, check_format, import_class, read_archive
+from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
 from sb3_hacl.options import OptionState, advance, decide, end_option, subgoal_point
+from sb3_hacl.save_util import algorithm_from_parts, algorithm_to_parts, class_name, resolve_class
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 
 FORMAT = "sb3-hacl/hierarchical-policy"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 
 class PositionObservation(gym.ObservationWrapper[dict[str, Any], Any, Any], gym.utils.RecordConstructorArgs):
@@ -274,13 +276,17 @@ class HierarchicalPolicy:
         return step
 
     # --- save / load ---------------------------------------------------------------------------------------
-    def save(self, path: Union[PathLike, io.IOBase]) -> None:
+    def save(self, path: Union[PathLike, io.IOBase], custom_classes: Iterable[type] = ()) -> None:
         """
-        One zip file: the executor (SB3's own format, optimizer state included), the graph, the
-        conductors, the target set, the config. Written atomically to a path, or to a binary stream.
+        One zip file, with no pickle in it (format 2): the executor as JSON, ``.npz`` and a
+        weights-only torch file (:mod:`sb3_hacl.save_util`, optimizer state included); the graph,
+        the conductors, the target set and the config as JSON and ``.npz``. Written atomically to
+        a path, or to a binary stream.
+
+        :param custom_classes: classes the executor's attributes name besides SB3's and
+            sb3-contrib's (a custom policy or features extractor); :meth:`load` needs them again
         """
-        executor_bytes = io.BytesIO()
-        self.executor.save(executor_bytes)
+        executor_parts = algorithm_to_parts(self.executor, custom_classes)
         state = self.learner.state_dict()
         arrays: dict[str, np.ndarray] = {
             "graph_positions": state["graph"]["positions"],
@@ -293,7 +299,7 @@ class HierarchicalPolicy:
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
             "sb3_hacl_version": package_version(),
-            "executor_class": f"{type(self.executor).__module__}:{type(self.executor).__qualname__}",
+            "executor_class": class_name(type(self.executor)),
             "config": state["config"],
             "graph": {k: v for k, v in state["graph"].items() if k not in ("positions", "edges")},
             "targets": state["targets"],
@@ -313,7 +319,8 @@ class HierarchicalPolicy:
             with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_DEFLATED) as archive:
                 archive.writestr("hacl.json", json.dumps(meta, indent=1))
                 archive.writestr("tables.npz", tables.getvalue())
-                archive.writestr("executor.zip", executor_bytes.getvalue())
+                for name, data in executor_parts.items():
+                    archive.writestr(name, data)
 
         if isinstance(path, io.IOBase):  # a stream (a checkpoint embeds the policy)
             write(path)
@@ -322,45 +329,63 @@ class HierarchicalPolicy:
 
     @classmethod
     def load(
-        cls, path: Union[PathLike, io.IOBase], device: str = "auto", custom_objects: Optional[dict[str, Any]] = None
+        cls,
+        path: Union[PathLike, io.IOBase],
+        device: str = "auto",
+        custom_objects: Optional[dict[str, Any]] = None,
+        *,
+        trust: bool = False,
+        custom_classes: Iterable[type] = (),
+        env: Any = None,
     ) -> HierarchicalPolicy:
         """
-        Load a policy written by :meth:`save`.
+        Load a policy written by :meth:`save`. Nothing in the file is unpickled and no module it
+        names is imported (:mod:`sb3_hacl.save_util`), unless ``trust=True``.
 
-        :raises ValueError: on a truncated, corrupt or foreign file, or another format version
+        :param device: the executor's torch device
+        :param custom_objects: executor attributes to use instead of the saved ones, as in SB3's ``load``
+        :param trust: also load files of format 1, whose executor is in SB3's own format (which
+            unpickles, i.e. can run any code), and import the modules a file names
+        :param custom_classes: classes the file may name besides SB3's and sb3-contrib's
+        :param env: a VecEnv to attach to the executor (an off-policy executor with ``HerReplayBuffer``
+            needs it to rebuild its buffer)
+        :raises ValueError: on a truncated, corrupt or foreign file, another format version, or a
+            format-1 file without ``trust``; the error names the file and what is wrong
         """
-        meta, members = read_archive(path, "policy", "hacl.json", ("tables.npz", "executor.zip"))
-        try:
-            with np.load(io.BytesIO(members["tables.npz"]), allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except (ValueError, OSError, EOFError) as error:
-            raise ValueError(f"{path} is not a readable sb3-hacl policy: {error}") from error
-        executor_bytes = members["executor.zip"]
-        check_format(meta, path, "policy", FORMAT, FORMAT_VERSION)
-        graph_state = dict(meta["graph"], positions=arrays["graph_positions"], edges=arrays["graph_edges"])
-        state = {
-            "config": meta["config"],
-            "graph": graph_state,
-            "targets": meta["targets"],
-            "conductors": {
-                role: {
-                    "logits": arrays[f"{role}_logits"],
-                    "values": arrays[f"{role}_values"],
-                    "updates": updates,
-                    "advantage_rms": meta.get("conductor_advantage_rms", {}).get(role, 1.0),
-                }
-                for role, updates in meta["conductor_updates"].items()
-            },
-            "seed_frames": meta["seed_frames"],
-            "reward": meta.get("reward"),
-            "arrivals": meta.get("arrivals"),
-            "statistics": meta.get("statistics"),
-        }
-        learner = HighLevel.from_state_dict(state)
-        executor_class = import_class(meta["executor_class"])
-        executor = executor_class.load(io.BytesIO(executor_bytes), device=device, custom_objects=custom_objects)
+        meta, members = read_archive(path, "policy", "hacl.json", ("tables.npz",), EXECUTOR_MEMBERS)
+        name = _file_name(path)
+        if isinstance(meta, dict) and meta.get("format") == FORMAT and meta.get("format_version") == 1:
+            if not trust:
+                raise ValueError(
+                    f"{name} is an sb3-hacl policy of format 1: its executor is in SB3's own format, which "
+                    "unpickles on load and so can run any code. Load it with trust=True (--trust) only if you "
+                    "trust where it came from; saving it again writes the pickle-free format 2"
+                )
+        else:
+            check_format(meta, name, "policy", FORMAT, FORMAT_VERSION)
+        learner = _learner_from_file(meta, members["tables.npz"], name)
+        executor = _executor_from_file(meta, members, name, device, env, custom_objects, custom_classes, trust)
         task_space = meta.get("task_observation_space")
-        return cls(executor, learner, meta.get("metadata"), None if task_space is None else _space_from_json(task_space))
+        try:
+            return cls(executor, learner, meta.get("metadata"), None if task_space is None else _space_from_json(task_space))
+        except (KeyError, TypeError, ValueError) as error:
+            raise ValueError(f"{name}: the executor does not fit the saved learner: {error}") from None
+
+    def check_spaces(self, observation_space: spaces.Space, action_space: spaces.Space, where: str = "the env") -> None:
+        """
+        Refuse an env whose task observation or action space differs from the ones this agent was trained on.
+
+        :param observation_space: the task env's observation space (without :func:`make_eval_env`'s wrapping)
+        :param where: what the env is, for the error
+        :raises ValueError: naming both spaces
+        """
+        if observation_space != self.task_observation_space:
+            raise ValueError(
+                f"{where} has observation space {observation_space}, "
+                f"but this agent was trained on {self.task_observation_space}"
+            )
+        if action_space != self.executor.action_space:
+            raise ValueError(f"{where} has action space {action_space}, but this agent acts in {self.executor.action_space}")
 
     @property
     def graph(self) -> StateGraph:
@@ -387,3 +412,79 @@ def _space_from_json(value: dict[str, Any]) -> spaces.Space:
     if kind == "Box":
         return spaces.Box(np.array(value["low"]), np.array(value["high"]), dtype=np.dtype(value["dtype"]))
     raise ValueError(f"unknown saved observation space {value!r}")
+
+
+#: the members that may hold the executor: format 2's pickle-free parts, format 1's SB3 zip
+EXECUTOR_MEMBERS = ("executor.json", "executor.npz", "executor.pt", "executor.zip")
+
+
+def _file_name(path: object) -> str:
+    return "the policy stream" if isinstance(path, io.IOBase) else str(path)
+
+
+def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLevel:
+    """The learner of a policy file; every missing or malformed entry is a ``ValueError`` naming the file."""
+    try:
+        with np.load(io.BytesIO(tables), allow_pickle=False) as data:
+            arrays = {key: data[key] for key in data.files}
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as error:
+        raise ValueError(f"{name}: tables.npz is not readable: {error}") from None
+    try:
+        graph_state = dict(meta["graph"], positions=arrays["graph_positions"], edges=arrays["graph_edges"])
+        state = {
+            "config": meta["config"],
+            "graph": graph_state,
+            "targets": meta["targets"],
+            "conductors": {
+                role: {
+                    "logits": arrays[f"{role}_logits"],
+                    "values": arrays[f"{role}_values"],
+                    "updates": updates,
+                    "advantage_rms": meta.get("conductor_advantage_rms", {}).get(role, 1.0),
+                }
+                for role, updates in meta["conductor_updates"].items()
+            },
+            "seed_frames": meta["seed_frames"],
+            "reward": meta.get("reward"),
+            "arrivals": meta.get("arrivals"),
+            "statistics": meta.get("statistics"),
+        }
+    except KeyError as error:
+        raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks {error}") from None
+    except TypeError as error:
+        raise ValueError(f"{name}: malformed hacl.json: {error}") from None
+    try:
+        return HighLevel.from_state_dict(state)
+    except KeyError as error:
+        raise ValueError(f"{name} is not a complete sb3-hacl policy: its learner state lacks {error}") from None
+    except (TypeError, ValueError, IndexError, AttributeError) as error:
+        raise ValueError(f"{name}: invalid learner state: {error}") from None
+
+
+def _executor_from_file(
+    meta: dict[str, Any],
+    members: dict[str, bytes],
+    name: str,
+    device: str,
+    env: Any,
+    custom_objects: Optional[dict[str, Any]],
+    custom_classes: Iterable[type],
+    trust: bool,
+) -> BaseAlgorithm:
+    """The executor: format 2's pickle-free parts, or (trusted only) format 1's SB3 zip."""
+    if "executor.json" in members:
+        missing = {"executor.npz", "executor.pt"} - set(members)
+        if missing:
+            raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks {sorted(missing)}")
+        return algorithm_from_parts(members, name, device, env, custom_objects, custom_classes, trust)
+    if "executor.zip" not in members:
+        raise ValueError(f"{name} is not a complete sb3-hacl policy: it holds no executor")
+    if not trust:  # SB3's zip unpickles: never without the caller's word
+        raise ValueError(f"{name} holds its executor in SB3's own format, which unpickles on load; pass trust=True (--trust)")
+    executor_class = resolve_class(str(meta.get("executor_class")), "executor class", custom_classes, trust, name)
+    try:
+        return executor_class.load(  # type: ignore[attr-defined]
+            io.BytesIO(members["executor.zip"]), env=env, device=device, custom_objects=custom_objects
+        )
+    except Exception as error:  # SB3's load raises many kinds on a bad file
+        raise ValueError(f"{name}: the executor inside is not a readable SB3 model: {type(error).__name__}: {error}") from None

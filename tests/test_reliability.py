@@ -132,16 +132,23 @@ def test_each_owner_saves_and_restores_its_own_state(tmp_path):
     resumed.close()
 
 
-def test_saved_class_names_resolve_only_inside_the_trusted_packages():
+def test_saved_class_names_resolve_only_to_known_classes_without_trust():
     from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from sb3_hacl.io_utils import import_class
+    from sb3_hacl.save_util import resolve_class
 
-    assert import_class("stable_baselines3.ppo.ppo:PPO") is PPO
-    with pytest.raises(ValueError, match="refusing to import executor class 'os:system'"):
-        import_class("os:system")
-    with pytest.raises(ValueError, match="executor class 'stable_baselines3:NoSuchAlgo' cannot be imported"):
-        import_class("stable_baselines3:NoSuchAlgo")
+    assert resolve_class("stable_baselines3.ppo.ppo:PPO", "executor class") is PPO
+    with pytest.raises(ValueError, match="executor class 'os:system' is not a known SB3/sb3-contrib class"):
+        resolve_class("os:system", "executor class")
+    # a prefix of a trusted package is not enough: only the classes of the known list resolve
+    with pytest.raises(ValueError, match="not a known"):
+        resolve_class("stable_baselines3.common.env_util:make_vec_env", "executor class")
+    with pytest.raises(ValueError, match="is not a class"):
+        resolve_class("os:system", "executor class", trust=True)
+    assert resolve_class("stable_baselines3.common.vec_env.dummy_vec_env:DummyVecEnv", "x", trust=True) is DummyVecEnv
+    with pytest.raises(ValueError, match="'stable_baselines3:NoSuchAlgo' cannot be imported"):
+        resolve_class("stable_baselines3:NoSuchAlgo", "executor class", trust=True)
 
 
 def test_the_old_checkpoint_function_still_loads_with_a_deprecation_warning(tmp_path):

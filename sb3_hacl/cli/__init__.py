@@ -141,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue the run whose --out was DIR from its last checkpoint (its own arguments are reused)",
     )
     train.add_argument("--out", default=None, help="output folder (default: runs/<env>-<algo>-<seed>)")
+    train.add_argument("--trust", action="store_true", help="with --resume: " + TRUST_HELP)
 
     bench = commands.add_parser("bench", help="the benchmark grid (Table 1 and ablations) and its report")
     bench_commands = bench.add_subparsers(dest="bench_command", required=True)
@@ -207,7 +208,23 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--env", default=None, help="gymnasium id (default: the one the agent was trained on)")
     evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of acting greedily")
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default: 0)")
+    evaluate.add_argument("--trust", action="store_true", help=TRUST_HELP)
+
+    upgrade = commands.add_parser(
+        "upgrade",
+        help="rewrite agent files of format 1 (pickled executor) in the pickle-free format 2",
+        description="Load each agent file with trust (format 1's executor is unpickled: only for files you trust), "
+        "check that the rewritten file acts the same on its task's observations, and replace it atomically.",
+    )
+    upgrade.add_argument("paths", nargs="+", help="agent files (agent.zip)")
+    upgrade.add_argument("--trust", action="store_true", required=True, help="required: you trust these files")
     return parser
+
+
+TRUST_HELP = (
+    "also load files of format 1 and names of modules inside a file; format 1 is unpickled, "
+    "which can run any code: only for files you trust (docs/reliability.md)"
+)
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -228,6 +245,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         from sb3_hacl.cli.train import evaluate_command
 
         return evaluate_command(args)
+    if args.command == "upgrade":
+        from sb3_hacl.cli.train import upgrade_command
+
+        return upgrade_command(args)
     if args.command == "delta":
         reports, frames = choose_delta(
             args.env,

@@ -18,7 +18,7 @@ from sb3_hacl.delta import task_background
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, is_solved
 from sb3_hacl.hacl import HACL
-from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.io_utils import atomic_write, atomic_write_text
 from sb3_hacl.plotting import plot_state_graph
 from sb3_hacl.policy import HierarchicalPolicy
 
@@ -160,7 +160,7 @@ def _keep_previous_metrics(out: str) -> None:
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
-    policy = HierarchicalPolicy.load(args.path)
+    policy = HierarchicalPolicy.load(args.path, trust=args.trust)
     env_id = args.env or policy.metadata.get("env_id")
     if not env_id:
         raise SystemExit("sb3-hacl: the agent does not say which env it was trained on; pass --env")
@@ -179,3 +179,38 @@ def evaluate_command(args: argparse.Namespace) -> int:
         + ("" if optimal is None else f", optimal policy: {optimal.optimal}")
     )
     return 0
+
+
+def upgrade_command(args: argparse.Namespace) -> int:
+    """Rewrite format-1 agent files as format 2, after checking that the new file acts the same."""
+    import io
+
+    for path in args.paths:
+        old = HierarchicalPolicy.load(path, trust=True)
+        stream = io.BytesIO()
+        old.save(stream)
+        new = HierarchicalPolicy.load(io.BytesIO(stream.getvalue()))
+        compared = _compare_actions(old, new)
+        data = stream.getvalue()
+        atomic_write(path, lambda out, data=data: out.write(data))
+        print(f"{path}: format 2 written; the same greedy actions on {compared} observations")
+    return 0
+
+
+def _compare_actions(old: HierarchicalPolicy, new: HierarchicalPolicy, n: int = 200) -> int:
+    """Greedy actions of both on ``n`` sampled task observations and graph positions; raises if any differ."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    space = old.task_observation_space
+    space.seed(0)
+    positions = old.graph.positions
+    observations = {
+        "observation": np.stack([space.sample() for _ in range(n)]),
+        "agent_position": positions[rng.integers(len(positions), size=n)],
+    }
+    first, _ = old.predict(observations)
+    second, _ = new.predict(observations)
+    if not np.array_equal(first, second):
+        raise SystemExit("sb3-hacl: the rewritten agent acts differently; the file is left as it was")
+    return n

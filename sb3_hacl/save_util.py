@@ -1,0 +1,424 @@
+"""
+Pickle-free saving of an SB3 algorithm and its replay buffer.
+
+SB3's own ``save`` writes every attribute it cannot put in JSON with cloudpickle, and its
+``load`` unpickles them: loading such a file runs whatever code the file says. Here an
+algorithm is saved as three parts that load without running anything:
+
+- a JSON description of its attributes (numbers, strings, lists, dicts, spaces, SB3's schedules,
+  classes *by name*),
+- its arrays as ``.npz`` (read with ``allow_pickle=False``),
+- its weights and optimizer states as a torch file (read with ``torch.load(weights_only=True)``).
+
+A class named in a file resolves only through :func:`known_classes` (SB3's and sb3-contrib's
+algorithms, policies, extractors, buffers, torch's activations and optimizers) or the classes the
+caller passes as ``custom_classes``; nothing is imported by a name read from a file unless the
+caller passes ``trust=True``. An attribute that has no pickle-free form (a lambda schedule, an
+action-noise object) is listed as *unsaved*; loading then needs it in ``custom_objects``.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import functools
+import importlib
+import io
+import json
+import pkgutil
+from collections.abc import Iterable
+from typing import Any, Optional
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
+
+#: modules whose classes a saved file may name (imported here, by this fixed list, never by a file)
+KNOWN_MODULES = (
+    "stable_baselines3",
+    "stable_baselines3.common.policies",
+    "stable_baselines3.common.torch_layers",
+    "stable_baselines3.common.buffers",
+    "stable_baselines3.common.noise",
+    "stable_baselines3.common.type_aliases",
+    "stable_baselines3.common.sb2_compat.rmsprop_tf_like",
+    "stable_baselines3.her",
+    "stable_baselines3.her.goal_selection_strategy",
+    "stable_baselines3.dqn.policies",
+    "stable_baselines3.sac.policies",
+    "stable_baselines3.td3.policies",
+    "torch.nn.modules.activation",
+    "torch.optim",
+    "sb3_contrib",
+    "sb3_contrib.common.recurrent.type_aliases",
+    "sb3_contrib.common.maskable.policies",
+    "sb3_contrib.common.recurrent.policies",
+)
+
+
+def class_name(cls: type) -> str:
+    """``"module:QualName"``, how a saved file names a class."""
+    return f"{cls.__module__}:{cls.__qualname__}"
+
+
+@functools.lru_cache(maxsize=1)
+def known_classes() -> dict[str, type]:
+    """
+    The classes a file may name without ``trust``: those of :data:`KNOWN_MODULES` (sb3-contrib's
+    only where it is installed) and each known algorithm's policy classes.
+    """
+    found: dict[str, type] = {}
+    for module_name in KNOWN_MODULES:
+        try:
+            module = importlib.import_module(module_name)
+        except ImportError:  # sb3-contrib is optional
+            continue
+        for value in vars(module).values():
+            if isinstance(value, type) and value.__module__.split(".")[0] in ("stable_baselines3", "sb3_contrib", "torch"):
+                found[class_name(value)] = value
+    for cls in list(found.values()):
+        if isinstance(cls, type) and issubclass(cls, BaseAlgorithm):
+            for policy in getattr(cls, "policy_aliases", {}).values():
+                found[class_name(policy)] = policy
+    return found
+
+
+def resolve_class(name: str, what: str, custom_classes: Iterable[type] = (), trust: bool = False, path: object = None) -> type:
+    """
+    The class a saved file names.
+
+    :param name: ``"module:QualName"``
+    :param what: what it is, for the error
+    :param custom_classes: classes the caller allows besides :func:`known_classes`
+    :param trust: import any module the name says (runs that module's code)
+    :param path: the file, for the error
+    :raises ValueError: if it is neither known nor allowed, or (with ``trust``) does not import
+    """
+    allowed = {**known_classes(), **{class_name(cls): cls for cls in custom_classes}}
+    if name in allowed:
+        return allowed[name]
+    where = f"{path}: " if path is not None else ""
+    if not trust:
+        raise ValueError(
+            f"{where}{what} {name!r} is not a known SB3/sb3-contrib class; pass it in custom_classes "
+            "(or trust=True / --trust to import the module the file names, which runs its code)"
+        )
+    try:
+        value = pkgutil.resolve_name(name)
+    except (ImportError, AttributeError, ValueError) as error:
+        raise ValueError(f"{where}{what} {name!r} cannot be imported: {error}") from None
+    if not isinstance(value, type):
+        raise ValueError(f"{where}{what} {name!r} is not a class")
+    return value
+
+
+class _Unsaveable(TypeError):
+    """A value with no pickle-free form."""
+
+
+class _Encoder:
+    """JSON for an algorithm's attributes; arrays and tensors go to side tables, referenced by key."""
+
+    def __init__(self, custom_classes: Iterable[type] = ()) -> None:
+        self.arrays: dict[str, np.ndarray] = {}
+        self.tensors: dict[str, torch.Tensor] = {}
+        self.classes = {cls: class_name(cls) for cls in (*known_classes().values(), *custom_classes)}
+
+    def encode(self, value: Any) -> Any:  # noqa: C901 - one branch per kind of value
+        if value is None or (isinstance(value, (bool, int, float, str)) and not isinstance(value, enum.Enum)):
+            return value
+        if isinstance(value, np.generic):
+            return {"__numpy__": value.item(), "dtype": str(value.dtype)}
+        if isinstance(value, np.ndarray):
+            if value.dtype == object:
+                raise _Unsaveable("an object array")
+            key = f"a{len(self.arrays)}"
+            self.arrays[key] = value
+            return {"__array__": key}
+        if isinstance(value, torch.Tensor):
+            key = f"t{len(self.tensors)}"
+            self.tensors[key] = value.detach().cpu()
+            return {"__tensor__": key}
+        if isinstance(value, spaces.Space):
+            return {"__space__": self._space(value)}
+        if isinstance(value, type):
+            if value not in self.classes:
+                raise _Unsaveable(f"the class {class_name(value)} (pass it in custom_classes)")
+            return {"__class__": self.classes[value]}
+        if isinstance(value, enum.Enum):
+            return {"__enum__": self.encode(type(value)), "value": self.encode(value.value)}
+        if isinstance(value, (FloatSchedule, ConstantSchedule, LinearSchedule)):
+            return {"__schedule__": type(value).__name__, "fields": self.encode(dict(vars(value)))}
+        if isinstance(value, tuple) and hasattr(value, "_fields"):  # a NamedTuple (TrainFreq, RNNStates)
+            return {"__namedtuple__": self.encode(type(value)), "values": [self.encode(item) for item in value]}
+        if isinstance(value, tuple):
+            return {"__tuple__": [self.encode(item) for item in value]}
+        if isinstance(value, collections.deque):
+            return {"__deque__": [self.encode(item) for item in value], "maxlen": value.maxlen}
+        if isinstance(value, list):
+            return [self.encode(item) for item in value]
+        if isinstance(value, dict):
+            if not all(isinstance(key, str) and not key.startswith("__") for key in value):
+                raise _Unsaveable("a dict whose keys are not plain strings")
+            return {key: self.encode(item) for key, item in value.items()}
+        raise _Unsaveable(f"a {type(value).__module__}.{type(value).__qualname__}")
+
+    def _space(self, space: spaces.Space) -> dict[str, Any]:
+        if isinstance(space, spaces.Box):
+            return {"type": "Box", "low": self.encode(space.low), "high": self.encode(space.high), "dtype": str(space.dtype)}
+        if isinstance(space, spaces.Discrete):
+            return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
+        if isinstance(space, spaces.MultiDiscrete):
+            return {"type": "MultiDiscrete", "nvec": self.encode(space.nvec), "start": self.encode(space.start)}
+        if isinstance(space, spaces.MultiBinary):
+            return {"type": "MultiBinary", "n": self.encode(space.n)}
+        if isinstance(space, spaces.Dict):
+            return {"type": "Dict", "spaces": [[key, self._space(sub)] for key, sub in space.spaces.items()]}
+        if isinstance(space, spaces.Tuple):
+            return {"type": "Tuple", "spaces": [self._space(sub) for sub in space.spaces]}
+        raise _Unsaveable(f"the space {space}")
+
+
+class _Decoder:
+    """The inverse of :class:`_Encoder`; classes resolve through :func:`resolve_class`."""
+
+    def __init__(
+        self,
+        arrays: dict[str, np.ndarray],
+        tensors: dict[str, torch.Tensor],
+        custom_classes: Iterable[type],
+        trust: bool,
+        path: object,
+    ) -> None:
+        self.arrays, self.tensors = arrays, tensors
+        self.custom_classes, self.trust, self.path = tuple(custom_classes), trust, path
+
+    def decode(self, value: Any) -> Any:
+        if isinstance(value, list):
+            return [self.decode(item) for item in value]
+        if not isinstance(value, dict):
+            return value
+        if "__numpy__" in value:
+            return np.dtype(value["dtype"]).type(value["__numpy__"])
+        if "__array__" in value:
+            return self._lookup(self.arrays, value["__array__"], "array")
+        if "__tensor__" in value:
+            return self._lookup(self.tensors, value["__tensor__"], "tensor")
+        if "__space__" in value:
+            return self._space(value["__space__"])
+        if "__class__" in value:
+            return resolve_class(value["__class__"], "class", self.custom_classes, self.trust, self.path)
+        if "__enum__" in value:
+            return self.decode(value["__enum__"])(self.decode(value["value"]))
+        if "__schedule__" in value:
+            return self._schedule(value["__schedule__"], self.decode(value["fields"]))
+        if "__namedtuple__" in value:
+            return self.decode(value["__namedtuple__"])(*self.decode(value["values"]))
+        if "__tuple__" in value:
+            return tuple(self.decode(item) for item in value["__tuple__"])
+        if "__deque__" in value:
+            return collections.deque(self.decode(value["__deque__"]), maxlen=value["maxlen"])
+        return {key: self.decode(item) for key, item in value.items()}
+
+    def _lookup(self, table: dict[str, Any], key: str, what: str) -> Any:
+        if key not in table:
+            raise ValueError(f"{self.path}: the executor's {what} {key!r} is missing")
+        return table[key]
+
+    def _schedule(self, kind: str, fields: dict[str, Any]) -> Any:
+        if kind == "ConstantSchedule":
+            return ConstantSchedule(fields["val"])
+        if kind == "LinearSchedule":
+            return LinearSchedule(fields["start"], fields["end"], fields["end_fraction"])
+        if kind == "FloatSchedule":
+            return FloatSchedule(fields["value_schedule"])
+        raise ValueError(f"{self.path}: unknown schedule {kind!r}")
+
+    def _space(self, value: dict[str, Any]) -> spaces.Space:
+        kind = value.get("type")
+        if kind == "Box":
+            return spaces.Box(self.decode(value["low"]), self.decode(value["high"]), dtype=np.dtype(value["dtype"]))
+        if kind == "Discrete":
+            return spaces.Discrete(value["n"], start=value.get("start", 0))
+        if kind == "MultiDiscrete":
+            return spaces.MultiDiscrete(self.decode(value["nvec"]), start=self.decode(value.get("start")))
+        if kind == "MultiBinary":
+            return spaces.MultiBinary(self.decode(value["n"]))
+        if kind == "Dict":
+            return spaces.Dict({key: self._space(sub) for key, sub in value["spaces"]})
+        if kind == "Tuple":
+            return spaces.Tuple([self._space(sub) for sub in value["spaces"]])
+        raise ValueError(f"{self.path}: unknown observation or action space {value!r}")
+
+
+EXECUTOR_FORMAT = "sb3-hacl/sb3-algorithm"
+EXECUTOR_FORMAT_VERSION = 1
+
+
+def algorithm_to_parts(model: BaseAlgorithm, custom_classes: Iterable[type] = ()) -> dict[str, bytes]:
+    """
+    ``model`` as the members of a pickle-free file: ``executor.json``, ``executor.npz`` and
+    ``executor.pt`` (its state dicts and torch variables, as SB3's ``save`` takes them).
+
+    :param custom_classes: classes the saved attributes may name besides :func:`known_classes`
+    """
+    encoder = _Encoder(custom_classes)
+    excluded = set(model._excluded_save_params())
+    data: dict[str, Any] = {}
+    unsaved: dict[str, str] = {}
+    for name, value in vars(model).items():
+        if name in excluded or isinstance(value, (torch.nn.Module, torch.optim.Optimizer)):
+            continue  # networks and optimizers: rebuilt by _setup_model, their states are in the state dicts
+        try:
+            data[name] = encoder.encode(value)
+        except _Unsaveable as error:
+            unsaved[name] = str(error)
+    state_dict_names, variable_names = model._get_torch_save_params()
+    weights = {
+        "state_dicts": {name: _attribute(model, name).state_dict() for name in state_dict_names},
+        "variables": {name: _attribute(model, name) for name in variable_names},
+        "tensors": encoder.tensors,
+    }
+    meta = {
+        "format": EXECUTOR_FORMAT,
+        "format_version": EXECUTOR_FORMAT_VERSION,
+        "class": class_name(type(model)),
+        "data": data,
+        "unsaved": unsaved,
+    }
+    arrays, pt = io.BytesIO(), io.BytesIO()
+    np.savez(arrays, **encoder.arrays)  # type: ignore[arg-type]
+    torch.save(weights, pt)
+    return {"executor.json": json.dumps(meta).encode("utf-8"), "executor.npz": arrays.getvalue(), "executor.pt": pt.getvalue()}
+
+
+def algorithm_from_parts(
+    parts: dict[str, bytes],
+    path: object,
+    device: str = "auto",
+    env: Any = None,
+    custom_objects: Optional[dict[str, Any]] = None,
+    custom_classes: Iterable[type] = (),
+    trust: bool = False,
+) -> BaseAlgorithm:
+    """
+    Rebuild an algorithm from :func:`algorithm_to_parts`'s members, as SB3's ``load`` does, with
+    no unpickling: ``torch.load(weights_only=True)``, ``np.load(allow_pickle=False)``.
+
+    :param path: the file, for the errors
+    :param env: the env to attach (needed to rebuild a ``HerReplayBuffer``; without one the
+        model predicts but has no replay buffer)
+    :param custom_objects: attributes to set instead of the saved ones (required for the unsaved ones)
+    :raises ValueError: on a corrupt part, an unknown class, or an unsaved attribute not in ``custom_objects``
+    """
+    custom_objects = dict(custom_objects or {})
+    try:
+        meta = json.loads(parts["executor.json"])
+        with np.load(io.BytesIO(parts["executor.npz"]), allow_pickle=False) as table:
+            arrays = {key: table[key] for key in table.files}
+        weights = torch.load(io.BytesIO(parts["executor.pt"]), weights_only=True, map_location="cpu")
+    except (KeyError, ValueError, OSError, EOFError, RuntimeError, TypeError) as error:
+        raise ValueError(f"{path}: the executor is not readable: {error}") from None
+    if not isinstance(meta, dict) or meta.get("format") != EXECUTOR_FORMAT or not isinstance(weights, dict):
+        raise ValueError(f"{path}: the executor is not an sb3-hacl executor (format {meta.get('format')!r})")
+    missing = sorted(set(meta.get("unsaved", {})) - set(custom_objects))
+    if missing:
+        details = ", ".join(f"{name} ({meta['unsaved'][name]})" for name in missing)
+        raise ValueError(f"{path}: the executor's {details} could not be saved without pickle; pass them in custom_objects")
+    cls = resolve_class(meta["class"], "executor class", custom_classes, trust, path)
+    if not issubclass(cls, BaseAlgorithm):
+        raise ValueError(f"{path}: executor class {meta['class']!r} is not an SB3 algorithm")
+    decoder = _Decoder(arrays, weights.get("tensors", {}), custom_classes, trust, path)
+    data = {name: decoder.decode(value) for name, value in meta["data"].items()}
+    data.update(custom_objects)
+    if env is not None:
+        env = cls._wrap_env(env, data.get("verbose", 0))
+        data["n_envs"] = env.num_envs
+        data["_last_obs"] = None  # the env starts anew (as SB3's load with an env)
+    model = cls(policy=data["policy_class"], env=env, device=device, _init_setup_model=False)  # type: ignore[call-arg]
+    model.__dict__.update(data)
+    _setup_without_buffer_env(model, env)
+    model.set_parameters(weights["state_dicts"], exact_match=True, device=device)
+    for name, value in weights.get("variables", {}).items():
+        if value is not None:
+            _set_attribute(model, f"{name}.data", value.data.to(model.device))
+    if model.use_sde:
+        model.policy.reset_noise()  # type: ignore[operator]
+    return model
+
+
+def _setup_without_buffer_env(model: BaseAlgorithm, env: Any) -> None:
+    """``model._setup_model()``; a HER buffer needs an env, so without one the model gets no buffer."""
+    from stable_baselines3 import HerReplayBuffer
+
+    buffer_class = getattr(model, "replay_buffer_class", None)
+    if env is None and isinstance(buffer_class, type) and issubclass(buffer_class, HerReplayBuffer):
+        model.replay_buffer = _NO_BUFFER  # type: ignore[attr-defined]
+        model._setup_model()
+        model.replay_buffer = None  # type: ignore[attr-defined]
+    else:
+        model._setup_model()
+
+
+_NO_BUFFER = object()
+
+
+def _attribute(obj: Any, dotted: str) -> Any:
+    return functools.reduce(getattr, dotted.split("."), obj)
+
+
+def _set_attribute(obj: Any, dotted: str, value: Any) -> None:
+    owner, _, last = dotted.rpartition(".")
+    setattr(_attribute(obj, owner) if owner else obj, last, value)
+
+
+# --- replay buffers -------------------------------------------------------------------------------------
+def replay_buffer_to_parts(buffer: ReplayBuffer) -> dict[str, bytes]:
+    """
+    A replay buffer's contents as ``replay_buffer.npz`` (its arrays; a Dict buffer's as
+    ``name/key``) and ``replay_buffer.json`` (its class and its position counters).
+    """
+    arrays: dict[str, np.ndarray] = {}
+    scalars: dict[str, Any] = {}
+    for name, value in vars(buffer).items():
+        if isinstance(value, np.ndarray) and value.dtype != object:
+            arrays[name] = value
+        elif isinstance(value, dict) and value and all(isinstance(item, np.ndarray) for item in value.values()):
+            arrays.update({f"{name}/{key}": item for key, item in value.items()})
+        elif isinstance(value, (bool, int, float)) and not isinstance(value, enum.Enum):
+            scalars[name] = value
+    stream = io.BytesIO()
+    np.savez(stream, **arrays)  # type: ignore[arg-type]
+    meta = {"class": class_name(type(buffer)), "scalars": scalars}
+    return {"replay_buffer.json": json.dumps(meta).encode("utf-8"), "replay_buffer.npz": stream.getvalue()}
+
+
+def load_replay_buffer_parts(buffer: ReplayBuffer, parts: dict[str, bytes], path: object) -> None:
+    """
+    Fill ``buffer`` (built by the model for the same spaces and size) with what
+    :func:`replay_buffer_to_parts` wrote, checking every array's shape and dtype.
+
+    :raises ValueError: on a corrupt part, another buffer class, or an array that does not fit
+    """
+    try:
+        meta = json.loads(parts["replay_buffer.json"])
+        with np.load(io.BytesIO(parts["replay_buffer.npz"]), allow_pickle=False) as table:
+            arrays = {key: table[key] for key in table.files}
+    except (KeyError, ValueError, OSError, EOFError) as error:
+        raise ValueError(f"{path}: the replay buffer is not readable: {error}") from None
+    if meta.get("class") != class_name(type(buffer)):
+        raise ValueError(f"{path}: the replay buffer is a {meta.get('class')}, the executor has a {class_name(type(buffer))}")
+    for key, array in arrays.items():
+        name, _, sub = key.partition("/")
+        current = getattr(buffer, name, None)
+        target = current.get(sub) if sub and isinstance(current, dict) else current
+        if not isinstance(target, np.ndarray) or target.shape != array.shape or target.dtype != array.dtype:
+            found = None if not isinstance(target, np.ndarray) else (target.shape, str(target.dtype))
+            raise ValueError(f"{path}: replay buffer array {key!r} is {array.shape} {array.dtype}, the executor's is {found}")
+        target[...] = array
+    for name, value in meta.get("scalars", {}).items():
+        if isinstance(getattr(buffer, name, None), (bool, int, float)):
+            setattr(buffer, name, type(getattr(buffer, name))(value))
