@@ -139,6 +139,8 @@ class HACLConfig:
             unknown = set(self.decision_budget) - {"base", "factor"}
             if unknown:
                 raise ValueError(f"decision_budget accepts keys 'base' and 'factor', got {sorted(unknown)}")
+            check_int("decision_budget['base']", self.decision_budget.get("base", 10_000), minimum=1)
+            check_float("decision_budget['factor']", self.decision_budget.get("factor", 2.0), minimum=0.0, min_inclusive=False)
         elif self.decision_budget is not None:
             check_int("decision_budget", self.decision_budget, minimum=1)
         check_int("max_targets", self.max_targets, minimum=1)

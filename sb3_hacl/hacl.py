@@ -135,6 +135,7 @@ class HACL:
         verbose: int = 0,
         tensorboard_log: Optional[str] = None,
     ) -> None:
+        check_int("seed", seed, minimum=0, maximum=2**32 - 1)  # numpy's and SB3's seeding range
         #: what a checkpoint needs to rebuild this run (see :mod:`sb3_hacl.checkpoint`)
         self.init_args: dict[str, Any] = {
             "env": env if isinstance(env, str) else None,

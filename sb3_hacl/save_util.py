@@ -254,6 +254,9 @@ class _Decoder:
         raise ValueError(f"{self.path}: unknown observation or action space {value!r}")
 
 
+#: attributes ``_setup_model`` computes again from others (the schedules from their settings)
+REBUILT = frozenset({"lr_schedule", "exploration_schedule", "batch_norm_stats", "batch_norm_stats_target"})
+
 EXECUTOR_FORMAT = "sb3-hacl/sb3-algorithm"
 EXECUTOR_FORMAT_VERSION = 1
 
@@ -266,7 +269,7 @@ def algorithm_to_parts(model: BaseAlgorithm, custom_classes: Iterable[type] = ()
     :param custom_classes: classes the saved attributes may name besides :func:`known_classes`
     """
     encoder = _Encoder(custom_classes)
-    excluded = set(model._excluded_save_params())
+    excluded = set(model._excluded_save_params()) | REBUILT
     data: dict[str, Any] = {}
     unsaved: dict[str, str] = {}
     for name, value in vars(model).items():

@@ -161,7 +161,7 @@ def test_flat_baselines_get_the_hacl_budget_unless_told(tmp_path, capsys):
     assert "chain/ppo/seed0 (budget 7,000)" in printed and "chain/hacl/seed0 (budget 5,000)" in printed
 
 
-def test_grid_command_runs_in_process_when_ray_is_not_installed(tmp_path, monkeypatch):
+def test_grid_command_runs_in_process_when_ray_is_not_installed(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError, as without the bench extra
     command = ["bench", "run", "--out", str(tmp_path), "--tasks", "chain", "--methods", "ppo", "--flat-seeds", "0"]
     command += ["--rule", "first-optimal"]
@@ -169,8 +169,11 @@ def test_grid_command_runs_in_process_when_ray_is_not_installed(tmp_path, monkey
     assert main(command) == 0
     cell = json.loads((tmp_path / "chain" / "ppo" / "seed0.json").read_text())
     assert cell["frames"] >= TINY["flat_budget"] and cell["curve"]
+    capsys.readouterr()
+    assert main([*command, "--address", "127.0.0.1:1"]) == 1
+    assert "address needs Ray" in capsys.readouterr().err
     with pytest.raises(ValueError, match="Ray"):
-        main([*command, "--address", "127.0.0.1:1"])
+        main(["--debug", *command, "--address", "127.0.0.1:1"])
 
 
 class _Clock:

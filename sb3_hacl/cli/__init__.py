@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
+import sys
 from collections.abc import Callable, Sequence
 from typing import Any, Optional
 
@@ -41,6 +43,15 @@ def _int_at_least(minimum: int) -> Callable[[str], int]:
 
 
 _positive_int = _int_at_least(1)
+
+
+def _seed(text: str) -> int:
+    value = _int_at_least(0)(text)
+    if value > 2**32 - 1:
+        raise argparse.ArgumentTypeError(f"a seed must be at most 2**32-1, got {value}")
+    return value
+
+
 _non_negative_int = _int_at_least(0)
 
 
@@ -59,6 +70,7 @@ def _param(text: str) -> tuple[str, Any]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sb3-hacl", description="Hierarchical Automatic Curriculum Learning for SB3")
     parser.add_argument("--version", action="version", version=f"sb3-hacl {sb3_hacl.__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error (default: one line)")
     commands = parser.add_subparsers(dest="command", required=True)
 
     delta = commands.add_parser(
@@ -85,12 +97,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     train = commands.add_parser(
         "train",
+        allow_abbrev=False,  # a resumed run must know exactly which flags were given
         help="train HACL on a task and save the agent, a state-graph picture and metrics",
         description="Train HACL (any SB3 executor) and write agent.zip, graph.png, metrics.csv and summary.json to --out.",
     )
     train.add_argument("--env", default="HACL/Maze15-v0", help="gymnasium id (default: HACL/Maze15-v0)")
     train.add_argument("--algo", default="ppo", choices=["ppo", "a2c", "dqn"], help="executor (default: ppo)")
-    train.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
+    train.add_argument("--seed", type=_seed, default=0, help="seed, 0 to 2**32-1 (default: 0)")
     train.add_argument(
         "--timesteps",
         type=_positive_int,
@@ -142,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--out", default=None, help="output folder (default: runs/<env>-<algo>-<seed>)")
     train.add_argument("--trust", action="store_true", help="with --resume: " + TRUST_HELP)
+    train.add_argument("--overwrite", action="store_true", help="replace the run already in --out (default: refuse)")
 
     bench = commands.add_parser("bench", help="the benchmark grid (Table 1 and ablations) and its report")
     bench_commands = bench.add_subparsers(dest="bench_command", required=True)
@@ -228,7 +242,33 @@ TRUST_HELP = (
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    args = build_parser().parse_args(argv)
+    """
+    The command line. An error prints one line (``sb3-hacl: ...``) and returns 1; ``--debug``
+    (or ``SB3_HACL_DEBUG=1``) raises it with its traceback instead.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "train":
+        args.given = given_flags(parser, "train", argv)
+    try:
+        return _run(args)
+    except (ValueError, TypeError, OSError, RuntimeError, KeyError) as error:
+        if args.debug or os.environ.get("SB3_HACL_DEBUG"):
+            raise
+        kind = "" if isinstance(error, (ValueError, FileNotFoundError)) else f"{type(error).__name__}: "
+        print(f"sb3-hacl: {kind}{error} (--debug shows the traceback)", file=sys.stderr)
+        return 1
+
+
+def given_flags(parser: argparse.ArgumentParser, command: str, argv: Sequence[str]) -> set[str]:
+    """The destinations of the options of ``command`` that ``argv`` gives explicitly."""
+    sub = next(action for action in parser._actions if isinstance(action, argparse._SubParsersAction)).choices[command]
+    tokens = {token.split("=", 1)[0] for token in argv if token.startswith("-")}
+    return {action.dest for action in sub._actions if tokens & set(action.option_strings) and action.dest != "help"}
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.command == "train" and not args.resume:
         args.timesteps = 1_000_000 if args.timesteps is None else args.timesteps
         args.vec_env = args.vec_env or "auto"

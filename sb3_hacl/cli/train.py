@@ -7,12 +7,14 @@ import json
 import os
 import sys
 import time
-from typing import Any
+from collections.abc import Callable
+from typing import IO, Any
 
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger
 
 from sb3_hacl.checkpoint import HACLCheckpointCallback
+from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
 from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
 from sb3_hacl.envs import make_task_env
@@ -41,9 +43,42 @@ TRAIN_ARGS_FILE = "train_args.json"
 CHECKPOINT_FILE = "checkpoint.zip"
 
 
+#: the flags a resumed run may change; the others are the run's own
+RUNTIME_FLAGS = frozenset({"timesteps", "threads", "vec_env", "checkpoint_freq", "no_progress_bar", "trust", "resume"})
+#: what train_args.json does not keep
+NOT_SAVED = ("given", "overwrite", "debug")
+
+
 def train_command(args: argparse.Namespace) -> int:
+    if args.resume and getattr(args, "overwrite", False):
+        raise SystemExit("sb3-hacl: --resume and --overwrite exclude each other")
     if args.resume:
-        args = _resumed_args(args)
+        changed = sorted(getattr(args, "given", set()) - RUNTIME_FLAGS)
+        if changed:
+            flags = ", ".join("--" + name.replace("_", "-") for name in changed)
+            raise SystemExit(
+                f"sb3-hacl: --resume {args.resume}: {flags} cannot change on resume (the run keeps its own); "
+                "drop them, or start a new run in another --out"
+            )
+    out = args.resume or args.out or os.path.join("runs", f"{args.env.replace('/', '_')}-{args.algo}-{args.seed}")
+    try:
+        with RunFolder(out) as folder:
+            if args.resume:
+                args = _resumed_args(args)
+            else:
+                existing = folder.holds_a_run()
+                if existing and not getattr(args, "overwrite", False):
+                    raise SystemExit(
+                        f"sb3-hacl: --out {out} holds another run ({', '.join(existing)}); "
+                        f"pass --resume {out} to continue it, or --overwrite to replace it"
+                    )
+                folder.clear()
+            return _train(args, out)
+    except FolderLocked as error:
+        raise SystemExit(f"sb3-hacl: {error}") from None
+
+
+def _train(args: argparse.Namespace, out: str) -> int:
     if args.threads:
         import torch
 
@@ -53,22 +88,23 @@ def train_command(args: argparse.Namespace) -> int:
     if config is None:
         raise SystemExit(f"sb3-hacl: no preset for {args.env}; pass --preset (one of sb3_hacl.config.PRESETS)")
     config = apply_ablation(config.replace(**parse_overrides(args.set)), args.ablation)
-    out = args.out or os.path.join("runs", f"{args.env.replace('/', '_')}-{args.algo}-{args.seed}")
-    os.makedirs(out, exist_ok=True)
     checkpoint = os.path.join(out, CHECKPOINT_FILE)
     solved_state: dict[str, Any] = {}
     if args.resume:
-        agent, extra = HACL.load_checkpoint(checkpoint, vec_env=args.vec_env)
+        agent, extra = _resume(args, checkpoint)
         solved_state = extra.get("solved", {})
         learner = agent.learner
         print(
             f"resumed from {checkpoint} at {agent.frames} frames: {learner.graph.n_macros} macro-states, "
             f"targets {learner.targets.targets}, stage {learner.targets.stage}, state {learner.fingerprint()}"
         )
-        _keep_previous_metrics(out)
+        cut_metrics(out, int(agent.model.num_timesteps))
     else:
         agent = HACL(args.env, algo=args.algo, config=config, n_envs=args.n_envs, vec_env=args.vec_env, seed=args.seed)
-        atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(vars(args), indent=1) + "\n")
+        args.run_id = new_run_id()
+        saved = {key: value for key, value in vars(args).items() if key not in NOT_SAVED}
+        atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(saved, indent=1) + "\n")
+        _seed_within_budget(agent, args.timesteps)
     agent.model.set_logger(Logger(out, [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]))
     solved = SolvedCallback(
         agent.callback,
@@ -79,9 +115,12 @@ def train_command(args: argparse.Namespace) -> int:
     )
     solved.load_state_dict(solved_state)
     callbacks: list[BaseCallback] = [solved]
+    run_id = getattr(args, "run_id", None)
     if args.checkpoint_freq:
         callbacks.append(
-            HACLCheckpointCallback(agent, checkpoint, args.checkpoint_freq, extra=lambda: {"solved": solved.state_dict()})
+            HACLCheckpointCallback(
+                agent, checkpoint, args.checkpoint_freq, extra=lambda: {"solved": solved.state_dict(), "run_id": run_id}
+            )
         )
     start = time.time()
     agent.learn(args.timesteps, callback=CallbackList(callbacks), progress_bar=not args.no_progress_bar)
@@ -128,6 +167,47 @@ def train_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, Any]]:
+    """The checkpointed run, checked against ``train_args.json``: same run id, same task, a budget left."""
+    agent, extra = HACL.load_checkpoint(checkpoint, trust=args.trust, vec_env=args.vec_env)
+    try:
+        expected, found = getattr(args, "run_id", None), extra.get("run_id")
+        if expected != found:
+            raise SystemExit(
+                f"sb3-hacl: --resume {args.out}: {TRAIN_ARGS_FILE} belongs to run {expected}, "
+                f"{CHECKPOINT_FILE} to run {found}: they come from different runs; resume neither, start anew"
+            )
+        saved = agent.init_args
+        for name in ("env", "algo", "seed", "n_envs"):
+            if saved.get(name) != getattr(args, name):
+                raise SystemExit(
+                    f"sb3-hacl: --resume {args.out}: {CHECKPOINT_FILE} is a run with {name}={saved.get(name)!r}, "
+                    f"{TRAIN_ARGS_FILE} says {getattr(args, name)!r}"
+                )
+        if args.timesteps <= agent.frames:
+            raise SystemExit(
+                f"sb3-hacl: --resume {args.out}: the run has done {agent.frames} frames, and --timesteps "
+                f"{args.timesteps} is not more; pass a larger --timesteps to train on"
+            )
+    except BaseException:
+        agent.close()
+        raise
+    return agent, extra
+
+
+def _seed_within_budget(agent: HACL, timesteps: int) -> None:
+    """Seed the graph now; refuse a budget the seeding uses up (it would save an untrained agent)."""
+    agent.seed_graph()
+    if agent.frames >= timesteps:
+        seeding = agent.frames
+        agent.close()
+        raise SystemExit(
+            f"sb3-hacl: --timesteps {timesteps} is used up by the graph seeding alone ({seeding} frames, "
+            f"seed_episodes={agent.config.seed_episodes}); pass a larger --timesteps, or fewer walks "
+            "with --set seed_episodes=N"
+        )
+
+
 def solved_rule(solved: SolvedCallback) -> str:
     return "stays-solved" if solved.stays_solved else "first-optimal"
 
@@ -144,19 +224,8 @@ def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:
         if getattr(args, runtime) is not None:
             saved[runtime] = getattr(args, runtime)
     saved["no_progress_bar"] = saved.get("no_progress_bar", False) or args.no_progress_bar
-    saved.update(out=folder, resume=folder)
+    saved.update(out=folder, resume=folder, trust=args.trust)
     return argparse.Namespace(**saved)
-
-
-def _keep_previous_metrics(out: str) -> None:
-    """A resumed run writes a new metrics.csv; the earlier one becomes metrics-part<k>.csv."""
-    current = os.path.join(out, "metrics.csv")
-    if not os.path.exists(current):
-        return
-    part = 1
-    while os.path.exists(os.path.join(out, f"metrics-part{part}.csv")):
-        part += 1
-    os.replace(current, os.path.join(out, f"metrics-part{part}.csv"))
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
@@ -191,10 +260,13 @@ def upgrade_command(args: argparse.Namespace) -> int:
         old.save(stream)
         new = HierarchicalPolicy.load(io.BytesIO(stream.getvalue()))
         compared = _compare_actions(old, new)
-        data = stream.getvalue()
-        atomic_write(path, lambda out, data=data: out.write(data))
+        atomic_write(path, _writer(stream.getvalue()))
         print(f"{path}: format 2 written; the same greedy actions on {compared} observations")
     return 0
+
+
+def _writer(data: bytes) -> Callable[[IO[bytes]], object]:
+    return lambda out: out.write(data)
 
 
 def _compare_actions(old: HierarchicalPolicy, new: HierarchicalPolicy, n: int = 200) -> int:

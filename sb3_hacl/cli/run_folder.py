@@ -1,0 +1,120 @@
+"""
+One run per output folder: ``sb3-hacl train`` holds an exclusive lock on ``--out`` for its whole
+life, refuses a folder that holds another run unless told to resume or overwrite it, and ties the
+folder's files to one run by a run id.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import uuid
+from types import TracebackType
+from typing import IO, Optional
+
+from sb3_hacl.io_utils import atomic_write_text
+
+LOCK_FILE = ".sb3-hacl.lock"
+#: the files of a run; a folder holding any of them holds a run
+RUN_FILES = ("train_args.json", "checkpoint.zip", "agent.zip", "summary.json", "metrics.csv", "graph.png")
+
+
+class FolderLocked(RuntimeError):
+    """Another process holds the folder's lock."""
+
+
+class RunFolder:
+    """
+    The exclusive lock of an output folder (``fcntl.flock`` on :data:`LOCK_FILE`, released by the
+    OS when the process ends, so a killed run never leaves a stale lock).
+
+    :param path: the folder (created if missing)
+    :raises FolderLocked: on entering, if another process holds the lock
+    """
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self._stream: Optional[IO[str]] = None
+
+    def __enter__(self) -> RunFolder:
+        os.makedirs(self.path, exist_ok=True)
+        stream = open(os.path.join(self.path, LOCK_FILE), "a+")
+        try:
+            _lock(stream)
+        except OSError:
+            stream.seek(0)
+            holder = stream.read().strip() or "another process"
+            stream.close()
+            raise FolderLocked(f"{self.path} is being written by another sb3-hacl run ({holder})") from None
+        stream.seek(0)
+        stream.truncate()
+        stream.write(f"pid {os.getpid()}")
+        stream.flush()
+        self._stream = stream
+        return self
+
+    def __exit__(
+        self, kind: Optional[type[BaseException]], error: Optional[BaseException], traceback: Optional[TracebackType]
+    ) -> None:
+        if self._stream is not None:
+            self._stream.close()  # closing releases the lock
+            self._stream = None
+
+    def holds_a_run(self) -> list[str]:
+        """The run files already in the folder."""
+        return [name for name in RUN_FILES if os.path.exists(os.path.join(self.path, name))]
+
+    def clear(self) -> None:
+        """Remove a previous run's files (``--overwrite``), the earlier metrics parts included."""
+        for name in os.listdir(self.path):
+            if name in RUN_FILES or (name.startswith("metrics-part") and name.endswith(".csv")):
+                os.unlink(os.path.join(self.path, name))
+
+
+def _lock(stream: IO[str]) -> None:
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        import msvcrt
+
+        msvcrt.locking(stream.fileno(), msvcrt.LK_NBLCK, 1)  # type: ignore[attr-defined]
+    else:
+        fcntl.flock(stream.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def new_run_id() -> str:
+    """The id that ties a folder's ``train_args.json`` and ``checkpoint.zip`` to one run."""
+    return uuid.uuid4().hex
+
+
+def cut_metrics(out: str, num_timesteps: int, step_column: str = "time/total_timesteps") -> Optional[str]:
+    """
+    Before a resume: ``metrics.csv`` becomes ``metrics-part<k>.csv`` holding only the rows logged
+    at or before the checkpoint's ``num_timesteps`` (the later ones are retrained, and logged
+    again by the resumed run). Returns the part's name, or ``None`` without a ``metrics.csv``.
+    """
+    current = os.path.join(out, "metrics.csv")
+    if not os.path.exists(current):
+        return None
+    with open(current, newline="") as stream:
+        rows = list(csv.reader(stream))
+    kept = rows[:1]
+    if rows and step_column in rows[0]:
+        column = rows[0].index(step_column)
+        for row in rows[1:]:
+            try:
+                step = float(row[column])
+            except (IndexError, ValueError):
+                continue  # a row torn by the kill
+            if step <= num_timesteps:
+                kept.append(row)
+    part = 1
+    while os.path.exists(os.path.join(out, f"metrics-part{part}.csv")):
+        part += 1
+    name = f"metrics-part{part}.csv"
+    text = io.StringIO()
+    csv.writer(text, lineterminator="\n").writerows(kept)
+    atomic_write_text(os.path.join(out, name), text.getvalue())
+    os.unlink(current)
+    return name
