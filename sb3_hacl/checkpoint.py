@@ -183,15 +183,6 @@ def restore_global_rng(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
 
 
-def describe_space(space: Any) -> str:
-    """A space in a few words: its kind, shape and dtype (a Box's bounds can fill a screen)."""
-    if hasattr(space, "spaces") and isinstance(space.spaces, dict):
-        return "Dict(" + ", ".join(f"{key}: {describe_space(sub)}" for key, sub in space.spaces.items()) + ")"
-    if type(space).__name__ == "Discrete":
-        return f"Discrete({space.n})"
-    return f"{type(space).__name__}(shape={getattr(space, 'shape', None)}, dtype={getattr(space, 'dtype', None)})"
-
-
 def save_checkpoint(
     agent: Any, path: PathLike, include_replay_buffer: bool = False, extra: Optional[dict[str, Any]] = None
 ) -> None:

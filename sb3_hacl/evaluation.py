@@ -48,9 +48,16 @@ def evaluate_agent(
     :param deterministic: greedy actions
     :param seed: seed of the first reset
     :param env_kwargs: keyword arguments of ``gym.make``
+    :raises ValueError: if the env's observation or action space is not the agent's
     :return: ``episodes``, ``mean_return``, ``std_return``, ``success_rate`` (NaN if the task reports none), ``mean_length``
     """
-    env = make_eval_env(make_task_env(env_id, **(env_kwargs or {})))
+    task = make_task_env(env_id, **(env_kwargs or {}))
+    try:
+        policy.check_spaces(task.observation_space, task.action_space, where=env_id)
+    except ValueError:
+        task.close()
+        raise
+    env = make_eval_env(task)
     env.reset(seed=seed)
     successes: list[bool] = []
 

@@ -289,10 +289,16 @@ class StateGraph:
         version = int(state.get("format_version", -1))
         if version != cls.FORMAT_VERSION:
             raise ValueError(f"state graph format version {version} is not supported (expected {cls.FORMAT_VERSION})")
-        graph = cls(float(state["delta"]), int(state["clip_length"]), int(state["max_macros"]))
-        positions = np.asarray(state["positions"], dtype=float)
-        edges = np.asarray(state["edges"], dtype=np.int64).reshape(-1, 2)
-        dim = int(state["position_dim"])
+        delta = _saved_scalar(state, "delta", float)
+        graph = cls(delta, _saved_scalar(state, "clip_length", int), _saved_scalar(state, "max_macros", int))
+        raw_positions, raw_edges = np.asarray(state["positions"]), np.asarray(state["edges"])
+        if raw_positions.size and raw_positions.dtype.kind not in "iuf":
+            raise ValueError(f"state graph positions must be real numbers, got dtype {raw_positions.dtype}")
+        if raw_edges.size and raw_edges.dtype.kind not in "iu":
+            raise ValueError(f"state graph edges must be integers, got dtype {raw_edges.dtype}")
+        positions = raw_positions.astype(float)
+        edges = raw_edges.astype(np.int64).reshape(-1, 2)
+        dim = _saved_scalar(state, "position_dim", int)
         if dim == -1:
             if len(positions) or len(edges):
                 raise ValueError("state graph without a position dimension must be empty")
@@ -366,3 +372,11 @@ class StateGraph:
 
     def __repr__(self) -> str:
         return f"StateGraph(delta={self.delta}, n_macros={self._n}, n_edges={self.n_edges}, max_macros={self.max_macros})"
+
+
+def _saved_scalar(state: dict[str, Any], key: str, kind: type) -> Any:
+    """One number of a saved graph, of the right kind (a 0-d array of a ``.npz`` too), or a ``ValueError`` naming it."""
+    value = np.asarray(state[key])
+    if value.ndim != 0 or value.dtype.kind not in ("iu" if kind is int else "iuf"):
+        raise ValueError(f"state graph {key} must be one {'integer' if kind is int else 'real number'}, got {state[key]!r}")
+    return kind(value)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import contextlib
 import inspect
 import io
+import os
+import warnings
 from collections.abc import Callable, Iterable
 from typing import Any, Optional, Union
 
@@ -22,7 +24,6 @@ from sb3_hacl.checkpoint import (
     capture_global_rng,
     capture_rng,
     checkpoint_policy,
-    describe_space,
     jsonable_init_args,
     load_replay_buffer,
     open_checkpoint,
@@ -36,7 +37,7 @@ from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import PathLike
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
-from sb3_hacl.save_util import replay_buffer_to_parts, resolve_class
+from sb3_hacl.save_util import describe_space, replay_buffer_to_parts, resolve_class
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers import make_hacl_env
 
@@ -254,9 +255,19 @@ class HACL:
             check_int("checkpoint_freq", checkpoint_freq, minimum=1)
             if self.init_args["env"] is None:
                 raise ValueError("checkpoint_path: only runs on a gymnasium id can be checkpointed (not an env factory)")
+            folder = os.path.dirname(os.path.abspath(checkpoint_path))
+            if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
+                raise ValueError(f"checkpoint_path {checkpoint_path!r}: the folder {folder} does not exist or is not writable")
+        trained_before = int(self.model.num_timesteps)
         self.seed_graph()
         remaining = total_frames - self.frames
         if remaining <= 0:
+            if trained_before == 0:
+                warnings.warn(
+                    f"learn({total_frames}): the graph seeding alone took {self.frames} frames, so the executor "
+                    f"was not trained; pass more frames, or lower config.seed_episodes ({self.config.seed_episodes})",
+                    stacklevel=2,
+                )
             return self
         extra: list[BaseCallback] = [] if callback is None else [callback]
         if checkpoint_path is not None:

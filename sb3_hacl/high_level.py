@@ -356,6 +356,12 @@ class HighLevel:
         learner.config = config
         learner.fixed_targets = config.fixed_targets is not None
         learner.targets.load_state_dict(state["targets"])
+        targets = learner.targets.targets
+        n_macros = learner.graph.n_macros
+        if len(targets) > config.max_targets or len(set(targets)) != len(targets):
+            raise ValueError(f"saved targets {targets} must be at most max_targets={config.max_targets} distinct macro-states")
+        if any(not 0 <= target < n_macros for target in targets):
+            raise ValueError(f"saved targets {targets} name macro-states the {n_macros}-macro graph does not have")
         for role, conductor_state in state["conductors"].items():
             learner.conductors[role].load_state_dict(conductor_state)
         learner.seed_frames = int(state["seed_frames"])

@@ -6,6 +6,7 @@ by name. Imports nothing of sb3_hacl (a moved name resolves on access).
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import os
@@ -22,24 +23,64 @@ PathLike = Union[str, "os.PathLike[str]"]
 def atomic_write(path: PathLike, write: Callable[[IO[bytes]], object]) -> None:
     """
     Call ``write(stream)`` on a temporary file beside ``path``, fsync it, then rename it over
-    ``path`` (``os.replace`` is atomic on POSIX and Windows).
+    ``path`` (``os.replace`` is atomic on POSIX and Windows). The file gets the permissions of
+    a plain ``open`` (``0o666`` less the umask), and temporary files that killed writers left
+    for ``path`` are removed first.
 
     :param path: the file to (re)write
     :param write: writes the whole content to the binary stream it is given
     """
     target = os.fspath(path)
     directory = os.path.dirname(os.path.abspath(target))
-    handle, temporary = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=os.path.basename(target))
+    remove_stale_temporaries(directory, os.path.basename(target))
+    handle, temporary = tempfile.mkstemp(dir=directory, prefix=f".tmp-{os.getpid()}-", suffix=os.path.basename(target))
     try:
         with os.fdopen(handle, "wb") as stream:
             write(stream)
             stream.flush()
+            if hasattr(os, "fchmod"):  # mkstemp makes 0o600 files
+                os.fchmod(stream.fileno(), 0o666 & ~_umask())
             os.fsync(stream.fileno())
         os.replace(temporary, target)
     except BaseException:
         if os.path.exists(temporary):
             os.unlink(temporary)
         raise
+
+
+def remove_stale_temporaries(directory: str, name: str) -> list[str]:
+    """
+    Remove the ``.tmp-<pid>-*<name>`` files of :func:`atomic_write` in ``directory`` whose
+    writer process is gone (a kill mid-write leaves one). Returns the removed names.
+    """
+    removed = []
+    for entry in os.listdir(directory):
+        if not (entry.startswith(".tmp-") and entry.endswith(name)):
+            continue
+        pid_text = entry[len(".tmp-") :].split("-", 1)[0]
+        if pid_text.isdigit() and not _alive(int(pid_text)):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(os.path.join(directory, entry))
+                removed.append(entry)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OSError):
+        return True  # exists (another user's), or cannot tell: keep its file
+    return True
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_text(path: PathLike, text: str) -> None:

@@ -19,7 +19,7 @@ from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, HighLevel
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
 from sb3_hacl.options import OptionState, advance, decide, end_option, subgoal_point
-from sb3_hacl.save_util import algorithm_from_parts, algorithm_to_parts, class_name, resolve_class
+from sb3_hacl.save_util import algorithm_from_parts, algorithm_to_parts, class_name, describe_space, resolve_class
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 
@@ -381,11 +381,14 @@ class HierarchicalPolicy:
         """
         if observation_space != self.task_observation_space:
             raise ValueError(
-                f"{where} has observation space {observation_space}, "
-                f"but this agent was trained on {self.task_observation_space}"
+                f"{where} has observation space {describe_space(observation_space)}, "
+                f"but this agent was trained on {describe_space(self.task_observation_space)}"
             )
         if action_space != self.executor.action_space:
-            raise ValueError(f"{where} has action space {action_space}, but this agent acts in {self.executor.action_space}")
+            raise ValueError(
+                f"{where} has action space {describe_space(action_space)}, "
+                f"but this agent acts in {describe_space(self.executor.action_space)}"
+            )
 
     @property
     def graph(self) -> StateGraph:

@@ -25,6 +25,7 @@ import functools
 import importlib
 import io
 import json
+import pickle  # only for the error torch.load(weights_only=True) raises on a bad file
 import pkgutil
 from collections.abc import Iterable
 from typing import Any, Optional
@@ -57,6 +58,15 @@ KNOWN_MODULES = (
     "sb3_contrib.common.maskable.policies",
     "sb3_contrib.common.recurrent.policies",
 )
+
+
+def describe_space(space: Any) -> str:
+    """A space in a few words: its kind, shape and dtype (a Box's bounds can fill a screen)."""
+    if hasattr(space, "spaces") and isinstance(space.spaces, dict):
+        return "Dict(" + ", ".join(f"{key}: {describe_space(sub)}" for key, sub in space.spaces.items()) + ")"
+    if type(space).__name__ == "Discrete":
+        return f"Discrete({space.n})"
+    return f"{type(space).__name__}(shape={getattr(space, 'shape', None)}, dtype={getattr(space, 'dtype', None)})"
 
 
 def class_name(cls: type) -> str:
@@ -323,8 +333,8 @@ def algorithm_from_parts(
         with np.load(io.BytesIO(parts["executor.npz"]), allow_pickle=False) as table:
             arrays = {key: table[key] for key in table.files}
         weights = torch.load(io.BytesIO(parts["executor.pt"]), weights_only=True, map_location="cpu")
-    except (KeyError, ValueError, OSError, EOFError, RuntimeError, TypeError) as error:
-        raise ValueError(f"{path}: the executor is not readable: {error}") from None
+    except (KeyError, ValueError, OSError, EOFError, RuntimeError, TypeError, pickle.UnpicklingError) as error:
+        raise ValueError(f"{path}: the executor is not readable: {type(error).__name__}: {error}") from None
     if not isinstance(meta, dict) or meta.get("format") != EXECUTOR_FORMAT or not isinstance(weights, dict):
         raise ValueError(f"{path}: the executor is not an sb3-hacl executor (format {meta.get('format')!r})")
     missing = sorted(set(meta.get("unsaved", {})) - set(custom_objects))
@@ -335,8 +345,19 @@ def algorithm_from_parts(
     if not issubclass(cls, BaseAlgorithm):
         raise ValueError(f"{path}: executor class {meta['class']!r} is not an SB3 algorithm")
     decoder = _Decoder(arrays, weights.get("tensors", {}), custom_classes, trust, path)
-    data = {name: decoder.decode(value) for name, value in meta["data"].items()}
+    try:
+        data = {name: decoder.decode(value) for name, value in meta["data"].items()}
+    except (KeyError, TypeError, AttributeError) as error:
+        raise ValueError(f"{path}: the executor's attributes are malformed: {error!r}") from None
     data.update(custom_objects)
+    try:
+        return _rebuild(cls, data, weights, device, env)
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, AssertionError) as error:
+        raise ValueError(f"{path}: the executor cannot be rebuilt from its file: {type(error).__name__}: {error}") from None
+
+
+def _rebuild(cls: type[BaseAlgorithm], data: dict[str, Any], weights: dict[str, Any], device: str, env: Any) -> BaseAlgorithm:
+    """SB3's ``load``, from decoded attributes and weights."""
     if env is not None:
         env = cls._wrap_env(env, data.get("verbose", 0))
         data["n_envs"] = env.num_envs

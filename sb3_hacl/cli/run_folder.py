@@ -103,6 +103,8 @@ def cut_metrics(out: str, num_timesteps: int, step_column: str = "time/total_tim
     if rows and step_column in rows[0]:
         column = rows[0].index(step_column)
         for row in rows[1:]:
+            if len(row) != len(rows[0]):
+                continue  # a row torn by the kill
             try:
                 step = float(row[column])
             except (IndexError, ValueError):

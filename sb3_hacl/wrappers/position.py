@@ -60,6 +60,13 @@ class AgentPositionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordCons
         finite = all(map(math.isfinite, values)) if values is not None else bool(np.isfinite(position).all())
         if position.size == 0 or not finite:
             raise ValueError(f"the agent position {position!r} is not a finite, non-empty vector")
+        if self._position_dim is None:
+            self._position_dim = position.size
+        elif position.size != self._position_dim:
+            raise ValueError(
+                f"the position function returned a position of dimension {position.size} after ones of dimension "
+                f"{self._position_dim}: a position function must always return the same number of values"
+            )
         return position
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
