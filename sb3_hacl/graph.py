@@ -351,7 +351,10 @@ class StateGraph:
         if missing:
             raise ValueError(f"{os.fspath(path)} is not an sb3-hacl state graph (missing {sorted(missing)})")
         state["format"] = str(state["format"])
-        return cls.from_state_dict(state)
+        try:
+            return cls.from_state_dict(state)
+        except (ValueError, TypeError) as error:
+            raise ValueError(f"{os.fspath(path)}: {error}") from None
 
     def copy(self) -> StateGraph:
         return StateGraph.from_state_dict(self.state_dict())

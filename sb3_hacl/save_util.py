@@ -27,6 +27,7 @@ import io
 import json
 import pickle  # only for the error torch.load(weights_only=True) raises on a bad file
 import pkgutil
+import zipfile
 from collections.abc import Iterable
 from typing import Any, Optional
 
@@ -267,6 +268,9 @@ class _Decoder:
 #: attributes ``_setup_model`` computes again from others (the schedules from their settings)
 REBUILT = frozenset({"lr_schedule", "exploration_schedule", "batch_norm_stats", "batch_norm_stats_target"})
 
+#: what reading a damaged JSON, npz or torch member raises (JSONDecodeError is a ValueError)
+_READ_ERRORS = (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile)
+
 EXECUTOR_FORMAT = "sb3-hacl/sb3-algorithm"
 EXECUTOR_FORMAT_VERSION = 1
 
@@ -333,10 +337,23 @@ def algorithm_from_parts(
         with np.load(io.BytesIO(parts["executor.npz"]), allow_pickle=False) as table:
             arrays = {key: table[key] for key in table.files}
         weights = torch.load(io.BytesIO(parts["executor.pt"]), weights_only=True, map_location="cpu")
-    except (KeyError, ValueError, OSError, EOFError, RuntimeError, TypeError, pickle.UnpicklingError) as error:
+    except (
+        KeyError,
+        ValueError,
+        OSError,
+        EOFError,
+        RuntimeError,
+        TypeError,
+        pickle.UnpicklingError,
+        zipfile.BadZipFile,
+    ) as error:
         raise ValueError(f"{path}: the executor is not readable: {type(error).__name__}: {error}") from None
     if not isinstance(meta, dict) or meta.get("format") != EXECUTOR_FORMAT or not isinstance(weights, dict):
-        raise ValueError(f"{path}: the executor is not an sb3-hacl executor (format {meta.get('format')!r})")
+        found = meta.get("format") if isinstance(meta, dict) else None
+        raise ValueError(f"{path}: the executor is not an sb3-hacl executor (format {found!r})")
+    lacking = [key for key in ("class", "data") if key not in meta] + [key for key in ("state_dicts",) if key not in weights]
+    if lacking or not isinstance(meta["data"], dict) or "policy_class" not in meta["data"]:
+        raise ValueError(f"{path}: the executor's description is incomplete (it lacks {lacking or ['data.policy_class']})")
     missing = sorted(set(meta.get("unsaved", {})) - set(custom_objects))
     if missing:
         details = ", ".join(f"{name} ({meta['unsaved'][name]})" for name in missing)
@@ -431,7 +448,7 @@ def load_replay_buffer_parts(buffer: ReplayBuffer, parts: dict[str, bytes], path
         meta = json.loads(parts["replay_buffer.json"])
         with np.load(io.BytesIO(parts["replay_buffer.npz"]), allow_pickle=False) as table:
             arrays = {key: table[key] for key in table.files}
-    except (KeyError, ValueError, OSError, EOFError) as error:
+    except _READ_ERRORS as error:
         raise ValueError(f"{path}: the replay buffer is not readable: {error}") from None
     if meta.get("class") != class_name(type(buffer)):
         raise ValueError(f"{path}: the replay buffer is a {meta.get('class')}, the executor has a {class_name(type(buffer))}")
