@@ -182,12 +182,19 @@ class HierarchicalPolicy:
         state: Optional[tuple[np.ndarray, ...]] = None,
         episode_start: Optional[np.ndarray] = None,
         deterministic: bool = True,
+        goal: Optional[np.ndarray] = None,
     ) -> tuple[np.ndarray, OptionStates]:
         """
         :param observation: ``{"observation": ..., "agent_position": ...}`` (batched or single)
         :param state: the :class:`OptionStates` returned by the previous call (``None`` at the start)
         :param episode_start: which envs start a new episode (their option state is reset)
         :param deterministic: greedy conductor and executor (the default, as for evaluation)
+        :param goal: go somewhere else than the task's goal: a position (one for all envs, or one
+            per env). The high level then plans over the state graph's transitions to the
+            macro-state nearest it, and gives the executor the first target on that path (or the
+            macro-state itself) as each option's subgoal; the conductor is not asked.
+            The agent is led to that macro-state, i.e. to within the graph's resolution of ``goal``;
+            an option under way when the goal changes ends as usual before the next one heads there
         :return: the actions and the new state
         """
         if not isinstance(observation, dict) or "agent_position" not in observation:
@@ -198,10 +205,12 @@ class HierarchicalPolicy:
         raw_batch = np.asarray(observation["observation"])[None] if single else np.asarray(observation["observation"])
         options = self._options_at_start(state, episode_start, len(positions))
         nearest, _ = self.learner.graph.nearest(positions)
+        destinations = self._goal_macros(goal, len(positions))
         desired, achieved = [], []
         for i in range(len(positions)):
-            goal, agent = self._step_option(options, i, int(nearest[i]), positions[i], deterministic)
-            desired.append(goal)
+            destination = None if destinations is None else int(destinations[i])
+            subgoal, agent = self._step_option(options, i, int(nearest[i]), positions[i], deterministic, destination)
+            desired.append(subgoal)
             achieved.append(agent)
         executor_obs = self._layout.make_batch(
             self._task_view(raw_batch, options, positions), np.stack(desired), np.stack(achieved)
@@ -218,12 +227,31 @@ class HierarchicalPolicy:
             options[starts] = self.initial_state(int(starts.sum())).as_array()
         return options
 
+    def _goal_macros(self, goal: Optional[np.ndarray], n_envs: int) -> Optional[np.ndarray]:
+        """Each env's destination macro-state for ``goal`` (``None`` without one)."""
+        if goal is None:
+            return None
+        goals = np.asarray(goal, dtype=float)
+        dim = int(self.learner.graph.position_dim or 0)
+        if goals.ndim == 1 and goals.shape == (dim,):
+            goals = np.broadcast_to(goals, (n_envs, dim))
+        if goals.shape != (n_envs, dim) or not np.all(np.isfinite(goals)):
+            raise ValueError(f"goal must be a finite position of dimension {dim} (or one per env), got shape {np.shape(goal)}")
+        return self.learner.graph.nearest(goals)[0]
+
     def _step_option(
-        self, options: np.ndarray, i: int, nearest: int, position: np.ndarray, deterministic: bool
+        self,
+        options: np.ndarray,
+        i: int,
+        nearest: int,
+        position: np.ndarray,
+        deterministic: bool,
+        destination: Optional[int] = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """
-        Env ``i``'s option after its last step (ended? then HC-exploit decides again), written back
-        into ``options``; returns the executor's goal pair for this step.
+        Env ``i``'s option after its last step (ended? then HC-exploit decides again, or the
+        planner heads for ``destination``), written back into ``options``; returns the
+        executor's goal pair for this step.
         """
         row = options[i]
         option = OptionState(
@@ -236,7 +264,10 @@ class HierarchicalPolicy:
             if reached or exceeded:
                 option.subgoal, option.subgoal_macro = None, -1
         if option.subgoal_macro == -1:
-            decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=nearest, position=position)
+            if destination is None:
+                decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=nearest, position=position)
+            else:
+                self._head_for(option, nearest, destination)
         goal, agent = self.encoder.encode(self.learner, option.subgoal_macro, position, nearest)
         options[i] = (
             option.previous,
@@ -245,6 +276,13 @@ class HierarchicalPolicy:
             option.steps + 1,
         )
         return goal, agent
+
+    def _head_for(self, option: OptionState, nearest: int, destination: int) -> None:
+        """A new option towards ``destination``: the first target on a shortest graph path, or the destination."""
+        hop = self.learner.next_on_path(nearest, destination)
+        macro = destination if hop < 0 else hop  # no known path: aim straight at it
+        option.steps = 0
+        option.subgoal, option.subgoal_macro, option.planned = self.learner.slot_of(macro), macro, True
 
     def _task_view(self, raw_batch: np.ndarray, options: np.ndarray, positions: np.ndarray) -> np.ndarray:
         """The task observations as the executor saw them in training (a task family's view, e.g. a painted frame)."""

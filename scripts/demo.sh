@@ -6,5 +6,5 @@
 set -euo pipefail
 source "$(dirname "$0")/_venv.sh"
 "$VENV/bin/sb3-hacl" train --env HACL/Maze15-v0 --preset maze15-plan --algo ppo --seed 0 --timesteps 2000000 \
-    --stop-on-solve --threads 1 --no-progress-bar --out demo_out
+    --stop-on-solve --threads 1 --no-progress-bar --out demo_out --overwrite
 "$VENV/bin/sb3-hacl" evaluate demo_out/agent.zip --episodes 20

@@ -45,40 +45,56 @@ def _steps(path: Path) -> list[float]:
         return [float(row["time/total_timesteps"]) for row in csv.DictReader(stream) if row.get("time/total_timesteps")]
 
 
-def kill_and_resume(out: Path, seed: int, rng: random.Random, timesteps: int = 20_000) -> dict[str, Any]:
+def kill_and_resume(out: Path, seed: int, rng: random.Random, long: bool = True) -> dict[str, Any]:
     """
-    Start a run, SIGKILL it after a random delay, resume it to its budget, and check the result:
-    exit 0, the full budget, a loadable agent, no stale temporary files, metrics that do not overlap.
+    Start a run, SIGKILL it after a random delay, resume it, and check the result: exit 0, the
+    budget reached, a loadable agent, no stale temporary files, metrics that do not overlap.
+
+    :param long: a 400k-frame run, killed mid-training and resumed to 4,000 frames past its
+        checkpoint; else a 20k-frame run, which the kill may catch in training, in its final
+        evaluation or already finished, resumed to its own budget
     """
     from sb3_hacl.checkpoint import read_checkpoint
     from sb3_hacl.policy import HierarchicalPolicy
 
-    process = subprocess.Popen(_train(out, timesteps, seed), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    budget = 400_000 if long else 20_000
+    process = subprocess.Popen(_train(out, budget, seed), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     delay = rng.uniform(4.0, 24.0)
     time.sleep(delay)
     finished_first = process.poll() is not None
     process.send_signal(signal.SIGKILL)
     process.wait()
     temporaries = [name for name in os.listdir(out) if name.startswith(".tmp-")] if out.exists() else []
-    record: dict[str, Any] = {"seed": seed, "delay_s": round(delay, 2), "finished_before_kill": finished_first}
+    record: dict[str, Any] = {
+        "seed": seed,
+        "budget": budget,
+        "delay_s": round(delay, 2),
+        "finished_before_kill": finished_first,
+    }
     record["mid_write"] = bool(temporaries)
     checkpoint = out / "checkpoint.zip"
+    target = budget
+    if finished_first and (out / "summary.json").exists():
+        record.update(checkpoint_frames=read_checkpoint(checkpoint)[0]["frames"], resumed=False, ok=True, problems=[])
+        return record
     if checkpoint.exists():
-        record["checkpoint_frames"] = read_checkpoint(checkpoint)[0]["frames"]  # whole, whatever the moment
+        frames = read_checkpoint(checkpoint)[0]["frames"]  # whole, whatever the moment of the kill
+        record["checkpoint_frames"] = frames
         command = [*CLI, "train", "--resume", str(out), "--no-progress-bar", "--threads", "1"]
+        if long:
+            target = frames + 4000
+            command += ["--timesteps", str(target)]
     else:  # killed before the first checkpoint: nothing to resume, the folder is started again
         record["checkpoint_frames"] = None
-        command = _train(out, timesteps, seed, "--overwrite")
-    if finished_first and (out / "summary.json").exists():
-        record.update(resumed=False, ok=True)
-        return record
+        target = 12_000
+        command = _train(out, target, seed, "--overwrite")
     result = subprocess.run(command, capture_output=True, text=True, timeout=600)
     summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}
     problems = []
     if result.returncode != 0:
-        problems.append(f"exit {result.returncode}: {result.stderr[-500:]}")
-    if summary.get("frames", 0) < timesteps:
-        problems.append(f"frames {summary.get('frames')} < {timesteps}")
+        problems.append(f"exit {result.returncode}: {result.stderr.strip().splitlines()[-1:] if result.stderr else ''}")
+    if summary.get("frames", 0) < min(target, budget):
+        problems.append(f"frames {summary.get('frames')} < {target}")
     try:
         HierarchicalPolicy.load(out / "agent.zip")
     except (OSError, ValueError) as error:
@@ -220,7 +236,7 @@ def _saved_files(folder: Path) -> None:
 def run(kills: int, seed: int = 0, workdir: Path | None = None) -> dict[str, Any]:
     rng = random.Random(seed)
     root = Path(workdir or tempfile.mkdtemp(prefix="sb3-hacl-faults-"))
-    records = [kill_and_resume(root / f"kill{i}", seed=i, rng=rng) for i in range(kills)]
+    records = [kill_and_resume(root / f"kill{i}", seed=i, rng=rng, long=i % 2 == 0) for i in range(kills)]
     writers = two_writers(root / "writers")
     files = root / "files"
     files.mkdir(exist_ok=True)
@@ -236,6 +252,7 @@ def run(kills: int, seed: int = 0, workdir: Path | None = None) -> dict[str, Any
         "kills": kills,
         "kills_mid_write": sum(record["mid_write"] for record in records),
         "kills_before_first_checkpoint": sum(record["checkpoint_frames"] is None for record in records),
+        "kills_after_the_run_finished": sum(record["finished_before_kill"] for record in records),
         "kills_survived": kills - lost,
         "runs_lost": lost,
         "two_writers": writers,

@@ -3,7 +3,9 @@ Memory over a long run: HACL+PPO on Maze20, the resident set size (current and p
 size of every growing container when the executor has taken the given numbers of steps (the
 graph's seeding frames come on top), as JSON.
 
-    .venv/bin/python scripts/memory_check.py --steps 100000 1000000 --seed 0
+    .venv/bin/python scripts/memory_check.py --steps 100000 1000000 --seed 0 --out docs/results/memory.json
+
+Without --out it only prints, so a trial run never overwrites the committed result.
 """
 
 from __future__ import annotations
@@ -74,7 +76,9 @@ def main() -> None:
     parser.add_argument("--env", default="HACL/Maze20-v0")
     parser.add_argument("--steps", type=int, nargs="+", default=[100_000, 1_000_000])
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "memory.json"))
+    parser.add_argument(
+        "--out", default=None, help="JSON to write (default: print only; the committed one is docs/results/memory.json)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     agent = HACL(args.env, algo="ppo", seed=args.seed)
@@ -93,8 +97,9 @@ def main() -> None:
         "sb3_hacl": sb3_hacl.__version__,
         "date": time.strftime("%Y-%m-%d %H:%M"),
     }
-    os.makedirs(os.path.dirname(args.out), exist_ok=True)
-    atomic_write_text(args.out, json.dumps(result, indent=1))
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        atomic_write_text(args.out, json.dumps(result, indent=1))
     print(json.dumps(result, indent=1))
 
 

@@ -269,3 +269,22 @@ def test_a_full_disk_keeps_the_previous_checkpoint(files, tmp_path, monkeypatch,
         agent.close()
     assert read_checkpoint(path)[0]["frames"] == read_checkpoint(files / "checkpoint.zip")[0]["frames"]
     assert [name for name in os.listdir(tmp_path) if name.startswith(".tmp-")] == []
+
+
+def test_memory_check_without_out_only_prints(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[1] / "docs" / "results" / "memory.json"
+    before = committed.read_bytes()
+    script = Path(__file__).resolve().parents[1] / "scripts" / "memory_check.py"
+    result = subprocess.run(
+        [sys.executable, str(script), "--steps", "256", "--env", "HACL/Maze15-v0"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert json.loads(result.stdout)["command"]
+    assert committed.read_bytes() == before and list(tmp_path.iterdir()) == []

@@ -231,3 +231,23 @@ def test_an_explorer_drawn_to_where_it_stands_probes_instead_of_a_free_subgoal()
     state = OptionState(previous=learner.config.max_targets)
     decide(learner, EXPLORE, state, np.random.default_rng(0), deterministic=False, nearest=3, position=np.array([6.0, 0.0]))
     assert state.target == 3 and state.subgoal_macro == PROBE
+
+
+def test_a_goal_position_makes_the_planner_head_for_its_macro_state():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    learner = corridor_learner()  # no reward seen: without a goal, the conductor would decide
+    venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
+    model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
+    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    at_start = {"observation": 8 * 1 + 1, "agent_position": np.array([1.0, 1.0])}
+    # targets are macro-states 0 and 2 (x = 1 and 5); macro-state 1 is x = 3, 3 is x = 7
+    _, state = policy.predict(at_start, goal=np.array([3.0, 1.0]))
+    assert state.subgoal_macro.tolist() == [1] and state.subgoal.tolist() == [-1]  # the destination, not a target
+    _, state = policy.predict(at_start, goal=np.array([7.2, 0.9]))  # nearest macro-state 3: via the target at x = 5
+    assert state.subgoal_macro.tolist() == [2] and state.subgoal.tolist() == [learner.slot_of(2)]
+    _, state = policy.predict(at_start, goal=np.array([[3.0, 1.0], [7.0, 1.0]])[:1])
+    assert state.subgoal_macro.tolist() == [1]
+    with pytest.raises(ValueError, match="goal must be a finite position of dimension 2"):
+        policy.predict(at_start, goal=np.array([1.0, 2.0, 3.0]))

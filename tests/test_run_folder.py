@@ -12,6 +12,7 @@ import pytest
 
 from sb3_hacl.cli import main
 from sb3_hacl.cli.run_folder import LOCK_FILE, FolderLocked, RunFolder, cut_metrics
+from sb3_hacl.policy import HierarchicalPolicy
 
 #: a train command that takes a few seconds: 10 seeding walks, 3 envs, tiny final evaluation
 QUICK = [
@@ -120,8 +121,21 @@ def test_resume_refuses_a_budget_already_spent(finished_run):
     done = json.loads((finished_run / "summary.json").read_text())["frames"]
     with pytest.raises(SystemExit, match=f"the run has done {done} frames, and --timesteps 1000 is not more"):
         main(["train", "--resume", str(finished_run), "--timesteps", "1000"])
-    with pytest.raises(SystemExit, match="is not more"):  # its own budget, reached
+    with pytest.raises(SystemExit, match="the run is finished"):  # its own budget, reached, and summarised
         main(["train", "--resume", str(finished_run)])
+
+
+def test_a_run_killed_after_its_last_checkpoint_is_finished_by_resume(finished_run, tmp_path):
+    out = tmp_path / "unfinished"
+    shutil.copytree(finished_run, out)
+    (out / "summary.json").unlink()  # killed during the final evaluation
+    (out / "agent.zip").unlink()
+    assert main(["train", "--resume", str(out), "--no-progress-bar"]) == 0
+    assert (
+        json.loads((out / "summary.json").read_text())["frames"]
+        == json.loads((finished_run / "summary.json").read_text())["frames"]
+    )
+    assert HierarchicalPolicy.load(out / "agent.zip").learner.ready
 
 
 def test_metrics_after_a_resume_do_not_overlap(finished_run, tmp_path):

@@ -259,3 +259,21 @@ def test_a_pickled_replay_buffer_of_format_1_is_refused_without_trust(tmp_path):
     with pytest.raises(ValueError, match="its replay buffer is pickled"):
         HACL.load_checkpoint(tmp_path / "planted.zip")
     assert not marker.exists()
+
+
+def test_a_format_1_checkpoint_is_refused_without_trust(tmp_path):
+    agent = small_hacl(n_envs=2)
+    agent.learn(1_000)
+    agent.save_checkpoint(tmp_path / "ck.zip")
+    agent.close()
+    members = {}
+    with zipfile.ZipFile(tmp_path / "ck.zip") as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    meta = json.loads(members["checkpoint.json"])
+    meta["format_version"] = 1
+    members["checkpoint.json"] = json.dumps(meta).encode()
+    with zipfile.ZipFile(tmp_path / "old.zip", "w") as archive:
+        for name, content in members.items():
+            archive.writestr(name, content)
+    with pytest.raises(ValueError, match=r"old\.zip is an sb3-hacl checkpoint of format 1: .* pickled"):
+        HACL.load_checkpoint(tmp_path / "old.zip")

@@ -185,10 +185,18 @@ def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, 
                     f"{TRAIN_ARGS_FILE} says {getattr(args, name)!r}"
                 )
         if args.timesteps <= agent.frames:
-            raise SystemExit(
-                f"sb3-hacl: --resume {args.out}: the run has done {agent.frames} frames, and --timesteps "
-                f"{args.timesteps} is not more; pass a larger --timesteps to train on"
-            )
+            if "timesteps" in getattr(args, "given", set()):
+                raise SystemExit(
+                    f"sb3-hacl: --resume {args.out}: the run has done {agent.frames} frames, and --timesteps "
+                    f"{args.timesteps} is not more; pass a larger --timesteps to train on"
+                )
+            if os.path.exists(os.path.join(args.out, "summary.json")):
+                raise SystemExit(
+                    f"sb3-hacl: --resume {args.out}: the run is finished ({agent.frames} frames of its "
+                    f"--timesteps {args.timesteps}, summary.json written); pass a larger --timesteps to train on"
+                )
+            # killed after its last checkpoint but before its agent and summary: finish it
+            print(f"the run had trained to its budget ({agent.frames} frames); saving and evaluating it")
     except BaseException:
         agent.close()
         raise
@@ -224,7 +232,7 @@ def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:
         if getattr(args, runtime) is not None:
             saved[runtime] = getattr(args, runtime)
     saved["no_progress_bar"] = saved.get("no_progress_bar", False) or args.no_progress_bar
-    saved.update(out=folder, resume=folder, trust=args.trust)
+    saved.update(out=folder, resume=folder, trust=args.trust, given=getattr(args, "given", set()))
     return argparse.Namespace(**saved)
 
 

@@ -1,0 +1,114 @@
+"""
+Go anywhere: a trained maze agent, asked zero-shot to reach each macro-state of its state graph
+in turn (``HierarchicalPolicy.predict(..., goal=position)``: the high level plans over the
+graph's edges, the executor runs the options). For each macro-state it reports whether the agent
+got there (its cell, and its macro-state) and in how many steps against the maze's true
+shortest path from the start.
+
+    python scripts/go_anywhere.py runs/maze15/agent.zip --out docs/results/go-anywhere/maze15.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from sb3_hacl.envs import make_task_env
+from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+
+
+def reach(policy: HierarchicalPolicy, env: Any, goal: np.ndarray, max_steps: int) -> dict[str, Any]:
+    """One episode from the task's start towards ``goal``: reached (exact position, macro-state) and steps."""
+    graph = policy.graph
+    goal_macro = int(graph.nearest(goal[None])[0][0])
+    obs, _ = env.reset()
+    state, steps, reached_macro_at = None, 0, None
+    while steps < max_steps:
+        position = obs["agent_position"]
+        if np.array_equal(position, goal):
+            return {
+                "reached": True,
+                "steps": steps,
+                "macro_steps": reached_macro_at if reached_macro_at is not None else steps,
+            }
+        if reached_macro_at is None and int(graph.nearest(position[None])[0][0]) == goal_macro:
+            reached_macro_at = steps
+        action, state = policy.predict(obs, state, deterministic=True, goal=goal)
+        obs, _, terminated, truncated, _ = env.step(action)
+        steps += 1
+        if terminated or truncated:
+            if np.array_equal(obs["agent_position"], goal):
+                return {"reached": True, "steps": steps, "macro_steps": reached_macro_at or steps}
+            break
+    return {"reached": False, "steps": steps, "macro_steps": reached_macro_at}
+
+
+def go_anywhere(path: str, env_id: str | None = None, max_steps: int | None = None) -> dict[str, Any]:
+    policy = HierarchicalPolicy.load(path)
+    env_id = env_id or policy.metadata["env_id"]
+    task = make_task_env(env_id)
+    maze = task.unwrapped
+    distances = maze.layout.distances_from(maze.layout.start)
+    limit = max_steps or (task.spec.max_episode_steps if task.spec is not None else None) or 500
+    env = make_eval_env(task, monitor=False)
+    env.reset(seed=0)
+    records = []
+    for macro, position in enumerate(policy.graph.positions):
+        x, y = (round(float(v)) for v in position)
+        shortest = int(distances[y, x])
+        result = reach(policy, env, np.asarray(position, dtype=float), limit)
+        records.append({"macro": macro, "position": [x, y], "shortest": shortest, **result})
+    env.close()
+    reached = [r for r in records if r["reached"]]
+    ratios = [r["steps"] / r["shortest"] for r in reached if r["shortest"] > 0]
+    return {
+        "agent": path,
+        "env": env_id,
+        "macro_states": len(records),
+        "success_rate": len(reached) / len(records),
+        "macro_success_rate": sum(r["macro_steps"] is not None for r in records) / len(records),
+        "optimal_paths": sum(r["steps"] == r["shortest"] for r in reached),
+        "median_steps_over_shortest": float(np.median(ratios)) if ratios else None,
+        "mean_steps_over_shortest": float(np.mean(ratios)) if ratios else None,
+        "step_limit": limit,
+        "records": records,
+    }
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("agents", nargs="+", help="agent files (agent.zip) of maze runs")
+    parser.add_argument("--env", default=None, help="the maze (default: the agent's)")
+    parser.add_argument("--out", default=None, help="JSON to write (default: print the summary only)")
+    args = parser.parse_args()
+    results = []
+    for path in args.agents:
+        result = go_anywhere(path, args.env)
+        results.append(result)
+        print(
+            f"{path}: {result['env']}, {result['macro_states']} macro-states: reached {result['success_rate']:.3f} "
+            f"(their macro-state {result['macro_success_rate']:.3f}), {result['optimal_paths']} by a shortest path, "
+            f"median steps / shortest {result['median_steps_over_shortest']}"
+        )
+    if args.out:
+        report = {
+            "command": "python scripts/go_anywhere.py " + " ".join(sys.argv[1:]),
+            "machine": f"{platform.platform()}, {os.cpu_count()} CPUs",
+            "date": time.strftime("%Y-%m-%d"),
+            "results": results,
+        }
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        atomic_write_text(args.out, json.dumps(report, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
