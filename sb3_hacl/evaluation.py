@@ -6,8 +6,9 @@ benchmark alike), and SB3's ``evaluate_policy`` on real task episodes.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Optional
+from typing import Any, Optional, Union
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
@@ -32,7 +33,7 @@ def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityR
 
 def evaluate_agent(
     policy: HierarchicalPolicy,
-    env_id: str,
+    env_id: Union[str, Callable[[], gym.Env]],
     episodes: int,
     deterministic: bool = True,
     seed: int = 0,
@@ -43,7 +44,7 @@ def evaluate_agent(
     success is the task's ``info["is_success"]`` at episode end.
 
     :param policy: the trained agent
-    :param env_id: the task's gymnasium id
+    :param env_id: the task's gymnasium id, or a factory of the task env (with your wrappers)
     :param episodes: episodes to run
     :param deterministic: greedy actions
     :param seed: seed of the first reset
@@ -51,9 +52,10 @@ def evaluate_agent(
     :raises ValueError: if the env's observation or action space is not the agent's
     :return: ``episodes``, ``mean_return``, ``std_return``, ``success_rate`` (NaN if the task reports none), ``mean_length``
     """
-    task = make_task_env(env_id, **(env_kwargs or {}))
+    task = make_task_env(env_id, **(env_kwargs or {})) if isinstance(env_id, str) else env_id()
+    where = env_id if isinstance(env_id, str) else (task.spec.id if task.spec is not None else "the env")
     try:
-        policy.check_spaces(task.observation_space, task.action_space, where=env_id)
+        policy.check_spaces(task.observation_space, task.action_space, where=where)
     except ValueError:
         task.close()
         raise

@@ -6,8 +6,9 @@ import contextlib
 import inspect
 import io
 import os
+import pkgutil
 import warnings
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any, Optional, Union
 
 import gymnasium as gym
@@ -32,7 +33,7 @@ from sb3_hacl.checkpoint import (
     write_checkpoint,
 )
 from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
-from sb3_hacl.envs import make_task_env
+from sb3_hacl.envs.user_wrappers import WrappedTask, WrapperLike, resolve_wrappers, wrapper_specs
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import PathLike
 from sb3_hacl.policy import HierarchicalPolicy
@@ -41,7 +42,26 @@ from sb3_hacl.save_util import describe_space, replay_buffer_to_parts, resolve_c
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers import make_hacl_env
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "a2c": A2C, "dqn": DQN}
+
+def _algorithms() -> dict[str, type[BaseAlgorithm]]:
+    """The executors by name: SB3's, and sb3-contrib's where it is installed (with rl-zoo3's names too)."""
+    from stable_baselines3 import DDPG, SAC, TD3
+
+    names: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "a2c": A2C, "dqn": DQN, "sac": SAC, "td3": TD3, "ddpg": DDPG}
+    try:
+        import sb3_contrib as contrib
+    except ImportError:
+        return names
+    names.update(qrdqn=contrib.QRDQN, trpo=contrib.TRPO, ars=contrib.ARS, tqc=contrib.TQC)
+    names.update(recurrentppo=contrib.RecurrentPPO, ppo_lstm=contrib.RecurrentPPO)
+    names.update(maskableppo=contrib.MaskablePPO, ppo_mask=contrib.MaskablePPO)
+    if hasattr(contrib, "CrossQ"):
+        names["crossq"] = contrib.CrossQ
+    return names
+
+
+#: the executors ``algo`` may name (any other SB3 algorithm: its class, or ``"module:Class"``)
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = _algorithms()
 
 #: Executor hyperparameters for the paper's small tasks (one-hot cell plus subgoal input); anything
 #: passed as ``algo_kwargs`` overrides them. Chosen by short runs on Maze15 (docs/hierarchy.md).
@@ -105,8 +125,10 @@ class HACL:
     >>> agent.save("maze15.zip")        # a HierarchicalPolicy file
 
     :param env: a gymnasium id, or a function returning a new task env
-    :param algo: ``"ppo"``, ``"a2c"``, ``"dqn"`` or any SB3 algorithm class; it gets ``MlpPolicy``
-        with the flat observation layout and ``MultiInputPolicy`` with the Dict one
+    :param algo: a name of :data:`ALGORITHMS` (SB3's, and sb3-contrib's such as ``"qrdqn"`` or
+        ``"ppo_lstm"``), ``"module:Class"``, or any SB3 algorithm class; it gets ``MlpPolicy``
+        with the flat observation layout and ``MultiInputPolicy`` with the Dict one (or its own
+        variant of them, e.g. ``MlpLstmPolicy``)
     :param config: HACL hyperparameters: a config, a dict of fields, or a preset name; ``None``
         uses the task's preset (:data:`~sb3_hacl.config.TASK_PRESETS`), else the defaults
     :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
@@ -120,6 +142,11 @@ class HACL:
     :param position_fn: how to locate the agent (detected for known envs)
     :param verbose: 0 quiet, 1 curriculum events and SB3's logs
     :param tensorboard_log: SB3's TensorBoard folder
+    :param env_wrappers: your own wrappers of the task env, applied in order before HACL's: each a
+        ``gymnasium.Wrapper`` class or ``"module:Class"``, alone or as ``(class, kwargs)``. They are
+        saved by name with the run, so a checkpoint of a wrapped env resumes
+        (:mod:`sb3_hacl.envs.user_wrappers`)
+    :param device: the executor's torch device (``algo_kwargs["device"]`` wins)
     """
 
     def __init__(
@@ -135,8 +162,11 @@ class HACL:
         position_fn: Union[str, PositionFn, None] = None,
         verbose: int = 0,
         tensorboard_log: Optional[str] = None,
+        env_wrappers: Optional[Sequence[WrapperLike]] = None,
+        device: str = "auto",
     ) -> None:
-        check_int("seed", seed, minimum=0, maximum=2**32 - 1)  # numpy's and SB3's seeding range
+        check_int("seed", seed, minimum=0, maximum=2**32 - 1)
+        specs = wrapper_specs(env_wrappers)  # numpy's and SB3's seeding range
         #: what a checkpoint needs to rebuild this run (see :mod:`sb3_hacl.checkpoint`)
         self.init_args: dict[str, Any] = {
             "env": env if isinstance(env, str) else None,
@@ -149,6 +179,8 @@ class HACL:
             "position_fn": position_fn if position_fn is None or isinstance(position_fn, str) else None,
             "verbose": verbose,
             "tensorboard_log": tensorboard_log,
+            "env_wrappers": specs,
+            "device": device,
         }
         self.config = self._resolve_config(env, config, n_envs, algo_kwargs)
         self.vec_env = self._resolve_vec_env(env, vec_env)
@@ -156,10 +188,13 @@ class HACL:
         self.env_id = env if isinstance(env, str) else getattr(env, "__name__", "custom")
         self.seed = seed
         self.env_kwargs = dict(env_kwargs or {})
-        env_kwargs_ = self.env_kwargs
-        self.make_task: Callable[[], gym.Env] = (lambda: make_task_env(env, **env_kwargs_)) if isinstance(env, str) else env
+        self.env_wrappers = specs
+        self.make_task: Callable[[], gym.Env] = (
+            WrappedTask(env, self.env_kwargs, resolve_wrappers(specs)) if isinstance(env, str) else env
+        )
+        self.device = device
         self.env: VecEnv = self._make_envs(n_envs, position_fn)
-        self.model = self._make_executor(algo_kwargs, verbose, tensorboard_log)
+        self.model = self._make_executor(algo_kwargs, verbose, tensorboard_log, device)
         self.learner = HighLevel(self.config)
         self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
         self.verbose = verbose
@@ -201,22 +236,28 @@ class HACL:
         return envs
 
     def _make_executor(
-        self, algo_kwargs: Optional[dict[str, Any]], verbose: int, tensorboard_log: Optional[str]
+        self, algo_kwargs: Optional[dict[str, Any]], verbose: int, tensorboard_log: Optional[str], device: str = "auto"
     ) -> BaseAlgorithm:
         """The SB3 algorithm on the envs: the policy the observation layout needs, our defaults under ``algo_kwargs``."""
         layout = self.env.get_attr("layout", indices=[0])[0].layout
         table = IMAGE_EXECUTOR_DEFAULTS if _has_image(self.env.observation_space) else EXECUTOR_DEFAULTS
         kwargs = {**table.get(self.algo_class.__name__.lower(), {}), **(algo_kwargs or {})}
-        policy_name = "MultiInputPolicy" if layout == "dict" else "MlpPolicy"
-        if policy_name not in getattr(self.algo_class, "policy_aliases", {}):
+        kwargs.setdefault("device", device)
+        policy_name = _policy_name(self.algo_class, layout)
+        if policy_name is None:
             self.env.close()
+            wanted = "MultiInputPolicy" if layout == "dict" else "MlpPolicy"
             raise ValueError(
-                f"{self.algo_class.__name__} has no {policy_name}, which the {layout!r} observation layout needs; "
+                f"{self.algo_class.__name__} has no {wanted}, which the {layout!r} observation layout needs; "
                 f"pick another executor or set config.observation_layout to {'flat' if layout == 'dict' else 'dict'!r}"
             )
-        return self.algo_class(
-            policy_name, self.env, seed=self.seed, verbose=verbose, tensorboard_log=tensorboard_log, **kwargs
-        )
+        try:
+            return self.algo_class(
+                policy_name, self.env, seed=self.seed, verbose=verbose, tensorboard_log=tensorboard_log, **kwargs
+            )
+        except (TypeError, ValueError, AssertionError) as error:
+            self.env.close()
+            raise ValueError(f"{self.algo_class.__name__} cannot be built on this task: {error}") from None
 
     @property
     def frames(self) -> int:
@@ -399,7 +440,13 @@ class HACL:
 
     def policy(self) -> HierarchicalPolicy:
         """The trained agent: HC-exploit plus the executor."""
-        metadata = {"env_id": self.env_id, "env_kwargs": self.env_kwargs, "frames": self.frames, "seed": self.seed}
+        metadata = {
+            "env_id": self.env_id,
+            "env_kwargs": self.env_kwargs,
+            "env_wrappers": self.env_wrappers,
+            "frames": self.frames,
+            "seed": self.seed,
+        }
         with contextlib.suppress(AttributeError):  # otherwise the executor sees the option wrapper's own observation
             metadata["executor_view"] = self.env.get_attr("executor_view_name", indices=[0])[0]
         task_space = self.env.get_attr("layout")[0].task_space
@@ -451,6 +498,8 @@ def _checkpoint_args(
             )
     if not isinstance(args.get("env"), str) and "env" not in overrides:
         raise ValueError(f"{path}: checkpoint.json's init_args env must be a gymnasium id, got {args.get('env')!r}")
+    if "env_wrappers" not in overrides and args.get("env_wrappers"):
+        args["env_wrappers"] = resolve_wrappers(args["env_wrappers"], trust, custom_classes, path)
     args.update(overrides)
     if isinstance(args["algo"], str) and ":" in args["algo"]:
         args["algo"] = resolve_class(args["algo"], "algo", custom_classes, trust, path)
@@ -462,14 +511,31 @@ def _has_image(space: gym.Space) -> bool:
     return any(is_image_space(sub, check_channels=False) for sub in spaces)
 
 
+def _policy_name(algo_class: type[BaseAlgorithm], layout: str) -> Optional[str]:
+    """The policy alias for the layout: ``MultiInputPolicy``, ``MlpPolicy``, or a variant (``MlpLstmPolicy``)."""
+    aliases = list(getattr(algo_class, "policy_aliases", {}))
+    prefix = "MultiInput" if layout == "dict" else "Mlp"
+    exact = f"{prefix}Policy"
+    if exact in aliases:
+        return exact
+    return next((alias for alias in aliases if alias.startswith(prefix)), None)
+
+
 def _resolve_algo(algo: Union[str, type[BaseAlgorithm]]) -> type[BaseAlgorithm]:
+    if isinstance(algo, str) and ":" in algo:  # the caller's own "module:Class"
+        try:
+            algo = pkgutil.resolve_name(algo)
+        except (ImportError, AttributeError, ValueError) as error:
+            raise ValueError(f"algo {algo!r} cannot be imported: {error}") from None
     if isinstance(algo, str):
         if algo.lower() not in ALGORITHMS:
-            raise ValueError(f"algo must be one of {sorted(ALGORITHMS)} or an SB3 algorithm class, got {algo!r}")
+            raise ValueError(
+                f"algo must be one of {sorted(ALGORITHMS)}, 'module:Class' or an SB3 algorithm class, got {algo!r}"
+            )
         return ALGORITHMS[algo.lower()]
     if isinstance(algo, type) and issubclass(algo, BaseAlgorithm):
         return algo
-    raise TypeError(f"algo must be a name or an SB3 algorithm class, got {algo!r}")
+    raise TypeError(f"algo must be a name, 'module:Class' or an SB3 algorithm class, got {algo!r}")
 
 
 def _layout_for_replay_buffer(config: HACLConfig, algo_kwargs: dict[str, Any]) -> HACLConfig:

@@ -58,6 +58,8 @@ KNOWN_MODULES = (
     "sb3_contrib.common.recurrent.type_aliases",
     "sb3_contrib.common.maskable.policies",
     "sb3_contrib.common.recurrent.policies",
+    "gymnasium.wrappers",
+    "minigrid.wrappers",
 )
 
 
@@ -70,6 +72,10 @@ def describe_space(space: Any) -> str:
     return f"{type(space).__name__}(shape={getattr(space, 'shape', None)}, dtype={getattr(space, 'dtype', None)})"
 
 
+#: the packages whose classes in :data:`KNOWN_MODULES` are known (not what those modules import from elsewhere)
+KNOWN_PACKAGES = ("stable_baselines3", "sb3_contrib", "torch", "gymnasium", "minigrid")
+
+
 def class_name(cls: type) -> str:
     """``"module:QualName"``, how a saved file names a class."""
     return f"{cls.__module__}:{cls.__qualname__}"
@@ -79,7 +85,7 @@ def class_name(cls: type) -> str:
 def known_classes() -> dict[str, type]:
     """
     The classes a file may name without ``trust``: those of :data:`KNOWN_MODULES` (sb3-contrib's
-    only where it is installed) and each known algorithm's policy classes.
+    and MiniGrid's only where installed) and each known algorithm's policy classes.
     """
     found: dict[str, type] = {}
     for module_name in KNOWN_MODULES:
@@ -87,9 +93,10 @@ def known_classes() -> dict[str, type]:
             module = importlib.import_module(module_name)
         except ImportError:  # sb3-contrib is optional
             continue
-        for value in vars(module).values():
-            if isinstance(value, type) and value.__module__.split(".")[0] in ("stable_baselines3", "sb3_contrib", "torch"):
+        for attribute, value in vars(module).items():
+            if isinstance(value, type) and value.__module__.split(".")[0] in KNOWN_PACKAGES:
                 found[class_name(value)] = value
+                found[f"{module_name}:{attribute}"] = value  # the public path too (gymnasium.wrappers:TimeLimit)
     for cls in list(found.values()):
         if isinstance(cls, type) and issubclass(cls, BaseAlgorithm):
             for policy in getattr(cls, "policy_aliases", {}).values():
@@ -114,7 +121,8 @@ def resolve_class(name: str, what: str, custom_classes: Iterable[type] = (), tru
     where = f"{path}: " if path is not None else ""
     if not trust:
         raise ValueError(
-            f"{where}{what} {name!r} is not a known SB3/sb3-contrib class; pass it in custom_classes "
+            f"{where}{what} {name!r} is not a known class (of SB3, sb3-contrib, torch, gymnasium or MiniGrid); "
+            "pass it in custom_classes "
             "(or trust=True / --trust to import the module the file names, which runs its code)"
         )
     try:

@@ -139,7 +139,7 @@ def test_saved_class_names_resolve_only_to_known_classes_without_trust():
     from sb3_hacl.save_util import resolve_class
 
     assert resolve_class("stable_baselines3.ppo.ppo:PPO", "executor class") is PPO
-    with pytest.raises(ValueError, match="executor class 'os:system' is not a known SB3/sb3-contrib class"):
+    with pytest.raises(ValueError, match="executor class 'os:system' is not a known class"):
         resolve_class("os:system", "executor class")
     # a prefix of a trusted package is not enough: only the classes of the known list resolve
     with pytest.raises(ValueError, match="not a known"):

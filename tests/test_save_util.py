@@ -111,7 +111,7 @@ def test_a_class_outside_the_known_list_needs_custom_classes():
     assert "policy_kwargs" in json.loads(algorithm_to_parts(model)["executor.json"])["unsaved"]
     parts = algorithm_to_parts(model, custom_classes=[UserActivation])
     assert json.loads(parts["executor.json"])["unsaved"] == {}
-    with pytest.raises(ValueError, match="class 'test_save_util:UserActivation' is not a known SB3/sb3-contrib class"):
+    with pytest.raises(ValueError, match="class 'test_save_util:UserActivation' is not a known class"):
         algorithm_from_parts(parts, "x")
     loaded = algorithm_from_parts(parts, "x", custom_classes=[UserActivation])
     assert loaded.policy_kwargs["activation_fn"] is UserActivation

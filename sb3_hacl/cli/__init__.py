@@ -45,6 +45,19 @@ def _int_at_least(minimum: int) -> Callable[[str], int]:
 _positive_int = _int_at_least(1)
 
 
+def _json_object(flag: str) -> Callable[[str], dict[str, Any]]:
+    def parse(text: str) -> dict[str, Any]:
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError as error:
+            raise argparse.ArgumentTypeError(f"{flag} must be a JSON object: {error}") from None
+        if not isinstance(value, dict):
+            raise argparse.ArgumentTypeError(f"{flag} must be a JSON object, got {text!r}")
+        return value
+
+    return parse
+
+
 def _seed(text: str) -> int:
     value = _int_at_least(0)(text)
     if value > 2**32 - 1:
@@ -102,7 +115,26 @@ def build_parser() -> argparse.ArgumentParser:
         description="Train HACL (any SB3 executor) and write agent.zip, graph.png, metrics.csv and summary.json to --out.",
     )
     train.add_argument("--env", default="HACL/Maze15-v0", help="gymnasium id (default: HACL/Maze15-v0)")
-    train.add_argument("--algo", default="ppo", choices=["ppo", "a2c", "dqn"], help="executor (default: ppo)")
+    train.add_argument(
+        "--algo",
+        default="ppo",
+        help="executor: an SB3 or sb3-contrib name (ppo, a2c, dqn, qrdqn, trpo, ppo_lstm, ...) or module:Class (default: ppo)",
+    )
+    train.add_argument(
+        "--algo-kwargs", type=_json_object("--algo-kwargs"), default={}, help="executor keyword arguments, a JSON object"
+    )
+    train.add_argument(
+        "--env-kwargs", type=_json_object("--env-kwargs"), default={}, help="keyword arguments of gym.make, a JSON object"
+    )
+    train.add_argument(
+        "--wrapper",
+        action="append",
+        default=[],
+        metavar="MODULE:CLASS[:KWARGS]",
+        help="wrap the task env (repeatable, applied in order), e.g. minigrid.wrappers:FlatObsWrapper",
+    )
+    train.add_argument("--tensorboard-log", default=None, help="SB3's TensorBoard folder (default: none)")
+    train.add_argument("--device", default="auto", help="the executor's torch device (default: auto)")
     train.add_argument("--seed", type=_seed, default=0, help="seed, 0 to 2**32-1 (default: 0)")
     train.add_argument(
         "--timesteps",

@@ -17,7 +17,7 @@ from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
 from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
-from sb3_hacl.envs import make_task_env
+from sb3_hacl.envs.user_wrappers import WrappedTask, parse_wrapper, resolve_wrappers
 from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write, atomic_write_text
@@ -44,7 +44,9 @@ CHECKPOINT_FILE = "checkpoint.zip"
 
 
 #: the flags a resumed run may change; the others are the run's own
-RUNTIME_FLAGS = frozenset({"timesteps", "threads", "vec_env", "checkpoint_freq", "no_progress_bar", "trust", "resume"})
+RUNTIME_FLAGS = frozenset(
+    {"timesteps", "threads", "vec_env", "checkpoint_freq", "no_progress_bar", "trust", "resume", "device"}
+)
 #: what train_args.json does not keep
 NOT_SAVED = ("given", "overwrite", "debug")
 
@@ -100,7 +102,19 @@ def _train(args: argparse.Namespace, out: str) -> int:
         )
         cut_metrics(out, int(agent.model.num_timesteps))
     else:
-        agent = HACL(args.env, algo=args.algo, config=config, n_envs=args.n_envs, vec_env=args.vec_env, seed=args.seed)
+        agent = HACL(
+            args.env,
+            algo=args.algo,
+            config=config,
+            n_envs=args.n_envs,
+            vec_env=args.vec_env,
+            seed=args.seed,
+            algo_kwargs=getattr(args, "algo_kwargs", None) or None,
+            env_kwargs=getattr(args, "env_kwargs", None) or None,
+            env_wrappers=[parse_wrapper(text) for text in getattr(args, "wrapper", [])],
+            tensorboard_log=getattr(args, "tensorboard_log", None),
+            device=getattr(args, "device", "auto"),
+        )
         args.run_id = new_run_id()
         saved = {key: value for key, value in vars(args).items() if key not in NOT_SAVED}
         atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(saved, indent=1) + "\n")
@@ -108,7 +122,7 @@ def _train(args: argparse.Namespace, out: str) -> int:
     agent.model.set_logger(Logger(out, [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]))
     solved = SolvedCallback(
         agent.callback,
-        make_task_env(args.env),
+        agent.make_task(),
         check_freq=args.check_freq,
         stop_on_solve=args.stop_on_solve,
         rule=getattr(args, "rule", "stays-solved"),
@@ -127,7 +141,7 @@ def _train(args: argparse.Namespace, out: str) -> int:
     wall = time.time() - start
     agent.save(os.path.join(out, "agent.zip"))
     graph = agent.learner.graph
-    background = task_background(make_task_env(args.env))
+    background = task_background(agent.make_task())
     plot_state_graph(
         graph,
         os.path.join(out, "graph.png"),
@@ -136,8 +150,8 @@ def _train(args: argparse.Namespace, out: str) -> int:
         title=f"{args.env}: {graph.n_macros} macro-states, {len(agent.learner.targets)} targets after {agent.frames} frames",
     )
     policy = agent.policy()
-    result = is_solved(policy, make_task_env(args.env))
-    evaluation = evaluate_agent(policy, args.env, episodes=args.eval_episodes, seed=args.seed)
+    result = is_solved(policy, agent.make_task())
+    evaluation = evaluate_agent(policy, agent.make_task, episodes=args.eval_episodes, seed=args.seed)
     summary = {
         "env": args.env,
         "algo": args.algo,
@@ -169,7 +183,10 @@ def _train(args: argparse.Namespace, out: str) -> int:
 
 def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, Any]]:
     """The checkpointed run, checked against ``train_args.json``: same run id, same task, a budget left."""
-    agent, extra = HACL.load_checkpoint(checkpoint, trust=args.trust, vec_env=args.vec_env)
+    overrides: dict[str, Any] = {"vec_env": args.vec_env}
+    if "device" in getattr(args, "given", set()):
+        overrides["device"] = args.device
+    agent, extra = HACL.load_checkpoint(checkpoint, trust=args.trust, **overrides)
     try:
         expected, found = getattr(args, "run_id", None), extra.get("run_id")
         if expected != found:
@@ -241,15 +258,11 @@ def evaluate_command(args: argparse.Namespace) -> int:
     env_id = args.env or policy.metadata.get("env_id")
     if not env_id:
         raise SystemExit("sb3-hacl: the agent does not say which env it was trained on; pass --env")
-    result = evaluate_agent(
-        policy,
-        env_id,
-        args.episodes,
-        deterministic=not args.stochastic,
-        seed=args.seed,
-        env_kwargs=policy.metadata.get("env_kwargs") if args.env is None else None,
-    )
-    optimal = is_solved(policy, make_task_env(env_id))
+    env_kwargs = policy.metadata.get("env_kwargs") if args.env is None else None
+    wrappers = resolve_wrappers(policy.metadata.get("env_wrappers") or [], trust=args.trust, path=args.path)
+    make_task = WrappedTask(env_id, env_kwargs or {}, wrappers)
+    result = evaluate_agent(policy, make_task, args.episodes, deterministic=not args.stochastic, seed=args.seed)
+    optimal = is_solved(policy, make_task())
     print(
         f"{env_id}: {args.episodes} episodes, success rate {result['success_rate']:.2f}, "
         f"return {result['mean_return']:.3f} +- {result['std_return']:.3f}, length {result['mean_length']:.1f}"

@@ -1,0 +1,136 @@
+"""Your own env wrappers and any SB3 / sb3-contrib executor, in the facade and the CLI, saved with the run."""
+
+import json
+
+import gymnasium as gym
+import pytest
+from conftest import FAST, tiny_ppo
+
+import sb3_hacl.envs  # noqa: F401 - registers the HACL ids
+from sb3_hacl import HACL
+from sb3_hacl.cli import main
+from sb3_hacl.config import get_preset
+from sb3_hacl.envs.user_wrappers import parse_wrapper, resolve_wrappers, wrapper_specs
+from sb3_hacl.hacl import ALGORITHMS
+from sb3_hacl.policy import HierarchicalPolicy
+
+
+class ShortEpisodes(gym.Wrapper):
+    """A user's wrapper: episodes of at most ``limit`` steps, and a flag to see that it is there."""
+
+    def __init__(self, env, limit=100):
+        super().__init__(env)
+        self.limit, self.steps, self.user_wrapped = limit, 0, True
+
+    def reset(self, **kwargs):
+        self.steps = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.steps += 1
+        return obs, reward, terminated, truncated or self.steps >= self.limit, info
+
+
+def _agent(**kwargs):
+    config = get_preset("maze15").replace(n_explore=1, **FAST)
+    return HACL("HACL/Maze15-v0", config=config, n_envs=2, algo_kwargs=tiny_ppo(2), **kwargs)
+
+
+def test_parse_wrapper():
+    assert parse_wrapper("gymnasium.wrappers:TimeLimit") == {"class": "gymnasium.wrappers:TimeLimit", "kwargs": {}}
+    assert parse_wrapper('m.n:C:{"a": [1, 2]}') == {"class": "m.n:C", "kwargs": {"a": [1, 2]}}
+    for bad, match in [("NoModule", "module:Class"), ("m:C:{oops", "not JSON"), ("m:C:[1]", "JSON object")]:
+        with pytest.raises(ValueError, match=match):
+            parse_wrapper(bad)
+
+
+def test_wrapper_specs_name_classes_and_refuse_nonsense():
+    assert wrapper_specs([ShortEpisodes, (ShortEpisodes, {"limit": 5})]) == [
+        {"class": "test_user_wrappers:ShortEpisodes", "kwargs": {}},
+        {"class": "test_user_wrappers:ShortEpisodes", "kwargs": {"limit": 5}},
+    ]
+    with pytest.raises(ValueError, match=r"env_wrappers\[0\] must be a class"):
+        wrapper_specs([42])
+    with pytest.raises(ValueError, match=r"is not a gymnasium\.Wrapper subclass"):
+        resolve_wrappers([{"class": "collections:OrderedDict", "kwargs": {}}])
+    with pytest.raises(ValueError, match="cannot be imported"):
+        resolve_wrappers([{"class": "no_such_module:W", "kwargs": {}}])
+
+
+def test_a_wrapped_env_is_checkpointed_and_resumed_with_its_wrappers(tmp_path):
+    agent = _agent(env_wrappers=[(ShortEpisodes, {"limit": 50})])
+    assert agent.env.get_attr("user_wrapped") == [True, True]
+    agent.learn(agent.seed_graph() + 300)
+    agent.save_checkpoint(tmp_path / "ck.zip")
+    assert agent.policy().metadata["env_wrappers"] == [{"class": "test_user_wrappers:ShortEpisodes", "kwargs": {"limit": 50}}]
+    agent.close()
+    with pytest.raises(ValueError, match="env wrapper 'test_user_wrappers:ShortEpisodes' is not a known"):
+        HACL.load_checkpoint(tmp_path / "ck.zip")  # a name read from a file: not imported without trust
+    resumed, _ = HACL.load_checkpoint(tmp_path / "ck.zip", custom_classes=[ShortEpisodes])
+    assert resumed.env.get_attr("limit") == [50, 50]
+    resumed.close()
+    trusted, _ = HACL.load_checkpoint(tmp_path / "ck.zip", trust=True)
+    assert trusted.env.get_attr("user_wrapped") == [True, True]
+    trusted.close()
+
+
+def test_known_wrappers_resolve_from_a_file_without_trust():
+    [(cls, kwargs)] = resolve_wrappers(
+        [{"class": "gymnasium.wrappers:TimeLimit", "kwargs": {"max_episode_steps": 9}}], trust=False
+    )
+    assert cls is gym.wrappers.TimeLimit and kwargs == {"max_episode_steps": 9}
+
+
+@pytest.mark.parametrize("name", ["qrdqn", "trpo", "ppo_lstm", "stable_baselines3:A2C"])
+def test_any_sb3_or_contrib_executor_by_name(name):
+    kwargs = {"qrdqn": {"learning_starts": 100, "buffer_size": 1000}, "trpo": {"n_steps": 64, "batch_size": 64}}
+    kwargs["ppo_lstm"] = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
+    agent = HACL(
+        "HACL/Maze15-v0",
+        algo=name,
+        config=get_preset("maze15").replace(n_explore=1, **FAST),
+        n_envs=2,
+        algo_kwargs=kwargs.get(name, {"n_steps": 8}),
+    )
+    assert (
+        type(agent.model)
+        .__name__.lower()
+        .startswith({"ppo_lstm": "recurrentppo", "stable_baselines3:A2C": "a2c"}.get(name, name))
+    )
+    agent.learn(agent.seed_graph() + 256)
+    agent.close()
+    assert {"qrdqn", "trpo", "ars", "tqc", "ppo_lstm", "ppo_mask", "sac", "td3", "ddpg"} <= set(ALGORITHMS)
+
+
+def test_the_cli_takes_wrappers_kwargs_and_any_algo_and_resumes_them(tmp_path):
+    out = tmp_path / "run"
+    command = ["train", "--set", "seed_episodes=10", "--set", "n_explore=1", "--n-envs", "2", "--eval-episodes", "1"]
+    command += ["--no-progress-bar", "--checkpoint-freq", "500", "--out", str(out), "--timesteps", "7000"]
+    command += [
+        "--wrapper",
+        'gymnasium.wrappers:TimeLimit:{"max_episode_steps": 120}',
+        "--env-kwargs",
+        '{"observation_mode": "xy"}',
+    ]
+    command += ["--algo", "qrdqn", "--algo-kwargs", '{"learning_starts": 200, "buffer_size": 2000}', "--device", "cpu"]
+    assert main(command) == 0
+    saved = json.loads((out / "train_args.json").read_text())
+    assert saved["algo"] == "qrdqn" and saved["env_kwargs"] == {"observation_mode": "xy"}
+    agent = HierarchicalPolicy.load(out / "agent.zip")
+    assert agent.metadata["env_wrappers"] == [{"class": "gymnasium.wrappers:TimeLimit", "kwargs": {"max_episode_steps": 120}}]
+    assert agent.metadata["env_kwargs"] == {"observation_mode": "xy"}
+    assert main(["train", "--resume", str(out), "--timesteps", "9000", "--no-progress-bar"]) == 0
+    assert json.loads((out / "summary.json").read_text())["frames"] >= 9000
+    assert main(["evaluate", str(out / "agent.zip"), "--episodes", "1"]) == 0
+    with pytest.raises(SystemExit, match="cannot change on resume"):
+        main(["train", "--resume", str(out), "--timesteps", "12000", "--wrapper", "gymnasium.wrappers:TimeLimit"])
+
+
+def test_bad_json_flags_are_named(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--algo-kwargs", "{not json"])
+    assert "--algo-kwargs must be a JSON object" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["train", "--env-kwargs", "[1, 2]"])
+    assert "--env-kwargs must be a JSON object" in capsys.readouterr().err
