@@ -438,6 +438,41 @@ class HACL:
         if self.frames != meta["frames"]:
             raise ValueError(f"{path}: restored {self.frames} frames, the checkpoint says {meta['frames']}")
 
+    def transfer_from(self, policy: HierarchicalPolicy, keep_reward: bool = False) -> HACL:
+        """
+        Start this run from what a trained agent knows of the same world, for a new task in it
+        (the goal moved): its state graph, target set and conductors, and its executor's weights
+        and optimizer state. Call before the first ``learn``; the graph is not seeded again, and
+        the frame count starts at 0 (the source run's frames are not this run's).
+
+        :param policy: the trained agent (e.g. ``HierarchicalPolicy.load(path)`` or ``other.policy()``)
+        :param keep_reward: also keep where the source task's reward was (default: forget it, as
+            the new task's reward is elsewhere)
+        :raises ValueError: if the executors differ in class or spaces, or this run has trained already
+        """
+        if self.frames:
+            raise ValueError(f"transfer_from: this run has done {self.frames} frames; transfer before the first learn")
+        source = policy.executor
+        if type(source) is not type(self.model):
+            raise ValueError(
+                f"transfer_from: the agent's executor is a {type(source).__name__}, this run's a {type(self.model).__name__}"
+            )
+        for what in ("observation_space", "action_space"):
+            theirs, ours = getattr(source, what), getattr(self.model, what)
+            if theirs != ours:
+                raise ValueError(
+                    f"transfer_from: the agent's executor has {what.replace('_', ' ')} {describe_space(theirs)}, "
+                    f"this run's {describe_space(ours)}"
+                )
+        self.model.set_parameters(source.get_parameters(), exact_match=True)  # type: ignore[arg-type]
+        state = policy.learner.state_dict()
+        state["seed_frames"] = 0
+        if not keep_reward:
+            state["reward"] = None
+        self.learner = HighLevel.from_state_dict(state)
+        self.callback = HACLCallback(learner=self.learner, seed=self.seed, verbose=self.verbose)
+        return self
+
     def policy(self) -> HierarchicalPolicy:
         """The trained agent: HC-exploit plus the executor."""
         metadata = {

@@ -26,14 +26,16 @@ from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
 
 #: method -> what it runs; HACL methods use PPO as the executor
-HACL_METHODS = ("hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random", "hacl-plan")
+HACL_METHODS = ("hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random", "hacl-plan", "hacl-warm")
+#: frames the source agent of ``hacl-warm`` trains on its own task before the transfer (not counted)
+WARM_SOURCE_FRAMES = 400_000
 FLAT_METHODS = ("ppo", "a2c", "dqn")
 METHODS = HACL_METHODS + FLAT_METHODS + BASELINE_METHODS
 CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
-REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m != "hacl-plan") + FLAT_METHODS
+REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in ("hacl-plan", "hacl-warm")) + FLAT_METHODS
 
 
 def native_rule(method: str) -> str:
@@ -131,7 +133,7 @@ def _hacl_config(cell: Cell, out: str):
     task = TASKS[cell.task]
     if cell.method == "hacl-paper":
         return get_preset(task.paper_preset)  # type: ignore[arg-type]
-    if cell.method == "hacl-plan":
+    if cell.method in ("hacl-plan", "hacl-warm"):
         return get_preset(f"{task.preset}-plan")
     config = get_preset(task.preset)
     if cell.method in ("hacl-noabs", "hacl-no2hl", "hacl-random"):
@@ -169,10 +171,11 @@ def nocl_source(out: str, task: str) -> Optional[tuple[str, list[int]]]:
 class HACLRun(MethodRun):
     """HACL (PPO executor): frames include the graph seeding; the check is HC-exploit plus the executor."""
 
-    def __init__(self, agent: HACL, task_env: gym.Env) -> None:
+    def __init__(self, agent: HACL, task_env: gym.Env, source: Optional[dict[str, Any]] = None) -> None:
         super().__init__(agent.model)
         self.agent, self.task_space = agent, task_env.observation_space
         self._eval_obs = _eval_obs_fn(task_env)
+        self.source = source
 
     @property
     def frames(self) -> int:
@@ -203,10 +206,38 @@ class HACLRun(MethodRun):
             "targets": list(learner.targets.targets),
             "stage": learner.targets.stage,
             "seed_frames": learner.seed_frames,
+            **({} if self.source is None else {"source": self.source}),
         }
 
     def close(self) -> None:
         self.agent.close()
+
+
+def warm_source(cell: Cell, config: Any) -> tuple[HierarchicalPolicy, dict[str, Any]]:
+    """
+    ``hacl-warm``'s source: HACL with the same preset and seed trained :data:`WARM_SOURCE_FRAMES`
+    frames on the cell task's source task; its agent, and what it was (not counted in the cell's frames).
+    """
+    source_task = TASKS[TASKS[cell.task].source]  # type: ignore[index]
+    source = HACL(
+        source_task.env_id,
+        algo="ppo",
+        config=config,
+        n_envs=cell.n_envs,
+        seed=cell.seed,
+        env_kwargs=source_task.env_kwargs or None,
+    )
+    source.learn(WARM_SOURCE_FRAMES)
+    policy = source.policy()
+    result = is_solved(policy, gym.make(source_task.env_id, **source_task.env_kwargs))
+    info = {
+        "task": TASKS[cell.task].source,
+        "frames": source.frames,
+        "optimal_at_end": None if result is None else bool(result.optimal),
+        "n_macros": source.learner.graph.n_macros,
+    }
+    source.env.close()
+    return policy, info
 
 
 def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
@@ -215,8 +246,11 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
     env_id, kwargs = task.env_id, task.env_kwargs
     if cell.method in HACL_METHODS:
         config = _hacl_config(cell, out)
+        source = warm_source(cell, config) if cell.method == "hacl-warm" else None
         agent = HACL(env_id, algo="ppo", config=config, n_envs=cell.n_envs, seed=cell.seed, env_kwargs=kwargs or None)
-        return HACLRun(agent, task_env)
+        if source is not None:
+            agent.transfer_from(source[0])
+        return HACLRun(agent, task_env, None if source is None else source[1])
     if cell.method in FLAT_METHODS:
         return make_flat_run(cell.method, env_id, cell.n_envs, cell.seed, kwargs)
     return make_baseline_run(cell.method, env_id, cell.n_envs, cell.seed, dict(cell.params), kwargs)

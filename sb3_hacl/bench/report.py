@@ -42,6 +42,7 @@ METHOD_LABELS = {
     "a2c": "A2C",
     "dqn": "DQN",
     "hacl-plan": "HACL with the graph planner",
+    "hacl-warm": "HACL with the planner, warm-started from the trained agent of the same maze (its goal elsewhere)",
     "ppo-count": "PPO + count bonus",
     "ppo-rnd": "PPO + RND",
     "dqn-her": "DQN + HER",

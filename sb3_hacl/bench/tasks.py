@@ -26,6 +26,7 @@ class BenchTask:
     :param family: ``"chain"`` or ``"maze"`` (which methods apply)
     :param env_kwargs: keyword arguments of ``gym.make`` (a generated layout)
     :param robustness: one of the robustness layouts
+    :param source: the task whose trained agent ``hacl-warm`` starts from (the same maze, another goal)
     """
 
     env_id: str
@@ -34,6 +35,7 @@ class BenchTask:
     family: str
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     robustness: bool = False
+    source: Optional[str] = None
 
 
 #: maze side -> generator seeds of its robustness layouts
@@ -56,12 +58,32 @@ def _robustness_tasks() -> dict[str, BenchTask]:
     return tasks
 
 
+#: Maze15 with its goal moved to the far dead end of the top right (row 1, column 13): 36 steps
+#: from the start, 59 from the old goal; picked before any run (2026-12-15), never tuned on
+MOVED_GOAL = (1, 13)
+
+
+def moved_goal_layout(name: str = "maze15", goal: tuple[int, int] = MOVED_GOAL) -> str:
+    """A shipped layout with its goal moved to ``goal`` (row, column), as ASCII."""
+    from sb3_hacl.envs.maze_layout import load_shipped_layout
+
+    rows = [list(row) for row in load_shipped_layout(name).to_ascii().splitlines()]
+    rows = [["." if cell == "G" else cell for cell in row] for row in rows]
+    if rows[goal[0]][goal[1]] != ".":
+        raise ValueError(f"the moved goal {goal} is not a free cell of {name}")
+    rows[goal[0]][goal[1]] = "G"
+    return "\n".join("".join(row) for row in rows) + "\n"
+
+
 TASKS: dict[str, BenchTask] = {
     "chain": BenchTask("HACL/StochasticChain-v0", "chain", "chain-paper", "chain"),
     "maze15": BenchTask("HACL/Maze15-v0", "maze15", "maze15-paper", "maze"),
     "maze20": BenchTask("HACL/Maze20-v0", "maze20", "maze20-paper", "maze"),
     "maze30": BenchTask("HACL/Maze30-v0", "maze30", None, "maze"),
     "maze40": BenchTask("HACL/Maze40-v0", "maze40", None, "maze"),
+    "maze15-moved": BenchTask(
+        "HACL/Maze15-v0", "maze15", None, "maze", {"layout": moved_goal_layout(), "max_episode_steps": 500}, source="maze15"
+    ),
     **_robustness_tasks(),
 }
 HEADLINE_TASKS = ("chain", "maze15", "maze20")
@@ -69,7 +91,7 @@ SCALE_TASKS = ("maze15", "maze20", "maze30", "maze40")
 
 #: methods that apply to one task family only: HER needs a goal position, the planner a reward that
 #: depends on where the agent is, and the recurrent agent is the chain's fair flat opponent
-METHOD_FAMILIES: dict[str, str] = {"dqn-her": "maze", "hacl-plan": "maze", "rppo-count": "chain"}
+METHOD_FAMILIES: dict[str, str] = {"dqn-her": "maze", "hacl-plan": "maze", "hacl-warm": "maze", "rppo-count": "chain"}
 #: methods that need the paper's preset of the task
 PAPER_METHODS = ("hacl-paper",)
 
@@ -82,4 +104,6 @@ def task_supports(task: str, method: str) -> Optional[str]:
         return f"{method} runs on {family} tasks only, not {task!r}"
     if method in PAPER_METHODS and spec.paper_preset is None:
         return f"{task!r} has no paper preset for {method}"
+    if method == "hacl-warm" and spec.source is None:
+        return f"{task!r} has no source task for hacl-warm to start from"
     return None
