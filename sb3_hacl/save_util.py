@@ -93,7 +93,11 @@ def known_classes() -> dict[str, type]:
             module = importlib.import_module(module_name)
         except ImportError:  # sb3-contrib is optional
             continue
-        for attribute, value in vars(module).items():
+        for attribute in [*getattr(module, "__all__", ()), *vars(module)]:  # __all__: lazily loaded names too
+            try:
+                value = getattr(module, attribute)
+            except Exception:  # noqa: BLE001 - a lazy name whose optional dependency is missing or broken
+                continue
             if isinstance(value, type) and value.__module__.split(".")[0] in KNOWN_PACKAGES:
                 found[class_name(value)] = value
                 found[f"{module_name}:{attribute}"] = value  # the public path too (gymnasium.wrappers:TimeLimit)
