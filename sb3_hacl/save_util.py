@@ -96,7 +96,7 @@ def known_classes() -> dict[str, type]:
         for attribute in [*getattr(module, "__all__", ()), *vars(module)]:  # __all__: lazily loaded names too
             try:
                 value = getattr(module, attribute)
-            except Exception:  # noqa: BLE001 - a lazy name whose optional dependency is missing or broken
+            except Exception:  # a lazy name whose optional dependency is missing or broken
                 continue
             if isinstance(value, type) and value.__module__.split(".")[0] in KNOWN_PACKAGES:
                 found[class_name(value)] = value
