@@ -74,7 +74,7 @@ def kill_and_resume(out: Path, seed: int, rng: random.Random, long: bool = True)
     record["mid_write"] = bool(temporaries)
     checkpoint = out / "checkpoint.zip"
     target = budget
-    if finished_first and (out / "summary.json").exists():
+    if (out / "summary.json").exists():  # the kill came after the run's last file: it was finished
         record.update(checkpoint_frames=read_checkpoint(checkpoint)[0]["frames"], resumed=False, ok=True, problems=[])
         return record
     if checkpoint.exists():
