@@ -17,8 +17,11 @@ import numpy as np
 from sb3_hacl.bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
 
 #: the comparison's methods, in the order of the tables
-COMPARED = ("hacl-plan", "hacl", "ppo-count", "ppo-rnd", "dqn-her", "rppo-count")
+COMPARED = ("hacl-warm", "hacl-plan", "hacl", "ppo-count", "ppo-rnd", "dqn-her", "rppo-count")
+#: the transfer task: a trained agent's maze with the goal moved (hacl-warm starts from that agent)
+TRANSFER_TASKS = ("maze15-moved",)
 _COLOURS = {
+    "hacl-warm": "tab:brown",
     "hacl-plan": "tab:blue",
     "hacl": "tab:cyan",
     "ppo-count": "tab:orange",
@@ -271,8 +274,22 @@ def comparison_section(
     robust = robustness_rows(cells)
     if robust:
         lines += ["### Robustness: layouts no preset was tuned on", "", robustness_table(robust), ""]
+    transfer = [{**row, "section": "transfer"} for row in comparison_rows(cells, TRANSFER_TASKS)]
+    if transfer:
+        lines += [
+            "### A moved goal: a warm start against learning from scratch",
+            "",
+            "Maze15 with its goal moved to the far dead end of the top right (36 steps from the start, 59 from",
+            "the old goal; `sb3_hacl.bench.tasks.MOVED_GOAL`). `hacl-warm` starts from the agent that the same",
+            "preset and seed trained for 400,000 frames on Maze15 itself (`HACL.transfer_from`: its graph,",
+            "targets, conductors and executor; the reward forgotten); those frames are not counted. The",
+            "others learn from scratch. See [reuse.md](reuse.md).",
+            "",
+            comparison_table(transfer),
+            "",
+        ]
     scale_path, scale_rows = scaling_plot(cells, img_dir)
     if any(row["task"] in ("maze30", "maze40") for row in scale_rows):
         lines += ["### Scale: bigger mazes", "", scale_table(scale_rows), ""]
         lines += [f"![frames against path length]({os.path.join(relative, os.path.basename(scale_path))})", ""]
-    return lines, headline + robust + scale_rows
+    return lines, headline + robust + transfer + scale_rows
