@@ -132,11 +132,13 @@ class HighLevel:
             return -1
         return self.graph.nearest_index(np.asarray(self.best_reward_position, dtype=float))
 
-    def next_on_path(self, start: int, destination: int) -> int:
+    def next_on_path(self, start: int, destination: int, first_hop: bool = False) -> int:
         """
         The first live target, or ``destination`` itself, after ``start`` on a shortest path of
         transitions from ``start`` to ``destination`` (``destination`` when they coincide; -1 when
         no path joins them). Among equally short continuations the nearest macro-state is taken.
+
+        :param first_hop: the very next macro-state on the path instead, target or not
         """
         graph = self.graph
         hops = graph.hops_to(destination)
@@ -149,7 +151,7 @@ class HighLevel:
             closer = np.flatnonzero(adjacency[current] & (hops == hops[current] - 1))
             offsets = positions[closer] - positions[current]
             current = int(closer[np.argmin(np.einsum("ij,ij->i", offsets, offsets))])
-            if current in live:
+            if current in live or first_hop:
                 return current
         return destination
 

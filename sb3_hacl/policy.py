@@ -167,6 +167,9 @@ class HierarchicalPolicy:
         if view is not None and self._saved_view is None:
             raise ValueError(f"the saved agent's executor view {view!r} has no saved_view in its task adapter")
         self._rng = np.random.default_rng(0)
+        #: how :meth:`predict` with a ``goal`` walks the graph: ``"target"`` (each option's subgoal is
+        #: the next live target on the path, as in training) or ``"macro"`` (the next macro-state)
+        self.goal_hops = "target"
 
     @property
     def config(self):
@@ -279,7 +282,9 @@ class HierarchicalPolicy:
 
     def _head_for(self, option: OptionState, nearest: int, destination: int) -> None:
         """A new option towards ``destination``: the first target on a shortest graph path, or the destination."""
-        hop = self.learner.next_on_path(nearest, destination)
+        if self.goal_hops not in ("target", "macro"):
+            raise ValueError(f"goal_hops must be 'target' or 'macro', got {self.goal_hops!r}")
+        hop = self.learner.next_on_path(nearest, destination, first_hop=self.goal_hops == "macro")
         macro = destination if hop < 0 else hop  # no known path: aim straight at it
         option.steps = 0
         option.subgoal, option.subgoal_macro, option.planned = self.learner.slot_of(macro), macro, True

@@ -51,8 +51,9 @@ def reach(policy: HierarchicalPolicy, env: Any, goal: np.ndarray, max_steps: int
     return {"reached": False, "steps": steps, "macro_steps": reached_macro_at}
 
 
-def go_anywhere(path: str, env_id: str | None = None, max_steps: int | None = None) -> dict[str, Any]:
+def go_anywhere(path: str, env_id: str | None = None, max_steps: int | None = None, hops: str = "target") -> dict[str, Any]:
     policy = HierarchicalPolicy.load(path)
+    policy.goal_hops = hops
     env_id = env_id or policy.metadata["env_id"]
     task = make_task_env(env_id)
     maze = task.unwrapped
@@ -71,6 +72,7 @@ def go_anywhere(path: str, env_id: str | None = None, max_steps: int | None = No
     ratios = [r["steps"] / r["shortest"] for r in reached if r["shortest"] > 0]
     return {
         "agent": path,
+        "goal_hops": hops,
         "env": env_id,
         "macro_states": len(records),
         "success_rate": len(reached) / len(records),
@@ -87,17 +89,22 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("agents", nargs="+", help="agent files (agent.zip) of maze runs")
     parser.add_argument("--env", default=None, help="the maze (default: the agent's)")
+    parser.add_argument(
+        "--hops", nargs="+", default=["target"], choices=["target", "macro"], help="HierarchicalPolicy.goal_hops"
+    )
     parser.add_argument("--out", default=None, help="JSON to write (default: print the summary only)")
     args = parser.parse_args()
     results = []
-    for path in args.agents:
-        result = go_anywhere(path, args.env)
-        results.append(result)
-        print(
-            f"{path}: {result['env']}, {result['macro_states']} macro-states: reached {result['success_rate']:.3f} "
-            f"(their macro-state {result['macro_success_rate']:.3f}), {result['optimal_paths']} by a shortest path, "
-            f"median steps / shortest {result['median_steps_over_shortest']}"
-        )
+    for hops in args.hops:
+        for path in args.agents:
+            result = go_anywhere(path, args.env, hops=hops)
+            results.append(result)
+            print(
+                f"{path} ({hops} hops): {result['env']}, {result['macro_states']} macro-states: "
+                f"reached {result['success_rate']:.3f} "
+                f"(their macro-state {result['macro_success_rate']:.3f}), {result['optimal_paths']} by a shortest path, "
+                f"median steps / shortest {result['median_steps_over_shortest']}"
+            )
     if args.out:
         report = {
             "command": "python scripts/go_anywhere.py " + " ".join(sys.argv[1:]),

@@ -251,3 +251,9 @@ def test_a_goal_position_makes_the_planner_head_for_its_macro_state():
     assert state.subgoal_macro.tolist() == [1]
     with pytest.raises(ValueError, match="goal must be a finite position of dimension 2"):
         policy.predict(at_start, goal=np.array([1.0, 2.0, 3.0]))
+    policy.goal_hops = "macro"  # the very next macro-state on the path (x = 3, not a target), not the target at x = 5
+    _, state = policy.predict(at_start, goal=np.array([7.0, 1.0]))
+    assert state.subgoal_macro.tolist() == [1] and learner.graph.position_of(1).tolist() == [3.0, 1.0]
+    policy.goal_hops = "nearest"
+    with pytest.raises(ValueError, match="goal_hops must be 'target' or 'macro'"):
+        policy.predict(at_start, goal=np.array([7.0, 1.0]))
