@@ -93,14 +93,20 @@ def known_classes() -> dict[str, type]:
             module = importlib.import_module(module_name)
         except ImportError:  # sb3-contrib is optional
             continue
-        for attribute in [*getattr(module, "__all__", ()), *vars(module)]:  # __all__: lazily loaded names too
+        public = set(getattr(module, "__all__", ()))
+        for attribute in [*public, *vars(module)]:  # __all__: lazily loaded names too
             try:
                 value = getattr(module, attribute)
             except Exception:  # a lazy name whose optional dependency is missing or broken
                 continue
-            if isinstance(value, type) and value.__module__.split(".")[0] in KNOWN_PACKAGES:
+            if not isinstance(value, type):
+                continue
+            if value.__module__.split(".")[0] in KNOWN_PACKAGES:
                 found[class_name(value)] = value
-                found[f"{module_name}:{attribute}"] = value  # the public path too (gymnasium.wrappers:TimeLimit)
+            if attribute in public or value.__module__.split(".")[0] in KNOWN_PACKAGES:
+                # the public path too (gymnasium.wrappers:TimeLimit), whatever the process put there
+                # (rl_zoo3 replaces gymnasium.wrappers.TimeLimit with its own subclass)
+                found[f"{module_name}:{attribute}"] = value
     for cls in list(found.values()):
         if isinstance(cls, type) and issubclass(cls, BaseAlgorithm):
             for policy in getattr(cls, "policy_aliases", {}).values():
