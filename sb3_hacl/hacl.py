@@ -34,6 +34,7 @@ from sb3_hacl.checkpoint import (
 )
 from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
 from sb3_hacl.envs.user_wrappers import WrappedTask, WrapperLike, resolve_wrappers, wrapper_specs
+from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import PathLike
 from sb3_hacl.policy import HierarchicalPolicy
@@ -438,7 +439,7 @@ class HACL:
         if self.frames != meta["frames"]:
             raise ValueError(f"{path}: restored {self.frames} frames, the checkpoint says {meta['frames']}")
 
-    def transfer_from(self, policy: HierarchicalPolicy, keep_reward: bool = False) -> HACL:
+    def transfer_from(self, policy: HierarchicalPolicy, keep_reward: bool = False, keep_curriculum: bool = True) -> HACL:
         """
         Start this run from what a trained agent knows of the same world, for a new task in it
         (the goal moved): its state graph, target set and conductors, and its executor's weights
@@ -448,6 +449,9 @@ class HACL:
         :param policy: the trained agent (e.g. ``HierarchicalPolicy.load(path)`` or ``other.policy()``)
         :param keep_reward: also keep where the source task's reward was (default: forget it, as
             the new task's reward is elsewhere)
+        :param keep_curriculum: keep the target set and the conductors; ``False`` keeps only the
+            map and the skill (the graph and the executor) and starts the curriculum again from
+            the graph, as a freshly seeded run would (``ExpandT(m1)``, new conductors)
         :raises ValueError: if the executors differ in class or spaces, or this run has trained already
         """
         if self.frames:
@@ -469,7 +473,11 @@ class HACL:
         state["seed_frames"] = 0
         if not keep_reward:
             state["reward"] = None
-        self.learner = HighLevel.from_state_dict(state)
+        if keep_curriculum:
+            self.learner = HighLevel.from_state_dict(state)
+        else:
+            self.learner = HighLevel(self.config, StateGraph.from_state_dict(state["graph"]))
+            self.learner.targets.initialize(self.learner.graph)
         self.callback = HACLCallback(learner=self.learner, seed=self.seed, verbose=self.verbose)
         return self
 

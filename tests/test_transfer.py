@@ -60,3 +60,17 @@ def test_the_moved_goal_task_is_maze15_with_only_its_goal_moved():
     assert task_supports("maze15-moved", "hacl-warm") is None
     assert "no source task" in task_supports("maze15", "hacl-warm")
     assert TASKS["maze15-moved"].source == "maze15"
+
+
+def test_transfer_of_the_map_only_starts_a_new_curriculum(trained):
+    fresh = small_hacl(n_envs=2, seed=3)
+    fresh.transfer_from(trained.policy(), keep_curriculum=False)
+    assert fresh.learner.graph == trained.learner.graph and fresh.frames == 0
+    assert len(fresh.learner.targets) == fresh.config.initial_targets  # ExpandT(m1) on the whole graph
+    assert fresh.learner.targets.stage == 0
+    assert all(conductor.updates == 0 for conductor in fresh.learner.conductors.values())
+    pairs = zip(fresh.model.policy.parameters(), trained.model.policy.parameters(), strict=True)
+    assert all(torch.equal(a, b) for a, b in pairs)
+    fresh.learn(1_000)
+    assert fresh.learner.seed_frames == 0
+    fresh.close()

@@ -26,7 +26,17 @@ from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
 
 #: method -> what it runs; HACL methods use PPO as the executor
-HACL_METHODS = ("hacl", "hacl-paper", "hacl-noabs", "hacl-no2hl", "hacl-nocl", "hacl-random", "hacl-plan", "hacl-warm")
+HACL_METHODS = (
+    "hacl",
+    "hacl-paper",
+    "hacl-noabs",
+    "hacl-no2hl",
+    "hacl-nocl",
+    "hacl-random",
+    "hacl-plan",
+    "hacl-warm",
+    "hacl-warm-map",
+)
 #: frames the source agent of ``hacl-warm`` trains on its own task before the transfer (not counted)
 WARM_SOURCE_FRAMES = 400_000
 FLAT_METHODS = ("ppo", "a2c", "dqn")
@@ -35,7 +45,7 @@ CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
-REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in ("hacl-plan", "hacl-warm")) + FLAT_METHODS
+REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in ("hacl-plan", "hacl-warm", "hacl-warm-map")) + FLAT_METHODS
 
 
 def native_rule(method: str) -> str:
@@ -133,7 +143,7 @@ def _hacl_config(cell: Cell, out: str):
     task = TASKS[cell.task]
     if cell.method == "hacl-paper":
         return get_preset(task.paper_preset)  # type: ignore[arg-type]
-    if cell.method in ("hacl-plan", "hacl-warm"):
+    if cell.method in ("hacl-plan", "hacl-warm", "hacl-warm-map"):
         return get_preset(f"{task.preset}-plan")
     config = get_preset(task.preset)
     if cell.method in ("hacl-noabs", "hacl-no2hl", "hacl-random"):
@@ -246,10 +256,10 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
     env_id, kwargs = task.env_id, task.env_kwargs
     if cell.method in HACL_METHODS:
         config = _hacl_config(cell, out)
-        source = warm_source(cell, config) if cell.method == "hacl-warm" else None
+        source = warm_source(cell, config) if cell.method.startswith("hacl-warm") else None
         agent = HACL(env_id, algo="ppo", config=config, n_envs=cell.n_envs, seed=cell.seed, env_kwargs=kwargs or None)
         if source is not None:
-            agent.transfer_from(source[0])
+            agent.transfer_from(source[0], keep_curriculum=cell.method == "hacl-warm")
         return HACLRun(agent, task_env, None if source is None else source[1])
     if cell.method in FLAT_METHODS:
         return make_flat_run(cell.method, env_id, cell.n_envs, cell.seed, kwargs)

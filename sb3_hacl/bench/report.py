@@ -43,6 +43,7 @@ METHOD_LABELS = {
     "dqn": "DQN",
     "hacl-plan": "HACL with the graph planner",
     "hacl-warm": "HACL with the planner, warm-started from the trained agent of the same maze (its goal elsewhere)",
+    "hacl-warm-map": "HACL with the planner, given that agent's graph and executor only (a new curriculum)",
     "ppo-count": "PPO + count bonus",
     "ppo-rnd": "PPO + RND",
     "dqn-her": "DQN + HER",

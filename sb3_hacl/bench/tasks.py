@@ -91,7 +91,13 @@ SCALE_TASKS = ("maze15", "maze20", "maze30", "maze40")
 
 #: methods that apply to one task family only: HER needs a goal position, the planner a reward that
 #: depends on where the agent is, and the recurrent agent is the chain's fair flat opponent
-METHOD_FAMILIES: dict[str, str] = {"dqn-her": "maze", "hacl-plan": "maze", "hacl-warm": "maze", "rppo-count": "chain"}
+METHOD_FAMILIES: dict[str, str] = {
+    "dqn-her": "maze",
+    "hacl-plan": "maze",
+    "hacl-warm": "maze",
+    "hacl-warm-map": "maze",
+    "rppo-count": "chain",
+}
 #: methods that need the paper's preset of the task
 PAPER_METHODS = ("hacl-paper",)
 
@@ -104,6 +110,6 @@ def task_supports(task: str, method: str) -> Optional[str]:
         return f"{method} runs on {family} tasks only, not {task!r}"
     if method in PAPER_METHODS and spec.paper_preset is None:
         return f"{task!r} has no paper preset for {method}"
-    if method == "hacl-warm" and spec.source is None:
+    if method.startswith("hacl-warm") and spec.source is None:
         return f"{task!r} has no source task for hacl-warm to start from"
     return None
