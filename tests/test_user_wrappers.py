@@ -84,6 +84,8 @@ def test_known_wrappers_resolve_from_a_file_without_trust():
 
 @pytest.mark.parametrize("name", ["qrdqn", "trpo", "ppo_lstm", "stable_baselines3:A2C"])
 def test_any_sb3_or_contrib_executor_by_name(name):
+    if ":" not in name:
+        pytest.importorskip("sb3_contrib")
     kwargs = {"qrdqn": {"learning_starts": 100, "buffer_size": 1000}, "trpo": {"n_steps": 64, "batch_size": 64}}
     kwargs["ppo_lstm"] = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
     agent = HACL(
@@ -104,6 +106,7 @@ def test_any_sb3_or_contrib_executor_by_name(name):
 
 
 def test_the_cli_takes_wrappers_kwargs_and_any_algo_and_resumes_them(tmp_path):
+    pytest.importorskip("sb3_contrib")  # qrdqn
     out = tmp_path / "run"
     command = ["train", "--set", "seed_episodes=10", "--set", "n_explore=1", "--n-envs", "2", "--eval-episodes", "1"]
     command += ["--no-progress-bar", "--checkpoint-freq", "500", "--out", str(out), "--timesteps", "7000"]
