@@ -439,7 +439,9 @@ class HACL:
         if self.frames != meta["frames"]:
             raise ValueError(f"{path}: restored {self.frames} frames, the checkpoint says {meta['frames']}")
 
-    def transfer_from(self, policy: HierarchicalPolicy, keep_reward: bool = False, keep_curriculum: bool = True) -> HACL:
+    def transfer_from(
+        self, policy: HierarchicalPolicy, keep_reward: bool = False, keep_curriculum: bool = True, keep_executor: bool = True
+    ) -> HACL:
         """
         Start this run from what a trained agent knows of the same world, for a new task in it
         (the goal moved): its state graph, target set and conductors, and its executor's weights
@@ -452,6 +454,8 @@ class HACL:
         :param keep_curriculum: keep the target set and the conductors; ``False`` keeps only the
             map and the skill (the graph and the executor) and starts the curriculum again from
             the graph, as a freshly seeded run would (``ExpandT(m1)``, new conductors)
+        :param keep_executor: take the executor's weights and optimizer state (``False``: this
+            run's freshly initialised executor learns anew on the transferred graph)
         :raises ValueError: if the executors differ in class or spaces, or this run has trained already
         """
         if self.frames:
@@ -468,7 +472,8 @@ class HACL:
                     f"transfer_from: the agent's executor has {what.replace('_', ' ')} {describe_space(theirs)}, "
                     f"this run's {describe_space(ours)}"
                 )
-        self.model.set_parameters(source.get_parameters(), exact_match=True)  # type: ignore[arg-type]
+        if keep_executor:
+            self.model.set_parameters(source.get_parameters(), exact_match=True)  # type: ignore[arg-type]
         state = policy.learner.state_dict()
         state["seed_frames"] = 0
         if not keep_reward:

@@ -74,3 +74,12 @@ def test_transfer_of_the_map_only_starts_a_new_curriculum(trained):
     fresh.learn(1_000)
     assert fresh.learner.seed_frames == 0
     fresh.close()
+
+
+def test_transfer_of_the_graph_only_keeps_this_runs_executor(trained):
+    fresh = small_hacl(n_envs=2, seed=3)
+    before = [p.detach().clone() for p in fresh.model.policy.parameters()]
+    fresh.transfer_from(trained.policy(), keep_curriculum=False, keep_executor=False)
+    assert fresh.learner.graph == trained.learner.graph
+    assert all(torch.equal(a, b) for a, b in zip(before, fresh.model.policy.parameters(), strict=True))
+    fresh.close()

@@ -36,7 +36,10 @@ HACL_METHODS = (
     "hacl-plan",
     "hacl-warm",
     "hacl-warm-map",
+    "hacl-warm-graph",
 )
+#: the methods on the graph-planner preset (the warm starts' variants of hacl-plan)
+PLANNER_METHODS = ("hacl-plan", "hacl-warm", "hacl-warm-map", "hacl-warm-graph")
 #: frames the source agent of ``hacl-warm`` trains on its own task before the transfer (not counted)
 WARM_SOURCE_FRAMES = 400_000
 FLAT_METHODS = ("ppo", "a2c", "dqn")
@@ -45,7 +48,7 @@ CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
-REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in ("hacl-plan", "hacl-warm", "hacl-warm-map")) + FLAT_METHODS
+REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in PLANNER_METHODS) + FLAT_METHODS
 
 
 def native_rule(method: str) -> str:
@@ -143,7 +146,7 @@ def _hacl_config(cell: Cell, out: str):
     task = TASKS[cell.task]
     if cell.method == "hacl-paper":
         return get_preset(task.paper_preset)  # type: ignore[arg-type]
-    if cell.method in ("hacl-plan", "hacl-warm", "hacl-warm-map"):
+    if cell.method in PLANNER_METHODS:
         return get_preset(f"{task.preset}-plan")
     config = get_preset(task.preset)
     if cell.method in ("hacl-noabs", "hacl-no2hl", "hacl-random"):
@@ -259,7 +262,9 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
         source = warm_source(cell, config) if cell.method.startswith("hacl-warm") else None
         agent = HACL(env_id, algo="ppo", config=config, n_envs=cell.n_envs, seed=cell.seed, env_kwargs=kwargs or None)
         if source is not None:
-            agent.transfer_from(source[0], keep_curriculum=cell.method == "hacl-warm")
+            method = cell.method
+            keep_executor = method != "hacl-warm-graph"
+            agent.transfer_from(source[0], keep_curriculum=method == "hacl-warm", keep_executor=keep_executor)
         return HACLRun(agent, task_env, None if source is None else source[1])
     if cell.method in FLAT_METHODS:
         return make_flat_run(cell.method, env_id, cell.n_envs, cell.seed, kwargs)

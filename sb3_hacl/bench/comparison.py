@@ -17,12 +17,23 @@ import numpy as np
 from sb3_hacl.bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
 
 #: the comparison's methods, in the order of the tables
-COMPARED = ("hacl-warm", "hacl-warm-map", "hacl-plan", "hacl", "ppo-count", "ppo-rnd", "dqn-her", "rppo-count")
+COMPARED = (
+    "hacl-warm",
+    "hacl-warm-map",
+    "hacl-warm-graph",
+    "hacl-plan",
+    "hacl",
+    "ppo-count",
+    "ppo-rnd",
+    "dqn-her",
+    "rppo-count",
+)
 #: the transfer task: a trained agent's maze with the goal moved (hacl-warm starts from that agent)
 TRANSFER_TASKS = ("maze15-moved",)
 _COLOURS = {
     "hacl-warm": "tab:brown",
     "hacl-warm-map": "tab:olive",
+    "hacl-warm-graph": "tab:pink",
     "hacl-plan": "tab:blue",
     "hacl": "tab:cyan",
     "ppo-count": "tab:orange",

@@ -44,6 +44,7 @@ METHOD_LABELS = {
     "hacl-plan": "HACL with the graph planner",
     "hacl-warm": "HACL with the planner, warm-started from the trained agent of the same maze (its goal elsewhere)",
     "hacl-warm-map": "HACL with the planner, given that agent's graph and executor only (a new curriculum)",
+    "hacl-warm-graph": "HACL with the planner, given that agent's graph only (a new curriculum, a new executor)",
     "ppo-count": "PPO + count bonus",
     "ppo-rnd": "PPO + RND",
     "dqn-her": "DQN + HER",

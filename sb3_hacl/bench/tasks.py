@@ -96,6 +96,7 @@ METHOD_FAMILIES: dict[str, str] = {
     "hacl-plan": "maze",
     "hacl-warm": "maze",
     "hacl-warm-map": "maze",
+    "hacl-warm-graph": "maze",
     "rppo-count": "chain",
 }
 #: methods that need the paper's preset of the task
