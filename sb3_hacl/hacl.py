@@ -440,21 +440,23 @@ class HACL:
             raise ValueError(f"{path}: restored {self.frames} frames, the checkpoint says {meta['frames']}")
 
     def transfer_from(
-        self, policy: HierarchicalPolicy, keep_reward: bool = False, keep_curriculum: bool = True, keep_executor: bool = True
+        self, policy: HierarchicalPolicy, keep_reward: bool = False, keep_curriculum: bool = False, keep_executor: bool = False
     ) -> HACL:
         """
         Start this run from what a trained agent knows of the same world, for a new task in it
-        (the goal moved): its state graph, target set and conductors, and its executor's weights
-        and optimizer state. Call before the first ``learn``; the graph is not seeded again, and
-        the frame count starts at 0 (the source run's frames are not this run's).
+        (the goal moved): its state graph, and on request its target set and conductors and its
+        executor's weights and optimizer state. Call before the first ``learn``; the graph is not
+        seeded again, and the frame count starts at 0 (the source run's frames are not this run's).
+        The defaults are what was measured to work on a moved goal (docs/reuse.md: the graph
+        alone solved 5 of 5 seeds; with the trained executor, 1 of 5; with everything, 0 of 5).
 
         :param policy: the trained agent (e.g. ``HierarchicalPolicy.load(path)`` or ``other.policy()``)
         :param keep_reward: also keep where the source task's reward was (default: forget it, as
             the new task's reward is elsewhere)
-        :param keep_curriculum: keep the target set and the conductors; ``False`` keeps only the
-            map and the skill (the graph and the executor) and starts the curriculum again from
-            the graph, as a freshly seeded run would (``ExpandT(m1)``, new conductors)
-        :param keep_executor: take the executor's weights and optimizer state (``False``: this
+        :param keep_curriculum: keep the target set and the conductors (default: start the
+            curriculum again from the graph, as a freshly seeded run would: ``ExpandT(m1)``, new
+            conductors)
+        :param keep_executor: take the executor's weights and optimizer state (default: this
             run's freshly initialised executor learns anew on the transferred graph)
         :raises ValueError: if the executors differ in class or spaces, or this run has trained already
         """

@@ -20,7 +20,7 @@ def trained():
 
 def test_transfer_takes_the_graph_targets_conductors_and_executor_and_forgets_the_reward(trained):
     moved = small_hacl(n_envs=2, seed=3)
-    moved.transfer_from(trained.policy())
+    moved.transfer_from(trained.policy(), keep_curriculum=True, keep_executor=True)
     assert moved.frames == 0 and moved.learner.seed_frames == 0
     assert moved.learner.graph == trained.learner.graph
     assert moved.learner.targets.targets == trained.learner.targets.targets
@@ -33,7 +33,7 @@ def test_transfer_takes_the_graph_targets_conductors_and_executor_and_forgets_th
     moved.learn(2_000)  # trains on without seeding again
     assert moved.learner.seed_frames == 0 and moved.frames >= 2_000
     moved.close()
-    kept = small_hacl(n_envs=2).transfer_from(trained.policy(), keep_reward=True)
+    kept = small_hacl(n_envs=2).transfer_from(trained.policy(), keep_reward=True, keep_curriculum=True)
     assert kept.learner.best_reward_position == (8.0, 5.0)
     kept.close()
 
@@ -64,7 +64,7 @@ def test_the_moved_goal_task_is_maze15_with_only_its_goal_moved():
 
 def test_transfer_of_the_map_only_starts_a_new_curriculum(trained):
     fresh = small_hacl(n_envs=2, seed=3)
-    fresh.transfer_from(trained.policy(), keep_curriculum=False)
+    fresh.transfer_from(trained.policy(), keep_executor=True)
     assert fresh.learner.graph == trained.learner.graph and fresh.frames == 0
     assert len(fresh.learner.targets) == fresh.config.initial_targets  # ExpandT(m1) on the whole graph
     assert fresh.learner.targets.stage == 0
@@ -79,7 +79,7 @@ def test_transfer_of_the_map_only_starts_a_new_curriculum(trained):
 def test_transfer_of_the_graph_only_keeps_this_runs_executor(trained):
     fresh = small_hacl(n_envs=2, seed=3)
     before = [p.detach().clone() for p in fresh.model.policy.parameters()]
-    fresh.transfer_from(trained.policy(), keep_curriculum=False, keep_executor=False)
+    fresh.transfer_from(trained.policy())  # the default: the graph only
     assert fresh.learner.graph == trained.learner.graph
     assert all(torch.equal(a, b) for a, b in zip(before, fresh.model.policy.parameters(), strict=True))
     fresh.close()
