@@ -33,7 +33,14 @@ from sb3_hacl.checkpoint import (
     write_checkpoint,
 )
 from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
-from sb3_hacl.envs.user_wrappers import WrappedTask, WrapperLike, resolve_wrappers, wrapper_specs
+from sb3_hacl.envs.user_wrappers import (
+    ResolvedWrapper,
+    WrappedTask,
+    WrapperLike,
+    given_wrappers,
+    resolve_wrappers,
+    wrapper_specs,
+)
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import PathLike
@@ -191,7 +198,7 @@ class HACL:
         self.env_kwargs = dict(env_kwargs or {})
         self.env_wrappers = specs
         self.make_task: Callable[[], gym.Env] = (
-            WrappedTask(env, self.env_kwargs, resolve_wrappers(specs)) if isinstance(env, str) else env
+            WrappedTask(env, self.env_kwargs, given_wrappers(env_wrappers)) if isinstance(env, str) else env
         )
         self.device = device
         self.env: VecEnv = self._make_envs(n_envs, position_fn)
@@ -549,7 +556,11 @@ def _checkpoint_args(
     if not isinstance(args.get("env"), str) and "env" not in overrides:
         raise ValueError(f"{path}: checkpoint.json's init_args env must be a gymnasium id, got {args.get('env')!r}")
     if "env_wrappers" not in overrides and args.get("env_wrappers"):
-        args["env_wrappers"] = resolve_wrappers(args["env_wrappers"], trust, custom_classes, path)
+        specs = args["env_wrappers"]
+        resolved = resolve_wrappers(specs, trust, custom_classes, path)
+        args["env_wrappers"] = [
+            ResolvedWrapper(spec["class"], cls, kwargs) for spec, (cls, kwargs) in zip(specs, resolved, strict=True)
+        ]
     args.update(overrides)
     if isinstance(args["algo"], str) and ":" in args["algo"]:
         args["algo"] = resolve_class(args["algo"], "algo", custom_classes, trust, path)

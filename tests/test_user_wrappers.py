@@ -125,6 +125,8 @@ def test_the_cli_takes_wrappers_kwargs_and_any_algo_and_resumes_them(tmp_path):
     assert agent.metadata["env_kwargs"] == {"observation_mode": "xy"}
     assert main(["train", "--resume", str(out), "--timesteps", "9000", "--no-progress-bar"]) == 0
     assert json.loads((out / "summary.json").read_text())["frames"] >= 9000
+    resumed = HierarchicalPolicy.load(out / "agent.zip")  # the name it was given, not the class it resolved to
+    assert resumed.metadata["env_wrappers"] == agent.metadata["env_wrappers"]
     assert main(["evaluate", str(out / "agent.zip"), "--episodes", "1"]) == 0
     with pytest.raises(SystemExit, match="cannot change on resume"):
         main(["train", "--resume", str(out), "--timesteps", "12000", "--wrapper", "gymnasium.wrappers:TimeLimit"])

@@ -9,14 +9,23 @@ from __future__ import annotations
 import json
 import pkgutil
 from collections.abc import Iterable, Sequence
-from typing import Any, Optional, Union
+from typing import Any, NamedTuple, Optional, Union
 
 import gymnasium as gym
 
 from sb3_hacl.save_util import class_name, resolve_class
 
+
+class ResolvedWrapper(NamedTuple):
+    """A wrapper read from a file and resolved: the name it was saved under, its class, its kwargs."""
+
+    name: str
+    cls: type
+    kwargs: dict[str, Any]
+
+
 #: a wrapper as the caller gives it: a class, ``"module:Class"``, or either with its keyword arguments
-WrapperLike = Union[type, str, tuple[Union[type, str], dict[str, Any]], dict[str, Any]]
+WrapperLike = Union[type, str, tuple[Union[type, str], dict[str, Any]], dict[str, Any], ResolvedWrapper]
 
 
 def parse_wrapper(text: str) -> dict[str, Any]:
@@ -45,6 +54,9 @@ def wrapper_specs(wrappers: Optional[Sequence[WrapperLike]]) -> list[dict[str, A
     """The wrappers as JSON specs ``{"class": "module:Class", "kwargs": {...}}``, in order."""
     specs = []
     for index, wrapper in enumerate(wrappers or ()):
+        if isinstance(wrapper, ResolvedWrapper):  # keeps the name it was saved under
+            specs.append({"class": wrapper.name, "kwargs": dict(wrapper.kwargs)})
+            continue
         if isinstance(wrapper, dict):
             cls, kwargs = wrapper.get("class"), wrapper.get("kwargs", {})
         elif isinstance(wrapper, tuple):
@@ -56,6 +68,24 @@ def wrapper_specs(wrappers: Optional[Sequence[WrapperLike]]) -> list[dict[str, A
             raise ValueError(f"env_wrappers[{index}] must be a class or 'module:Class' with a kwargs dict, got {wrapper!r}")
         specs.append({"class": name, "kwargs": dict(kwargs)})
     return specs
+
+
+def given_wrappers(wrappers: Optional[Sequence[WrapperLike]]) -> list[tuple[type, dict[str, Any]]]:
+    """
+    The classes of wrappers the caller gave: classes as they are, names imported (the caller's
+    own choice, as a YAML config names one), resolved ones as resolved.
+    """
+    specs = wrapper_specs(wrappers)
+    resolved = []
+    for wrapper, spec in zip(wrappers or (), specs, strict=True):
+        cls = wrapper.cls if isinstance(wrapper, ResolvedWrapper) else wrapper[0] if isinstance(wrapper, tuple) else wrapper
+        if isinstance(cls, type):
+            if not issubclass(cls, gym.Wrapper):
+                raise ValueError(f"env wrapper {spec['class']!r} is not a gymnasium.Wrapper subclass")
+            resolved.append((cls, dict(spec["kwargs"])))
+        else:
+            resolved.extend(resolve_wrappers([spec]))
+    return resolved
 
 
 def resolve_wrappers(
