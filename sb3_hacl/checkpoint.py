@@ -38,7 +38,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_hacl._version import package_version
-from sb3_hacl.io_utils import PathLike, atomic_write, check_format, moved_names, read_archive
+from sb3_hacl.io_utils import PathLike, atomic_write, check_format_or_trusted, moved_names, read_archive
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.save_util import load_replay_buffer_parts
 from sb3_hacl.validation import check_int
@@ -85,15 +85,17 @@ def open_checkpoint(path: PathLike, trust: bool = False) -> tuple[dict[str, Any]
     :raises ValueError: naming the file and what is wrong
     """
     meta, members = read_archive(path, "checkpoint", "checkpoint.json", ("agent.zip",), BUFFER_MEMBERS)
-    if isinstance(meta, dict) and meta.get("format") == FORMAT and meta.get("format_version") == 1:
-        if not trust:
-            raise ValueError(
-                f"{path} is an sb3-hacl checkpoint of format 1: its executor and replay buffer are pickled, "
-                "which can run any code on load. Resume it with trust=True (--trust) only if you trust where "
-                "it came from; its next checkpoint is written in the pickle-free format 2"
-            )
-    else:
-        check_format(meta, path, "checkpoint", FORMAT, FORMAT_VERSION)
+    check_format_or_trusted(
+        meta,
+        path,
+        "checkpoint",
+        FORMAT,
+        FORMAT_VERSION,
+        trust,
+        danger="its executor and replay buffer are pickled, which can run any code on load",
+        verb="Resume",
+        after="its next checkpoint is written in the pickle-free format 2",
+    )
     missing = [key for key in REQUIRED_KEYS if key not in meta]
     if missing:
         raise ValueError(f"{path} is not a complete sb3-hacl checkpoint: checkpoint.json lacks {missing}")

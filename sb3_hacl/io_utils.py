@@ -130,6 +130,24 @@ def check_format(meta: Any, path: object, kind: str, expected: str, version: int
         raise ValueError(f"{path} has {kind} format version {meta.get('format_version')}, this sb3-hacl reads {version}")
 
 
+def check_format_or_trusted(
+    meta: Any, path: object, kind: str, expected: str, version: int, trust: bool, danger: str, verb: str, after: str
+) -> None:
+    """
+    :func:`check_format`, except that format version 1 (whose files hold pickles) passes with
+    ``trust`` and is refused without it: ``"{path} is an sb3-hacl {kind} of format 1: {danger}.
+    {verb} it with trust=True (--trust) only if you trust where it came from; {after}"``.
+    """
+    if isinstance(meta, dict) and meta.get("format") == expected and meta.get("format_version") == 1:
+        if not trust:
+            raise ValueError(
+                f"{path} is an sb3-hacl {kind} of format 1: {danger}. {verb} it with trust=True (--trust) "
+                f"only if you trust where it came from; {after}"
+            )
+        return
+    check_format(meta, path, kind, expected, version)
+
+
 def moved_names(module: str, moved: dict[str, str]) -> Callable[[str], Any]:
     """
     A module-level ``__getattr__`` for names that moved: ``moved`` maps each old name to where it

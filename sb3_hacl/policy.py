@@ -17,7 +17,7 @@ from sb3_hacl._version import package_version
 from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, HighLevel
-from sb3_hacl.io_utils import PathLike, atomic_write, check_format, read_archive
+from sb3_hacl.io_utils import PathLike, atomic_write, check_format_or_trusted, read_archive
 from sb3_hacl.options import OptionState, advance, decide, end_option, subgoal_point
 from sb3_hacl.save_util import algorithm_from_parts, algorithm_to_parts, class_name, describe_space, resolve_class
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
@@ -397,15 +397,17 @@ class HierarchicalPolicy:
         """
         meta, members = read_archive(path, "policy", "hacl.json", ("tables.npz",), EXECUTOR_MEMBERS)
         name = _file_name(path)
-        if isinstance(meta, dict) and meta.get("format") == FORMAT and meta.get("format_version") == 1:
-            if not trust:
-                raise ValueError(
-                    f"{name} is an sb3-hacl policy of format 1: its executor is in SB3's own format, which "
-                    "unpickles on load and so can run any code. Load it with trust=True (--trust) only if you "
-                    "trust where it came from; saving it again writes the pickle-free format 2"
-                )
-        else:
-            check_format(meta, name, "policy", FORMAT, FORMAT_VERSION)
+        check_format_or_trusted(
+            meta,
+            name,
+            "policy",
+            FORMAT,
+            FORMAT_VERSION,
+            trust,
+            danger="its executor is in SB3's own format, which unpickles on load and so can run any code",
+            verb="Load",
+            after="saving it again writes the pickle-free format 2",
+        )
         learner = _learner_from_file(meta, members["tables.npz"], name)
         executor = _executor_from_file(meta, members, name, device, env, custom_objects, custom_classes, trust)
         task_space = meta.get("task_observation_space")
