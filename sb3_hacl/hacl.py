@@ -46,7 +46,7 @@ from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import PathLike
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
-from sb3_hacl.save_util import describe_space, replay_buffer_to_parts, resolve_class
+from sb3_hacl.save_util import replay_buffer_to_parts, resolve_class, space_mismatch
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers import make_hacl_env
 
@@ -421,13 +421,13 @@ class HACL:
         executor: BaseAlgorithm = policy.executor
         if type(executor) is not type(self.model):
             raise ValueError(f"{path} holds a {type(executor).__name__} executor, the run builds {type(self.model).__name__}")
-        for what in ("observation_space", "action_space"):
-            saved, built = getattr(executor, what), getattr(self.model, what)
-            if saved != built:
-                raise ValueError(
-                    f"{path}: the checkpoint's executor has {what.replace('_', ' ')} {describe_space(saved)}, "
-                    f"but the run on {self.env_id} gives {describe_space(built)}: it is a checkpoint of another task"
-                )
+        mismatch = space_mismatch(executor, self.model)
+        if mismatch is not None:
+            what, saved, built = mismatch
+            raise ValueError(
+                f"{path}: the checkpoint's executor has {what} {saved}, "
+                f"but the run on {self.env_id} gives {built}: it is a checkpoint of another task"
+            )
         if isinstance(executor, OffPolicyAlgorithm) and executor.replay_buffer is None:  # HER: its buffer needs the envs
             executor = checkpoint_policy(meta, members, path, self.env, trust, custom_classes).executor
         self.env.reset()  # consumes the construction seeds, so that the restored generator states stay
@@ -474,13 +474,10 @@ class HACL:
             raise ValueError(
                 f"transfer_from: the agent's executor is a {type(source).__name__}, this run's a {type(self.model).__name__}"
             )
-        for what in ("observation_space", "action_space"):
-            theirs, ours = getattr(source, what), getattr(self.model, what)
-            if theirs != ours:
-                raise ValueError(
-                    f"transfer_from: the agent's executor has {what.replace('_', ' ')} {describe_space(theirs)}, "
-                    f"this run's {describe_space(ours)}"
-                )
+        mismatch = space_mismatch(source, self.model)
+        if mismatch is not None:
+            what, theirs, ours = mismatch
+            raise ValueError(f"transfer_from: the agent's executor has {what} {theirs}, this run's {ours}")
         if keep_executor:
             self.model.set_parameters(source.get_parameters(), exact_match=True)  # type: ignore[arg-type]
         state = policy.learner.state_dict()

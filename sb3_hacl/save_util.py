@@ -76,6 +76,18 @@ def describe_space(space: Any) -> str:
 KNOWN_PACKAGES = ("stable_baselines3", "sb3_contrib", "torch", "gymnasium", "minigrid")
 
 
+def space_mismatch(first: BaseAlgorithm, second: BaseAlgorithm) -> Optional[tuple[str, str, str]]:
+    """
+    The first space two algorithms differ in: ``("observation space" | "action space", first's,
+    second's)``, each described by :func:`describe_space`; ``None`` if both match.
+    """
+    for what in ("observation_space", "action_space"):
+        ours, theirs = getattr(first, what), getattr(second, what)
+        if ours != theirs:
+            return what.replace("_", " "), describe_space(ours), describe_space(theirs)
+    return None
+
+
 def class_name(cls: type) -> str:
     """``"module:QualName"``, how a saved file names a class."""
     return f"{cls.__module__}:{cls.__qualname__}"
