@@ -1,4 +1,5 @@
 import os
+import zipfile
 
 import gymnasium as gym
 import numpy as np
@@ -39,6 +40,20 @@ def rollout_by_hand(policy, env, n_episodes, seed):
         lengths.append(steps)
         obs, _ = env.reset()
     return returns, lengths
+
+
+def zip_members(path):
+    """Every member of a zip file (or stream), by name."""
+    with zipfile.ZipFile(path) as archive:
+        return {name: archive.read(name) for name in archive.namelist()}
+
+
+def write_zip(path, members):
+    """A zip file (or stream) holding ``members``; returns ``path``."""
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    return path
 
 
 #: config changes that make a test run cheap: a few seeding walks, frequent syncs

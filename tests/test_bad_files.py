@@ -5,13 +5,12 @@ import io
 import json
 import os
 import random
-import zipfile
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import small_hacl
+from conftest import small_hacl, write_zip, zip_members
 
 import sb3_hacl.envs  # noqa: F401 - registers the HACL ids
 from sb3_hacl import HACL, StateGraph
@@ -35,31 +34,19 @@ def files(tmp_path_factory):
     return folder
 
 
-def _members(path):
-    with zipfile.ZipFile(path) as archive:
-        return {name: archive.read(name) for name in archive.namelist()}
-
-
-def _write(path, members):
-    with zipfile.ZipFile(path, "w") as archive:
-        for name, data in members.items():
-            archive.writestr(name, data)
-    return path
-
-
 def _json_edit(source, target, member, change):
-    members = _members(source)
+    members = zip_members(source)
     meta = json.loads(members[member])
     change(meta)
     members[member] = json.dumps(meta).encode()
-    return _write(target, members)
+    return write_zip(target, members)
 
 
 def test_a_truncated_tables_npz_inside_a_valid_zip_is_named(files, tmp_path):
-    members = _members(files / "agent.zip")
+    members = zip_members(files / "agent.zip")
     members["tables.npz"] = members["tables.npz"][: len(members["tables.npz"]) // 2]
     with pytest.raises(ValueError, match=r"bad\.zip: tables\.npz is not readable"):
-        HierarchicalPolicy.load(_write(tmp_path / "bad.zip", members))
+        HierarchicalPolicy.load(write_zip(tmp_path / "bad.zip", members))
 
 
 @pytest.mark.parametrize("key", ["graph", "targets", "config", "conductor_updates", "seed_frames"])
@@ -88,14 +75,14 @@ def test_targets_outside_the_graph_are_refused_at_load(files, tmp_path):
 
 @pytest.mark.parametrize("member", ["executor.pt", "executor.npz", "executor.json"])
 def test_a_garbage_executor_is_named(files, tmp_path, member):
-    members = _members(files / "agent.zip")
+    members = zip_members(files / "agent.zip")
     members[member] = b"garbage" * 10
     with pytest.raises(ValueError, match=r"bad\.zip: the executor is not readable"):
-        HierarchicalPolicy.load(_write(tmp_path / "bad.zip", members))
+        HierarchicalPolicy.load(write_zip(tmp_path / "bad.zip", members))
 
 
 def test_weights_that_do_not_fit_the_executor_are_named(files, tmp_path):
-    members = _members(files / "agent.zip")
+    members = zip_members(files / "agent.zip")
     weights = torch.load(io.BytesIO(members["executor.pt"]), weights_only=True)
     first = next(iter(weights["state_dicts"]["policy"]))
     weights["state_dicts"]["policy"][first] = torch.zeros(3)
@@ -103,7 +90,7 @@ def test_weights_that_do_not_fit_the_executor_are_named(files, tmp_path):
     torch.save(weights, stream)
     members["executor.pt"] = stream.getvalue()
     with pytest.raises(ValueError, match=r"bad\.zip: the executor cannot be rebuilt"):
-        HierarchicalPolicy.load(_write(tmp_path / "bad.zip", members))
+        HierarchicalPolicy.load(write_zip(tmp_path / "bad.zip", members))
 
 
 def test_a_checkpoint_of_another_task_is_named_in_one_line(files):
@@ -208,7 +195,7 @@ def test_a_bad_seed_is_named(seed):
 
 
 # --- writes ------------------------------------------------------------------------------------------------
-def test_a_killed_writers_temporary_file_is_removed_at_the_next_write(tmp_path):
+def test_a_killed_writers_temporary_file_is_removed_at_the_nextwrite_zip(tmp_path):
     dead = 2**22 + 12345  # above Linux's default pid_max: no such process
     stale = tmp_path / f".tmp-{dead}-abcd1234checkpoint.zip"
     stale.write_bytes(b"half a checkpoint")

@@ -3,14 +3,13 @@
 import base64
 import io
 import json
-import zipfile
 
 import cloudpickle
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import small_hacl
+from conftest import small_hacl, write_zip, zip_members
 from stable_baselines3 import DQN, PPO, SAC, HerReplayBuffer
 from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -144,8 +143,7 @@ def _format_1_with_payload(agent_file, out, marker):
     policy = HierarchicalPolicy.load(agent_file)
     sb3 = io.BytesIO()
     policy.executor.save(sb3)
-    with zipfile.ZipFile(io.BytesIO(sb3.getvalue())) as archive:
-        members = {name: archive.read(name) for name in archive.namelist()}
+    members = zip_members(io.BytesIO(sb3.getvalue()))
     data = json.loads(members["data"])
     if marker is not None:
         data["planted"] = {
@@ -154,18 +152,13 @@ def _format_1_with_payload(agent_file, out, marker):
         }
     members["data"] = json.dumps(data).encode()
     executor = io.BytesIO()
-    with zipfile.ZipFile(executor, "w") as archive:
-        for name, content in members.items():
-            archive.writestr(name, content)
-    with zipfile.ZipFile(agent_file) as archive:
-        meta = json.loads(archive.read("hacl.json"))
-        tables = archive.read("tables.npz")
+    write_zip(executor, members)
+    saved = zip_members(agent_file)
+    meta = json.loads(saved["hacl.json"])
     meta["format_version"] = 1
-    with zipfile.ZipFile(out, "w") as archive:
-        archive.writestr("hacl.json", json.dumps(meta))
-        archive.writestr("tables.npz", tables)
-        archive.writestr("executor.zip", executor.getvalue())
-    return out
+    return write_zip(
+        out, {"hacl.json": json.dumps(meta), "tables.npz": saved["tables.npz"], "executor.zip": executor.getvalue()}
+    )
 
 
 def test_a_payload_in_a_format_1_agent_does_not_run_on_a_default_load_and_runs_with_trust(agent_file, tmp_path, capsys):
@@ -189,14 +182,11 @@ def test_a_payload_in_a_format_1_agent_does_not_run_on_a_default_load_and_runs_w
 def test_an_sb3_zip_planted_in_a_format_2_file_is_refused(agent_file, tmp_path):
     marker = tmp_path / "ran"
     old = _format_1_with_payload(agent_file, tmp_path / "old.zip", marker)
-    with zipfile.ZipFile(old) as archive:
-        members = {name: archive.read(name) for name in archive.namelist()}
+    members = zip_members(old)
     meta = json.loads(members["hacl.json"])
     meta["format_version"] = 2
     members["hacl.json"] = json.dumps(meta).encode()
-    with zipfile.ZipFile(tmp_path / "mixed.zip", "w") as archive:
-        for name, content in members.items():
-            archive.writestr(name, content)
+    write_zip(tmp_path / "mixed.zip", members)
     with pytest.raises(ValueError, match="holds its executor in SB3's own format, which unpickles"):
         HierarchicalPolicy.load(tmp_path / "mixed.zip")
     assert not marker.exists()
@@ -220,8 +210,7 @@ def test_a_checkpoint_naming_a_module_is_refused_without_trust(tmp_path):
     path = tmp_path / "ck.zip"
     agent.save_checkpoint(path, include_replay_buffer=True)
     agent.close()
-    with zipfile.ZipFile(path) as archive:
-        members = {name: archive.read(name) for name in archive.namelist()}
+    members = zip_members(path)
     assert "replay_buffer.npz" in members and "replay_buffer.pkl" not in members
     marker = tmp_path / "imported"
     module = tmp_path / "planted_module.py"
@@ -229,9 +218,7 @@ def test_a_checkpoint_naming_a_module_is_refused_without_trust(tmp_path):
     meta = json.loads(members["checkpoint.json"])
     meta["init_args"]["position_fn"] = "planted_module:position"
     members["checkpoint.json"] = json.dumps(meta).encode()
-    with zipfile.ZipFile(tmp_path / "planted.zip", "w") as archive:
-        for name, content in members.items():
-            archive.writestr(name, content)
+    write_zip(tmp_path / "planted.zip", members)
     import sys
 
     sys.path.insert(0, str(tmp_path))
@@ -250,12 +237,9 @@ def test_a_pickled_replay_buffer_of_format_1_is_refused_without_trust(tmp_path):
     agent.save_checkpoint(path)
     agent.close()
     marker = tmp_path / "ran"
-    with zipfile.ZipFile(path) as archive:
-        members = {name: archive.read(name) for name in archive.namelist()}
+    members = zip_members(path)
     members["replay_buffer.pkl"] = cloudpickle.dumps(Payload(str(marker)))
-    with zipfile.ZipFile(tmp_path / "planted.zip", "w") as archive:
-        for name, content in members.items():
-            archive.writestr(name, content)
+    write_zip(tmp_path / "planted.zip", members)
     with pytest.raises(ValueError, match="its replay buffer is pickled"):
         HACL.load_checkpoint(tmp_path / "planted.zip")
     assert not marker.exists()
@@ -266,14 +250,10 @@ def test_a_format_1_checkpoint_is_refused_without_trust(tmp_path):
     agent.learn(1_000)
     agent.save_checkpoint(tmp_path / "ck.zip")
     agent.close()
-    members = {}
-    with zipfile.ZipFile(tmp_path / "ck.zip") as archive:
-        members = {name: archive.read(name) for name in archive.namelist()}
+    members = zip_members(tmp_path / "ck.zip")
     meta = json.loads(members["checkpoint.json"])
     meta["format_version"] = 1
     members["checkpoint.json"] = json.dumps(meta).encode()
-    with zipfile.ZipFile(tmp_path / "old.zip", "w") as archive:
-        for name, content in members.items():
-            archive.writestr(name, content)
+    write_zip(tmp_path / "old.zip", members)
     with pytest.raises(ValueError, match=r"old\.zip is an sb3-hacl checkpoint of format 1: .* pickled"):
         HACL.load_checkpoint(tmp_path / "old.zip")
