@@ -314,9 +314,13 @@ PLANNING: dict[str, Any] = {
     "probe_steps": 20,
     "wanderer_attempts": True,
 }
-for _maze in ("maze15", "maze20", "maze30", "maze40"):
+# MiniGrid (not in the paper): Maze15's settings on its cells (positions x, y and a carried-object
+# coordinate, sb3_hacl.envs.minigrid); room for every cell of a 25x25 grid with and without a key.
+PRESETS["minigrid"] = PRESETS["maze15"].replace(max_macros=512, max_targets=192)
+for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
     PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
 
+_MINIGRID_NAMES = ("FourRooms", "MultiRoom-N4-S5", "MultiRoom-N6", "DoorKey-8x8", "KeyCorridorS3R3")
 #: Which preset a task uses by default.
 TASK_PRESETS = {
     "HACL/StochasticChain-v0": "chain",
@@ -325,6 +329,7 @@ TASK_PRESETS = {
     "HACL/Maze30-v0": "maze30",
     "HACL/Maze40-v0": "maze40",
     "ALE/MontezumaRevenge-v5": "montezuma",
+    **{f"HACL/MiniGrid-{name}-v0": "minigrid" for name in _MINIGRID_NAMES},
 }
 
 ABLATIONS = ("none", "noabs", "no2hl", "random")

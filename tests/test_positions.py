@@ -27,9 +27,9 @@ def test_minigrid_position_is_agent_pos():
     env.reset(seed=0)
     assert resolve_position_fn(env) is minigrid_position
     before = minigrid_position(env)
-    assert before.tolist() == list(map(float, env.unwrapped.agent_pos))
+    assert before.tolist() == [*map(float, env.unwrapped.agent_pos), 0.0]  # x, y, nothing carried
     env.step(env.unwrapped.actions.forward)
-    assert minigrid_position(env).tolist() == list(map(float, env.unwrapped.agent_pos))
+    assert minigrid_position(env).tolist() == [*map(float, env.unwrapped.agent_pos), 0.0]
     assert np.abs(minigrid_position(env) - before).sum() == 1.0  # Empty-5x5 starts facing a free cell
 
 

@@ -1,0 +1,115 @@
+"""The MiniGrid family: fixed layouts, the navigation observation, carried objects, the exact check."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import sb3_hacl  # noqa: F401  (registers HACL/MiniGrid-*)
+from sb3_hacl.envs import adapter_for
+from sb3_hacl.envs.minigrid import (
+    CARRY_OFFSET,
+    FixedLayout,
+    NavigationObservation,
+    is_optimal_minigrid_policy,
+    make_minigrid_task,
+    minigrid_position,
+    minigrid_shortest_path,
+)
+
+minigrid = pytest.importorskip("minigrid")
+gym.register_envs(minigrid)
+
+
+def _empty():
+    """Empty-5x5: start (1, 1) facing right (direction 0), goal (3, 3); 5 steps: F F R F F."""
+    return NavigationObservation(FixedLayout(gym.make("MiniGrid-Empty-5x5-v0"), layout_seed=0))
+
+
+def test_fixed_layout_resets_to_one_layout_whatever_the_seed():
+    env = FixedLayout(gym.make("MiniGrid-MultiRoom-N4-S5-v0"), layout_seed=3)
+    grids = set()
+    for seed in (None, 0, 1, 2):
+        env.reset(seed=seed)
+        grids.add((tuple(env.unwrapped.agent_pos), env.unwrapped.agent_dir, env.unwrapped.grid.encode().tobytes()))
+    assert len(grids) == 1
+    other = FixedLayout(gym.make("MiniGrid-MultiRoom-N4-S5-v0"), layout_seed=4)
+    other.reset()
+    assert other.unwrapped.grid.encode().tobytes() != next(iter(grids))[2]
+
+
+def test_fixed_layout_refuses_a_non_integer_seed():
+    with pytest.raises(TypeError, match="layout_seed"):
+        FixedLayout(gym.make("MiniGrid-Empty-5x5-v0"), layout_seed=1.5)
+
+
+def test_navigation_observation_has_the_direction_the_load_and_the_view():
+    env = _empty()
+    obs, _ = env.reset()
+    assert obs.shape == (4 + 11 + 147,) and env.observation_space.contains(obs)
+    assert obs[:4].tolist() == [1.0, 0.0, 0.0, 0.0]
+    obs, *_ = env.step(env.unwrapped.actions.right)
+    assert obs[:4].tolist() == [0.0, 1.0, 0.0, 0.0]
+    assert obs[4:15].sum() == 0.0
+    blind = NavigationObservation(FixedLayout(gym.make("MiniGrid-Empty-5x5-v0")), view=False)
+    assert blind.reset()[0].shape == (15,)
+
+
+def test_navigation_observation_refuses_a_non_minigrid_env():
+    with pytest.raises(ValueError, match="MiniGrid env"):
+        NavigationObservation(gym.make("CartPole-v1"))
+
+
+def test_the_position_tells_a_key_in_hand_from_none():
+    env = make_minigrid_task("DoorKey-8x8")
+    env.reset()
+    unwrapped = env.unwrapped
+    key = next((i, j) for i in range(unwrapped.width) for j in range(unwrapped.height)
+               if unwrapped.grid.get(i, j) is not None and unwrapped.grid.get(i, j).type == "key")
+    unwrapped.agent_pos = np.array(key) - np.array([1, 0])
+    unwrapped.agent_dir = 0  # facing the key (+x)
+    if unwrapped.grid.get(*unwrapped.agent_pos) is not None:
+        pytest.skip("the key of this layout has a wall to its left")
+    assert minigrid_position(env)[2] == 0.0
+    obs, *_ = env.step(unwrapped.actions.pickup)
+    assert minigrid_position(env)[2] == CARRY_OFFSET
+    assert obs[4 + minigrid.core.constants.OBJECT_TO_IDX["key"]] == 1.0
+
+
+def test_shortest_path_is_the_search_over_the_real_dynamics():
+    assert minigrid_shortest_path(_empty()) == 5
+    # FourRooms from (1, 1) to (17, 17): at least the Manhattan distance of 32, plus turns
+    assert 32 < minigrid_shortest_path(gym.make("HACL/MiniGrid-FourRooms-v0")) < 60
+    # DoorKey: the key, the door and the goal; more than the walk to the goal alone
+    assert minigrid_shortest_path(make_minigrid_task("DoorKey-8x8")) > 10
+
+
+def _scripted(actions):
+    def step(obs, state):
+        index = 0 if state is None else state
+        return actions[index], index + 1
+
+    return step
+
+
+def test_the_exact_check_takes_only_a_shortest_episode():
+    forward, right, left = 2, 1, 0
+    env = _empty()
+    assert is_optimal_minigrid_policy(_scripted([forward, forward, right, forward, forward]), env).optimal
+    detour = [left, right, forward, forward, right, forward, forward]
+    assert not is_optimal_minigrid_policy(_scripted(detour), env).optimal
+    assert not is_optimal_minigrid_policy(_scripted([left] * 200), env).optimal
+
+
+def test_the_adapter_detects_minigrid_and_checks_fixed_layouts_only():
+    env = gym.make("HACL/MiniGrid-FourRooms-v0")
+    adapter = adapter_for(env)
+    assert adapter is not None and adapter.name == "minigrid"
+    assert env.reset()[0].shape == (162,)
+    assert env.unwrapped.agent_pos == (1, 1)
+    assert adapter.optimality(lambda to_obs: _scripted([0] * 200), env).optimal is False
+    assert adapter.optimality(lambda to_obs: _scripted([0] * 200), gym.make("MiniGrid-FourRooms-v0")) is None
+
+
+def test_an_unknown_task_is_refused_by_name():
+    with pytest.raises(ValueError, match="unknown MiniGrid task 'Nope'"):
+        make_minigrid_task("Nope")
