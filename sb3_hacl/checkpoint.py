@@ -99,7 +99,9 @@ def open_checkpoint(path: PathLike, trust: bool = False) -> tuple[dict[str, Any]
     missing = [key for key in REQUIRED_KEYS if key not in meta]
     if missing:
         raise ValueError(f"{path} is not a complete sb3-hacl checkpoint: checkpoint.json lacks {missing}")
-    if not isinstance(meta["init_args"], dict) or "env" not in meta["init_args"] or "algo" not in meta["init_args"]:
+    init_args = meta["init_args"]
+    names_env = isinstance(init_args, dict) and ("env" in init_args or "env" in init_args.get("unsaved", ()))
+    if not names_env or "algo" not in init_args:
         raise ValueError(f"{path}: checkpoint.json's init_args must name the run's env and algo")
     return meta, members
 

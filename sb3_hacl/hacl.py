@@ -177,7 +177,8 @@ class HACL:
         specs = wrapper_specs(env_wrappers)  # numpy's and SB3's seeding range
         #: what a checkpoint needs to rebuild this run (see :mod:`sb3_hacl.checkpoint`)
         self.init_args: dict[str, Any] = {
-            "env": env if isinstance(env, str) else None,
+            # an env factory is not saved: load_checkpoint(path, env=factory) asks for it again
+            "env": env,
             "algo": algo if isinstance(algo, str) else f"{algo.__module__}:{algo.__qualname__}",
             "n_envs": n_envs,
             "vec_env": vec_env,
@@ -302,8 +303,6 @@ class HACL:
         check_int("total_frames", total_frames, minimum=1)
         if checkpoint_path is not None:
             check_int("checkpoint_freq", checkpoint_freq, minimum=1)
-            if self.init_args["env"] is None:
-                raise ValueError("checkpoint_path: only runs on a gymnasium id can be checkpointed (not an env factory)")
             folder = os.path.dirname(os.path.abspath(checkpoint_path))
             if not os.path.isdir(folder) or not os.access(folder, os.W_OK):
                 raise ValueError(f"checkpoint_path {checkpoint_path!r}: the folder {folder} does not exist or is not writable")
@@ -355,10 +354,11 @@ class HACL:
         :param path: the checkpoint file (``.zip``)
         :param include_replay_buffer: also store an off-policy executor's replay buffer (large)
         :param extra: JSON-serialisable values to keep with it (e.g. a CLI's arguments)
+
+        A run on an env factory is saved without the factory: :meth:`load_checkpoint` and
+        :meth:`resume` need it again as ``env=``.
         :param custom_classes: classes the executor names besides SB3's and sb3-contrib's
         """
-        if self.init_args["env"] is None:
-            raise ValueError("only runs on a gymnasium id can be checkpointed (the env factory cannot be saved)")
         policy_bytes = io.BytesIO()
         self.policy().save(policy_bytes, custom_classes)
         buffer_parts: Optional[dict[str, bytes]] = None

@@ -75,6 +75,26 @@ def test_a_wrapped_env_is_checkpointed_and_resumed_with_its_wrappers(tmp_path):
     trusted.close()
 
 
+def _factory_maze():
+    return ShortEpisodes(gym.make("HACL/Maze15-v0"), limit=60)
+
+
+def test_a_run_on_an_env_factory_is_checkpointed_and_resumed_with_the_factory_given_again(tmp_path):
+    config = get_preset("maze15").replace(n_explore=1, **FAST)
+    agent = HACL(_factory_maze, config=config, n_envs=2, algo_kwargs=tiny_ppo(2))
+    agent.learn(agent.seed_graph() + 300, checkpoint_path=str(tmp_path / "ck.zip"), checkpoint_freq=100)
+    frames, n_macros = agent.frames, agent.learner.graph.n_macros
+    agent.close()
+    with pytest.raises(ValueError, match=r"\['env'\] could not be saved; pass them again"):
+        HACL.load_checkpoint(tmp_path / "ck.zip")
+    resumed = HACL.resume(str(tmp_path / "ck.zip"), env=_factory_maze)
+    assert resumed.frames == frames and resumed.learner.graph.n_macros == n_macros
+    assert resumed.env.get_attr("limit") == [60, 60]
+    resumed.learn(frames + 200)
+    assert resumed.frames > frames
+    resumed.close()
+
+
 def test_known_wrappers_resolve_from_a_file_without_trust():
     [(cls, kwargs)] = resolve_wrappers(
         [{"class": "gymnasium.wrappers:TimeLimit", "kwargs": {"max_episode_steps": 9}}], trust=False

@@ -20,6 +20,7 @@ import sb3_hacl
 from sb3_hacl.bench.methods import BASELINE_METHODS, MethodRun, make_baseline_run, make_flat_run
 from sb3_hacl.bench.tasks import TASKS, task_supports
 from sb3_hacl.config import apply_ablation, get_preset
+from sb3_hacl.envs import adapter_for
 from sb3_hacl.evaluation import SolveChecks, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
@@ -335,8 +336,11 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
 
 
 def _eval_obs_fn(task_env: gym.Env):
+    adapter = adapter_for(task_env)
+    assert adapter is not None, "a benchmark task belongs to a task family"
+
     def to_observation(obs: Any) -> dict[str, Any]:
-        return {"observation": obs, "agent_position": task_env.unwrapped.agent_position()}  # type: ignore[attr-defined]
+        return {"observation": obs, "agent_position": adapter.position(task_env)}
 
     return to_observation
 

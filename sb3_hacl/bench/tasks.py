@@ -23,7 +23,7 @@ class BenchTask:
     :param env_id: the gymnasium id
     :param preset: our HACL preset for it
     :param paper_preset: the paper's (Table B.4) preset, if it has one
-    :param family: ``"chain"`` or ``"maze"`` (which methods apply)
+    :param family: ``"chain"``, ``"maze"`` or ``"minigrid"`` (which methods apply)
     :param env_kwargs: keyword arguments of ``gym.make`` (a generated layout)
     :param robustness: one of the robustness layouts
     :param source: the task whose trained agent ``hacl-warm`` starts from (the same maze, another goal)
@@ -85,19 +85,26 @@ TASKS: dict[str, BenchTask] = {
         "HACL/Maze15-v0", "maze15", None, "maze", {"layout": moved_goal_layout(), "max_episode_steps": 500}, source="maze15"
     ),
     **_robustness_tasks(),
+    # MiniGrid on fixed layouts (sb3_hacl.envs.minigrid): the layout of seed 0 of each
+    "fourrooms": BenchTask("HACL/MiniGrid-FourRooms-v0", "minigrid", None, "minigrid"),
+    "multiroom4": BenchTask("HACL/MiniGrid-MultiRoom-N4-S5-v0", "minigrid", None, "minigrid"),
+    "multiroom6": BenchTask("HACL/MiniGrid-MultiRoom-N6-v0", "minigrid", None, "minigrid"),
+    "doorkey8": BenchTask("HACL/MiniGrid-DoorKey-8x8-v0", "minigrid", None, "minigrid"),
+    "keycorridor": BenchTask("HACL/MiniGrid-KeyCorridorS3R3-v0", "minigrid", None, "minigrid"),
 }
+MINIGRID_TASKS = ("fourrooms", "multiroom4", "multiroom6", "doorkey8", "keycorridor")
 HEADLINE_TASKS = ("chain", "maze15", "maze20")
 SCALE_TASKS = ("maze15", "maze20", "maze30", "maze40")
 
 #: methods that apply to one task family only: HER needs a goal position, the planner a reward that
 #: depends on where the agent is, and the recurrent agent is the chain's fair flat opponent
-METHOD_FAMILIES: dict[str, str] = {
-    "dqn-her": "maze",
-    "hacl-plan": "maze",
-    "hacl-warm": "maze",
-    "hacl-warm-map": "maze",
-    "hacl-warm-graph": "maze",
-    "rppo-count": "chain",
+METHOD_FAMILIES: dict[str, tuple[str, ...]] = {
+    "dqn-her": ("maze",),
+    "hacl-plan": ("maze", "minigrid"),
+    "hacl-warm": ("maze",),
+    "hacl-warm-map": ("maze",),
+    "hacl-warm-graph": ("maze",),
+    "rppo-count": ("chain",),
 }
 #: methods that need the paper's preset of the task
 PAPER_METHODS = ("hacl-paper",)
@@ -106,9 +113,9 @@ PAPER_METHODS = ("hacl-paper",)
 def task_supports(task: str, method: str) -> Optional[str]:
     """Why ``method`` does not run on ``task`` (``None`` if it does)."""
     spec = TASKS[task]
-    family = METHOD_FAMILIES.get(method)
-    if family is not None and spec.family != family:
-        return f"{method} runs on {family} tasks only, not {task!r}"
+    families = METHOD_FAMILIES.get(method)
+    if families is not None and spec.family not in families:
+        return f"{method} runs on {' and '.join(families)} tasks only, not {task!r}"
     if method in PAPER_METHODS and spec.paper_preset is None:
         return f"{task!r} has no paper preset for {method}"
     if method.startswith("hacl-warm") and spec.source is None:
