@@ -96,8 +96,10 @@ def test_the_exact_check_takes_only_a_shortest_episode():
     env = _empty()
     assert is_optimal_minigrid_policy(_scripted([forward, forward, right, forward, forward]), env).optimal
     detour = [left, right, forward, forward, right, forward, forward]
-    assert not is_optimal_minigrid_policy(_scripted(detour), env).optimal
-    assert not is_optimal_minigrid_policy(_scripted([left] * 200), env).optimal
+    result = is_optimal_minigrid_policy(_scripted(detour), env)
+    assert not result.optimal and result.counterexample == 7  # reached, in 7 steps
+    spinning = is_optimal_minigrid_policy(_scripted([left] * 200), env)
+    assert not spinning.optimal and spinning.counterexample is None
 
 
 def test_the_adapter_detects_minigrid_and_checks_fixed_layouts_only():

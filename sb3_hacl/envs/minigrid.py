@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import copy
 from collections import deque
-from typing import Any, Optional, SupportsFloat
+from typing import Any, Optional
 
 import gymnasium as gym
 import numpy as np
@@ -204,7 +204,9 @@ def minigrid_shortest_path(env: gym.Env, max_depth: Optional[int] = None) -> Opt
 def is_optimal_minigrid_policy(step_fn: PolicyStep, env: gym.Env, initial_state: Any = None) -> OptimalityResult:
     """
     Whether a deterministic policy reaches the goal of a fixed-layout MiniGrid task in the fewest
-    steps there are (:func:`minigrid_shortest_path`): one episode decides, as on the mazes.
+    steps there are (:func:`minigrid_shortest_path`): one episode decides, as on the mazes. The
+    episode is played to its end, so the result's ``counterexample`` is the steps it took to the
+    goal even when that is more than the fewest (``None``: the goal was not reached).
 
     :param step_fn: ``step_fn(observation, policy_state) -> (action, next_policy_state)``
     :param env: the task env (a MiniGrid env under :class:`FixedLayout`)
@@ -214,19 +216,17 @@ def is_optimal_minigrid_policy(step_fn: PolicyStep, env: gym.Env, initial_state:
     if target is None:
         raise ValueError("is_optimal_minigrid_policy: the goal cannot be reached on this layout within its step limit")
     obs, _ = env.reset()
-    policy_state = initial_state
-    for step in range(1, target + 1):
+    policy_state, step, limit = initial_state, 0, int(env.unwrapped.max_steps)  # type: ignore[attr-defined]
+    while step < limit:
         action, policy_state = step_fn(obs, policy_state)
         obs, reward, terminated, truncated, _ = env.step(int(action))
+        step += 1
         if terminated:
-            return OptimalityResult(step == target and _rewarded(reward), step, step)
+            reached = float(reward) > 0
+            return OptimalityResult(reached and step == target, step, step if reached else None)
         if truncated:
             break
-    return OptimalityResult(False, target, None)
-
-
-def _rewarded(reward: SupportsFloat) -> bool:
-    return float(reward) > 0
+    return OptimalityResult(False, step, None)
 
 
 def _is_minigrid(env: gym.Env) -> bool:
