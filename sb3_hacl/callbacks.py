@@ -71,6 +71,7 @@ class HACLCallback(BaseCallback):
         self._shared = False
         self._dirty = False
         self._steps_since_sync = 0
+        self._stage_changed = False
         self._returns: deque[float] = deque(maxlen=100)
         self._metrics: deque[dict[str, Any]] = deque(maxlen=100)  # a task family's per-episode metrics
 
@@ -132,6 +133,7 @@ class HACLCallback(BaseCallback):
                     f"targets {self.learner.targets.targets}"
                 )
         self._sync(force=True)
+        self._stage_changed = self.learner.ready  # the first pictures show the stage training starts from
         if seeded or self.model.num_timesteps == 0:
             # The envs were reset before the target set existed: restart them so that the first
             # options have subgoals (and, after seeding, the task envs start fresh).
@@ -151,6 +153,7 @@ class HACLCallback(BaseCallback):
             if report is not None:
                 added = learner.apply_option(index, report, frames)
                 self._dirty = True
+                self._stage_changed = self._stage_changed or bool(added)
                 if added and self.verbose:
                     record = learner.targets.history[-1]
                     print(
@@ -172,6 +175,28 @@ class HACLCallback(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         self._log()  # before SB3 trains and dumps its logs, so every dump carries hacl/
+        if self._stage_changed:
+            self._stage_changed = False
+            self._log_pictures()
+
+    def _log_pictures(self) -> None:
+        """At a stage change, with a TensorBoard folder: the graph with its targets' success, and the curriculum."""
+        from stable_baselines3.common.logger import Image, TensorBoardOutputFormat
+
+        if not any(isinstance(form, TensorBoardOutputFormat) for form in self.logger.output_formats):
+            return
+        from sb3_hacl.plotting import figure_array, plot_curriculum, plot_target_success
+
+        learner, exclude = self.learner, ("stdout", "log", "json", "csv")
+        targets = learner.targets
+        graph = figure_array(
+            lambda stream: plot_target_success(
+                learner.graph, targets.target_success_rates(), stream, targets.targets, title=f"stage {targets.stage}"
+            )
+        )
+        self.logger.record("hacl/targets", Image(graph, "HWC"), exclude=exclude)
+        timeline = figure_array(lambda stream: plot_curriculum(targets.history, stream))
+        self.logger.record("hacl/curriculum", Image(timeline, "HWC"), exclude=exclude)
 
     def _on_training_end(self) -> None:
         if getattr(self, "model", None) is None:  # rl-zoo3 calls this after a failed start, too

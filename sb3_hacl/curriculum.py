@@ -151,6 +151,8 @@ class TargetSet:
         self.decisions_since_expansion = 0
         self._attempts: deque[bool] = deque(maxlen=self.success_window)
         self._attempts_total = 0
+        #: target -> ``[attempts, reached]`` over the whole run, window or not (what the plots show)
+        self.tallies: dict[int, list[int]] = {}
 
     # --- queries -------------------------------------------------------------------------------
     @property
@@ -211,6 +213,9 @@ class TargetSet:
             window (e.g. drawn before an expansion) are ignored
         """
         self._require_initialized()
+        tally = self.tallies.setdefault(int(target), [0, 0])
+        tally[0] += 1
+        tally[1] += int(bool(reached))
         if target not in self.explore_targets:
             return False
         self._attempts.append(bool(reached))
@@ -296,6 +301,7 @@ class TargetSet:
             "decisions_since_expansion": self.decisions_since_expansion,
             "attempts": list(self._attempts),
             "attempts_total": self._attempts_total,
+            "tallies": {str(target): list(tally) for target, tally in self.tallies.items()},
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -308,3 +314,9 @@ class TargetSet:
         self.decisions_since_expansion = int(state["decisions_since_expansion"])
         self._attempts = deque((bool(a) for a in state["attempts"]), maxlen=self.success_window)
         self._attempts_total = int(state["attempts_total"])
+        # files written before the tallies existed have none
+        self.tallies = {int(target): [int(a), int(r)] for target, (a, r) in state.get("tallies", {}).items()}
+
+    def target_success_rates(self) -> dict[int, float]:
+        """Each target's success rate over all its attempts so far (targets never attempted are left out)."""
+        return {target: reached / attempts for target, (attempts, reached) in self.tallies.items() if attempts}

@@ -318,6 +318,14 @@ class HierarchicalPolicy:
 
         return step
 
+    @classmethod
+    def load_learner(cls, path: Union[PathLike, io.IOBase], *, trust: bool = False) -> tuple[HighLevel, dict[str, Any]]:
+        """
+        The high level of a saved policy (graph, target set with its per-target tallies,
+        conductors) and its metadata, without building the executor: what the plots need.
+        """
+        return cls.load(path, trust=trust, learner_only=True)  # type: ignore[return-value]
+
     # --- save / load ---------------------------------------------------------------------------------------
     def save(self, path: Union[PathLike, io.IOBase], custom_classes: Iterable[type] = ()) -> None:
         """
@@ -380,6 +388,7 @@ class HierarchicalPolicy:
         trust: bool = False,
         custom_classes: Iterable[type] = (),
         env: Any = None,
+        learner_only: bool = False,
     ) -> HierarchicalPolicy:
         """
         Load a policy written by :meth:`save`. Nothing in the file is unpickled and no module it
@@ -392,6 +401,8 @@ class HierarchicalPolicy:
         :param custom_classes: classes the file may name besides SB3's and sb3-contrib's
         :param env: a VecEnv to attach to the executor (an off-policy executor with ``HerReplayBuffer``
             needs it to rebuild its buffer)
+        :param learner_only: return ``(learner, metadata)`` instead: the graph, targets and
+            conductors without the executor (:meth:`load_learner`)
         :raises ValueError: on a truncated, corrupt or foreign file, another format version, or a
             format-1 file without ``trust``; the error names the file and what is wrong
         """
@@ -409,6 +420,8 @@ class HierarchicalPolicy:
             after="saving it again writes the pickle-free format 2",
         )
         learner = _learner_from_file(meta, members["tables.npz"], name)
+        if learner_only:
+            return learner, dict(meta.get("metadata") or {})  # type: ignore[return-value]
         executor = _executor_from_file(meta, members, name, device, env, custom_objects, custom_classes, trust)
         task_space = meta.get("task_observation_space")
         try:

@@ -256,6 +256,16 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default: 0)")
     evaluate.add_argument("--trust", action="store_true", help=TRUST_HELP)
 
+    plot = commands.add_parser(
+        "plot",
+        help="draw a run's curves, its targets' success on the state graph, and its curriculum (PNGs)",
+        description="From a folder 'sb3-hacl train' wrote: curves.png (metrics.csv), targets.png and "
+        "curriculum.png (agent.zip, or checkpoint.zip while the run goes on), into RUN_DIR/plots.",
+    )
+    plot.add_argument("run_dir", help="the run folder (sb3-hacl train --out)")
+    plot.add_argument("--out", default=None, help="where the PNGs go (default: RUN_DIR/plots)")
+    plot.add_argument("--trust", action="store_true", help=TRUST_HELP)
+
     upgrade = commands.add_parser(
         "upgrade",
         help="rewrite agent files of format 1 (pickled executor) in the pickle-free format 2",
@@ -317,6 +327,10 @@ def _run(args: argparse.Namespace) -> int:
         from sb3_hacl.cli.train import evaluate_command
 
         return evaluate_command(args)
+    if args.command == "plot":
+        from sb3_hacl.cli.plot import plot_command
+
+        return plot_command(args)
     if args.command == "upgrade":
         from sb3_hacl.cli.train import upgrade_command
 

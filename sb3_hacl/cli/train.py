@@ -11,7 +11,7 @@ from collections.abc import Callable
 from typing import IO, Any
 
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger
+from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, KVWriter, Logger, TensorBoardOutputFormat
 
 from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
@@ -119,7 +119,12 @@ def _train(args: argparse.Namespace, out: str) -> int:
         saved = {key: value for key, value in vars(args).items() if key not in NOT_SAVED}
         atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(saved, indent=1) + "\n")
         _seed_within_budget(agent, args.timesteps)
-    agent.model.set_logger(Logger(out, [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]))
+    formats: list[KVWriter] = [CSVOutputFormat(os.path.join(out, "metrics.csv")), HumanOutputFormat(sys.stdout)]
+    tensorboard = agent.init_args.get("tensorboard_log")
+    if tensorboard:  # the logger set here replaces SB3's, so its TensorBoard writer is added by hand
+        run_name = f"{os.path.basename(os.path.normpath(out))}_{getattr(args, 'run_id', None) or 'run'}"
+        formats.append(TensorBoardOutputFormat(os.path.join(tensorboard, run_name)))
+    agent.model.set_logger(Logger(out, formats))
     solved = SolvedCallback(
         agent.callback,
         agent.make_task(),
