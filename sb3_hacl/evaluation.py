@@ -91,7 +91,9 @@ class SolveChecks(BaseCallback):
     optimal check becomes the new candidate. Without it (the reproduction grid's first-optimal
     rule), the first optimal check is the solve.
 
-    :param check: ``check() -> {"optimal": bool, ...}`` or ``None`` (nothing to check yet)
+    :param check: ``check() -> {"optimal": bool, ...}`` or ``None`` (nothing to check yet); a
+        ``"solved"`` entry, where there is one, is what counts instead (MiniGrid's tasks are
+        solved by reaching the goal, :func:`~sb3_hacl.bench.methods.solves_by_goal`)
     :param frames_of: the run's frames so far (every environment step, seeding included)
     :param check_freq: timesteps between checks
     :param stays_solved: apply the stays-solved rule
@@ -133,7 +135,7 @@ class SolveChecks(BaseCallback):
     @property
     def checks(self) -> list[tuple[int, bool]]:
         """``(frames, optimal)`` of every check so far."""
-        return [(int(point["frames"]), bool(point["optimal"])) for point in self.curve]
+        return [(int(point["frames"]), bool(point.get("solved", point["optimal"]))) for point in self.curve]
 
     def _on_step(self) -> bool:
         if self.num_timesteps < self._next:
@@ -146,7 +148,7 @@ class SolveChecks(BaseCallback):
         frames = self.frames_of()
         point["frames"] = frames
         self.curve.append(point)
-        return self._record(bool(point["optimal"]), frames)
+        return self._record(bool(point.get("solved", point["optimal"])), frames)
 
     def _record(self, optimal: bool, frames: int) -> bool:
         """Apply the rule to one check; returns whether training goes on."""

@@ -17,7 +17,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl
-from sb3_hacl.bench.methods import BASELINE_METHODS, MethodRun, make_baseline_run, make_flat_run
+from sb3_hacl.bench.methods import BASELINE_METHODS, MethodRun, check_point, make_baseline_run, make_flat_run
 from sb3_hacl.bench.tasks import TASKS, task_supports
 from sb3_hacl.config import apply_ablation, get_preset
 from sb3_hacl.envs import adapter_for
@@ -209,7 +209,8 @@ class HACLRun(MethodRun):
             return None
         result = is_solved(self._policy(), task_env)
         assert result is not None
-        point: dict[str, Any] = {"optimal": bool(result.optimal), "n_macros": self.agent.learner.graph.n_macros}
+        point = check_point(result, task_env)
+        point["n_macros"] = self.agent.learner.graph.n_macros
         point["n_targets"] = len(self.agent.learner.targets)
         return point
 

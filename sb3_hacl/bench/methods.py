@@ -31,7 +31,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 
 from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv, adapter_for, is_optimal_chain_policy, is_optimal_maze_policy
-from sb3_hacl.envs.optimality import sample_chain_policy
+from sb3_hacl.envs.optimality import OptimalityResult, sample_chain_policy
 from sb3_hacl.exploration import GoalPositionEnv, RNDCallback, make_count_bonus_env
 from sb3_hacl.hacl import EXECUTOR_DEFAULTS
 
@@ -85,7 +85,7 @@ class MethodRun:
 
     def check(self, task_env: gym.Env) -> Optional[dict[str, Any]]:
         """Is the greedy policy exactly optimal (``None``: nothing to check yet)?"""
-        return {"optimal": bool(exact_check(self.step_fn(), self.check_env(task_env)))}
+        return check_point(exact_result(self.step_fn(), self.check_env(task_env)), task_env)
 
     def final(self) -> dict[str, Any]:
         """What the result file records of the run's end state."""
@@ -95,18 +95,45 @@ class MethodRun:
         self.model.get_env().close()  # type: ignore[union-attr]
 
 
-def exact_check(step: PolicyStep, env: gym.Env) -> bool:
+def exact_result(step: PolicyStep, env: gym.Env) -> OptimalityResult:
     """The exact optimality check of the chain, a maze or another family's task (its adapter's), for a flat policy."""
     unwrapped = env.unwrapped
     if isinstance(unwrapped, StochasticChainEnv):
-        return is_optimal_chain_policy(step, n_states=unwrapped.n_states).optimal
+        return is_optimal_chain_policy(step, n_states=unwrapped.n_states)
     if isinstance(unwrapped, GridMazeEnv):
-        return is_optimal_maze_policy(step, env).optimal
+        return is_optimal_maze_policy(step, env)
     adapter = adapter_for(env)
     result = None if adapter is None or adapter.optimality is None else adapter.optimality(lambda _: step, env)
     if result is None:
         raise ValueError(f"no optimality check for {type(unwrapped).__name__}")
-    return bool(result.optimal)
+    return result  # type: ignore[no-any-return]
+
+
+def exact_check(step: PolicyStep, env: gym.Env) -> bool:
+    """Whether a flat policy is exactly optimal (:func:`exact_result`)."""
+    return bool(exact_result(step, env).optimal)
+
+
+def solves_by_goal(env: gym.Env) -> bool:
+    """
+    Whether a task's benchmark solve is reaching the goal rather than the exact optimum: MiniGrid's
+    (its own notion of success), whose exact check still records whether the way was the shortest.
+    """
+    adapter = adapter_for(env)
+    return adapter is not None and adapter.name == "minigrid"
+
+
+def check_point(result: OptimalityResult, env: gym.Env) -> dict[str, Any]:
+    """
+    One check of the learning curve: ``optimal`` (exact), and on tasks solved by reaching the goal
+    (:func:`solves_by_goal`) also ``solved`` (the goal reached, which the solve rule reads) and
+    ``length`` (the greedy episode's steps to the goal, ``None`` if it never got there).
+    """
+    point: dict[str, Any] = {"optimal": bool(result.optimal)}
+    if solves_by_goal(env):
+        point["solved"] = result.counterexample is not None
+        point["length"] = result.counterexample
+    return point
 
 
 class RNDRun(MethodRun):
