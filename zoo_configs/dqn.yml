@@ -40,18 +40,31 @@ HACL/Maze20-v0:
         config: maze20
   n_timesteps: !!float 4e6
 
-# MiniGrid: FlatObsWrapper (as rl-zoo3's own MiniGrid entries) gives a vector observation; the
-# agent position is MiniGrid's agent_pos (detected). No paper preset: our defaults, one cell apart.
+# MiniGrid on a fixed layout (sb3_hacl.envs.minigrid): FixedLayout resets to the layout of one seed,
+# NavigationObservation gives the executor the agent's direction, what it carries and its 7x7 view
+# (FlatObsWrapper leaves the direction out, and HACL did not learn FourRooms with it); positions
+# are agent_pos plus a carried-object coordinate (detected). Preset minigrid-plan (measured with PPO only (docs/minigrid.md), not with DQN).
 MiniGrid-FourRooms-v0:
   <<: *hacl-task
   env_wrapper:
-    - minigrid.wrappers.FlatObsWrapper
+    - sb3_hacl.envs.minigrid.FixedLayout:
+        layout_seed: 0
+    - sb3_hacl.envs.minigrid.NavigationObservation
     - sb3_hacl.zoo.HACLZooWrapper:
-        delta: 1.0
-        option_steps: 30
-        n_explore: 2
-  n_envs: 8
+        config: minigrid-plan
   n_timesteps: !!float 2e6
+
+# The registered fixed tasks (FourRooms from (1, 1) to (17, 17); MultiRoom's layout of seed 0)
+# come wrapped already: only the HACL wrapper is added.
+HACL/MiniGrid-FourRooms-v0: &hacl-minigrid
+  <<: *hacl-task
+  env_wrapper:
+    - sb3_hacl.zoo.HACLZooWrapper:
+        config: minigrid-plan
+  n_timesteps: !!float 2e6
+
+HACL/MiniGrid-MultiRoom-N4-S5-v0:
+  <<: *hacl-minigrid
 
 # Montezuma's Revenge with the paper's stack (docs/montezuma.md): HACLZooWrapper adds the key
 # points (hacl/keypoint/...) and ends an episode at each lost life; MontezumaExecutorObservation
