@@ -200,7 +200,13 @@ def plot_curves(columns: dict[str, np.ndarray], path: PathLike, title: Optional[
     _save(figure, path)
 
 
-def plot_curriculum(history: Sequence[Any], path: PathLike, title: Optional[str] = None, label_limit: int = 40) -> None:
+def plot_curriculum(
+    history: Sequence[Any],
+    path: PathLike,
+    title: Optional[str] = None,
+    label_limit: int = 40,
+    end_frames: Optional[int] = None,
+) -> None:
     """
     The curriculum's timeline: the target-set size over frames, a step per expansion, each marked
     by why it came (the ``p`` rule, the budget ``D``) and labelled with the macro-states it added.
@@ -209,6 +215,7 @@ def plot_curriculum(history: Sequence[Any], path: PathLike, title: Optional[str]
     :param path: the PNG to write
     :param title: the figure title
     :param label_limit: above this many stages, only every few stages are labelled
+    :param end_frames: the run's frames at the end, where the last stage's line stops
     """
     if not history:
         raise ValueError("plot_curriculum: the run has no curriculum stages yet")
@@ -216,7 +223,11 @@ def plot_curriculum(history: Sequence[Any], path: PathLike, title: Optional[str]
     sizes = [len(record.targets) for record in history]
     figure, axes_grid = _figure(1, 1, (11, 5))
     axes = axes_grid[0, 0]
-    axes.step(frames, sizes, where="post", color="tab:blue")
+    line_frames, line_sizes = list(frames), list(sizes)
+    if end_frames is not None and end_frames > frames[-1]:
+        line_frames.append(int(end_frames))
+        line_sizes.append(sizes[-1])
+    axes.step(line_frames, line_sizes, where="post", color="tab:blue")
     colours = {"initial": "black", "success": "tab:green", "budget": "tab:orange"}
     for reason, colour in colours.items():
         chosen = [i for i, record in enumerate(history) if record.reason == reason]

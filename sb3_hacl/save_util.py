@@ -60,6 +60,8 @@ KNOWN_MODULES = (
     "sb3_contrib.common.recurrent.policies",
     "gymnasium.wrappers",
     "minigrid.wrappers",
+    "sb3_hacl.envs.minigrid",
+    "sb3_hacl.envs.montezuma",
 )
 
 
@@ -73,7 +75,7 @@ def describe_space(space: Any) -> str:
 
 
 #: the packages whose classes in :data:`KNOWN_MODULES` are known (not what those modules import from elsewhere)
-KNOWN_PACKAGES = ("stable_baselines3", "sb3_contrib", "torch", "gymnasium", "minigrid")
+KNOWN_PACKAGES = ("stable_baselines3", "sb3_contrib", "torch", "gymnasium", "minigrid", "sb3_hacl")
 
 
 def space_mismatch(first: BaseAlgorithm, second: BaseAlgorithm) -> Optional[tuple[str, str, str]]:
@@ -143,7 +145,7 @@ def resolve_class(name: str, what: str, custom_classes: Iterable[type] = (), tru
     where = f"{path}: " if path is not None else ""
     if not trust:
         raise ValueError(
-            f"{where}{what} {name!r} is not a known class (of SB3, sb3-contrib, torch, gymnasium or MiniGrid); "
+            f"{where}{what} {name!r} is not a known class (of SB3, sb3-contrib, torch, gymnasium, MiniGrid or sb3-hacl); "
             "pass it in custom_classes "
             "(or trust=True / --trust to import the module the file names, which runs its code)"
         )

@@ -115,3 +115,32 @@ def test_the_adapter_detects_minigrid_and_checks_fixed_layouts_only():
 def test_an_unknown_task_is_refused_by_name():
     with pytest.raises(ValueError, match="unknown MiniGrid task 'Nope'"):
         make_minigrid_task("Nope")
+
+
+def test_the_cli_trains_and_resumes_multiroom_with_our_wrappers_and_qrdqn(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    import json
+
+    from sb3_hacl.cli import main
+    from sb3_hacl.policy import HierarchicalPolicy
+
+    out = tmp_path / "multiroom"
+    command = [
+        "train", "--env", "MiniGrid-MultiRoom-N4-S5-v0", "--preset", "minigrid-plan",
+        "--wrapper", 'sb3_hacl.envs.minigrid:FixedLayout:{"layout_seed": 0}',
+        "--wrapper", "sb3_hacl.envs.minigrid:NavigationObservation",
+        "--algo", "qrdqn", "--algo-kwargs", '{"learning_starts": 500, "buffer_size": 5000}',
+        "--n-envs", "3", "--set", "n_explore=1", "--eval-episodes", "1", "--no-progress-bar",
+        "--checkpoint-freq", "1500", "--timesteps", "4000", "--out", str(out),
+    ]  # fmt: skip
+    assert main(command) == 0
+    first = json.loads((out / "summary.json").read_text())["frames"]
+    assert main(["train", "--resume", str(out), "--timesteps", "7000", "--no-progress-bar"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] >= 7000 > first and summary["algo"] == "qrdqn"
+    policy = HierarchicalPolicy.load(str(out / "agent.zip"))
+    assert type(policy.executor).__name__ == "QRDQN"
+    assert [spec["class"] for spec in policy.metadata["env_wrappers"]] == [
+        "sb3_hacl.envs.minigrid:FixedLayout",
+        "sb3_hacl.envs.minigrid:NavigationObservation",
+    ]

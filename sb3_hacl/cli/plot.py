@@ -117,7 +117,9 @@ def plot_run(run_dir: str, out: Optional[str] = None, trust: bool = False) -> li
     written.append(path)
     if targets.history:
         path = os.path.join(out, "curriculum.png")
-        plot_curriculum(targets.history, path, title=f"{name}: curriculum ({len(targets.history)} stages, {source})")
+        end = metadata.get("frames")
+        title = f"{name}: curriculum ({len(targets.history)} stages; {os.path.basename(source)})"
+        plot_curriculum(targets.history, path, title=title, end_frames=end if isinstance(end, int) else None)
         written.append(path)
     return written
 
