@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import copy
 import inspect
 import io
 import os
@@ -95,6 +96,19 @@ EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
         "policy_kwargs": {"net_arch": [64, 64]},
     },
 }
+#: Continuous control (PointMaze): cheaper frames than SB3's defaults (1 gradient step per env step,
+#: 256x256 networks, one env), which ran at 38 env steps/s here; 4 gradient steps per 4 vectorised
+#: steps with [64, 64] networks ran at 428 with 4 envs (docs/results/pointmaze/sac-speed.json).
+#: Chosen for speed; not yet tuned for learning.
+_CONTINUOUS: dict[str, Any] = {
+    "learning_starts": 1_000,
+    "batch_size": 128,
+    "train_freq": 4,
+    "gradient_steps": 4,
+    "policy_kwargs": {"net_arch": [64, 64]},
+}
+EXECUTOR_DEFAULTS.update({name: copy.deepcopy(_CONTINUOUS) for name in ("sac", "td3", "ddpg", "tqc")})
+EXECUTOR_DEFAULTS["crossq"] = {key: value for key, value in _CONTINUOUS.items() if key != "policy_kwargs"}
 
 
 #: Executor hyperparameters for image tasks (Montezuma's Revenge): rl-zoo3's tuned Atari values, with
@@ -250,7 +264,8 @@ class HACL:
         """The SB3 algorithm on the envs: the policy the observation layout needs, our defaults under ``algo_kwargs``."""
         layout = self.env.get_attr("layout", indices=[0])[0].layout
         table = IMAGE_EXECUTOR_DEFAULTS if _has_image(self.env.observation_space) else EXECUTOR_DEFAULTS
-        kwargs = {**table.get(self.algo_class.__name__.lower(), {}), **(algo_kwargs or {})}
+        # a deep copy: SB3 writes into policy_kwargs (SAC adds use_sde), which must not reach the table
+        kwargs = copy.deepcopy({**table.get(self.algo_class.__name__.lower(), {}), **(algo_kwargs or {})})
         kwargs.setdefault("device", device)
         policy_name = _policy_name(self.algo_class, layout)
         if policy_name is None:
@@ -590,10 +605,25 @@ def _resolve_algo(algo: Union[str, type[BaseAlgorithm]]) -> type[BaseAlgorithm]:
             raise ValueError(
                 f"algo must be one of {sorted(ALGORITHMS)}, 'module:Class' or an SB3 algorithm class, got {algo!r}"
             )
-        return ALGORITHMS[algo.lower()]
+        return _serves(ALGORITHMS[algo.lower()])
     if isinstance(algo, type) and issubclass(algo, BaseAlgorithm):
-        return algo
+        return _serves(algo)
     raise TypeError(f"algo must be a name, 'module:Class' or an SB3 algorithm class, got {algo!r}")
+
+
+#: algorithms that cannot be the executor, and why
+CANNOT_SERVE = {
+    "ARS": "it plays its candidate policies in episodes of its own and passes its callbacks no per-step "
+    "infos, which carry HACL's option reports, so the high level would never learn",
+}
+
+
+def _serves(algo_class: type[BaseAlgorithm]) -> type[BaseAlgorithm]:
+    """``algo_class`` if it can be HACL's executor; else a ``ValueError`` that says why not."""
+    for base in algo_class.__mro__:
+        if base.__name__ in CANNOT_SERVE and base.__module__.startswith("sb3_contrib"):
+            raise ValueError(f"algo {algo_class.__name__} cannot be HACL's executor: {CANNOT_SERVE[base.__name__]}")
+    return algo_class
 
 
 def _layout_for_replay_buffer(config: HACLConfig, algo_kwargs: dict[str, Any]) -> HACLConfig:

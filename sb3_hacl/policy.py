@@ -31,6 +31,7 @@ class PositionObservation(gym.ObservationWrapper[dict[str, Any], Any, Any], gym.
     """
     The evaluation wrapper: ``Dict(observation=task observation, agent_position=position)``, the
     input :class:`HierarchicalPolicy` needs (it must know where the agent is to track its options).
+    A Dict or Tuple task observation (a goal env's) is flattened, as SB3 takes no nested Dict.
     Use :func:`make_eval_env` to build it.
     """
 
@@ -38,9 +39,12 @@ class PositionObservation(gym.ObservationWrapper[dict[str, Any], Any, Any], gym.
         gym.utils.RecordConstructorArgs.__init__(self)
         super().__init__(env)
         dim = int(env.get_wrapper_attr("position_dim"))
+        task_space = env.observation_space
+        # SB3 takes no Dict inside a Dict: a goal env's Dict observation travels flattened
+        self._structured = task_space if isinstance(task_space, (spaces.Dict, spaces.Tuple)) else None
         self.observation_space = spaces.Dict(
             {
-                "observation": env.observation_space,
+                "observation": task_space if self._structured is None else spaces.flatten_space(task_space),
                 "agent_position": spaces.Box(-np.inf, np.inf, (dim,), dtype=np.float64),
             }
         )
@@ -57,7 +61,19 @@ class PositionObservation(gym.ObservationWrapper[dict[str, Any], Any, Any], gym.
         return self.observation(obs), float(reward), terminated, truncated, info
 
     def observation(self, observation: Any) -> dict[str, Any]:
+        if self._structured is not None:
+            observation = spaces.flatten(self._structured, observation)
         return {"observation": observation, "agent_position": self._position}
+
+
+def _observation_batch(raw: Any, single: bool, n_envs: int) -> np.ndarray:
+    """The task observations as a batch; a Dict one (a goal env's, unflattened) as an object array of dicts."""
+    if isinstance(raw, dict):
+        batch = np.empty(n_envs, dtype=object)
+        for i in range(n_envs):
+            batch[i] = raw if single else {key: np.asarray(value)[i] for key, value in raw.items()}
+        return batch
+    return np.asarray(raw)[None] if single else np.asarray(raw)
 
 
 class OptionStates(NamedTuple):
@@ -205,7 +221,7 @@ class HierarchicalPolicy:
         positions = np.asarray(observation["agent_position"], dtype=float)
         single = positions.ndim == 1
         positions = positions[None] if single else positions
-        raw_batch = np.asarray(observation["observation"])[None] if single else np.asarray(observation["observation"])
+        raw_batch = _observation_batch(observation["observation"], single, len(positions))
         options = self._options_at_start(state, episode_start, len(positions))
         nearest, _ = self.learner.graph.nearest(positions)
         destinations = self._goal_macros(goal, len(positions))
@@ -461,6 +477,12 @@ def _space_to_json(space: spaces.Space) -> Optional[dict[str, Any]]:
         return {"type": "MultiDiscrete", "nvec": space.nvec.tolist()}
     if isinstance(space, spaces.Box):
         return {"type": "Box", "low": space.low.tolist(), "high": space.high.tolist(), "dtype": str(space.dtype)}
+    if isinstance(space, (spaces.Dict, spaces.Tuple)):  # a goal env's: flattened by the flat layout
+        named = space.spaces.items() if isinstance(space, spaces.Dict) else enumerate(space.spaces)
+        parts = [[key, _space_to_json(sub)] for key, sub in named]
+        if any(part is None for _, part in parts):
+            return None
+        return {"type": type(space).__name__, "spaces": parts}
     return None
 
 
@@ -472,6 +494,10 @@ def _space_from_json(value: dict[str, Any]) -> spaces.Space:
         return spaces.MultiDiscrete(value["nvec"])
     if kind == "Box":
         return spaces.Box(np.array(value["low"]), np.array(value["high"]), dtype=np.dtype(value["dtype"]))
+    if kind == "Dict":
+        return spaces.Dict({str(key): _space_from_json(sub) for key, sub in value["spaces"]})
+    if kind == "Tuple":
+        return spaces.Tuple([_space_from_json(sub) for _, sub in value["spaces"]])
     raise ValueError(f"unknown saved observation space {value!r}")
 
 

@@ -183,7 +183,7 @@ def test_a_saved_agent_with_an_unknown_view_is_refused_by_name(robot_family, tmp
 
 
 GENERIC = [path for path in pathlib.Path(sb3_hacl.__file__).parent.rglob("*.py") if path.parent.name not in ("envs", "bench")]
-FAMILY_MODULES = {"montezuma", "minigrid", "native", "chain", "maze", "maze_layout"}
+FAMILY_MODULES = {"montezuma", "minigrid", "native", "pointmaze", "chain", "maze", "maze_layout"}
 FAMILY_NAMES = {"GridMazeEnv", "StochasticChainEnv", "is_montezuma", "MontezumaKeyPoints", "LifeLossEndsEpisode"}
 
 

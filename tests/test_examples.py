@@ -14,7 +14,8 @@ EXAMPLE = os.path.join(os.path.dirname(__file__), "..", "examples", "warehouse",
 def example_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("warehouse")
     command = [sys.executable, EXAMPLE, "--frames", "6000", "--out", str(out), "--delta-episodes", "10"]
-    completed = subprocess.run(command, capture_output=True, text=True, timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    environment = {**os.environ, "OMP_NUM_THREADS": "1"}
+    completed = subprocess.run(command, capture_output=True, text=True, timeout=600, env=environment)
     assert completed.returncode == 0, completed.stderr[-3000:]
     return out
 

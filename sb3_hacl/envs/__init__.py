@@ -11,8 +11,10 @@ The paper's tasks, registered with gymnasium under the ``HACL`` namespace on ``i
 A custom maze is ``gym.make("HACL/Maze15-v0", layout=ascii_text)``.
 
 Task families are adapters (:mod:`sb3_hacl.envs.adapter`), one file each: ``native``
-(:mod:`~sb3_hacl.envs.native`), ``minigrid`` (:mod:`~sb3_hacl.envs.minigrid`) and ``montezuma``
-(:mod:`~sb3_hacl.envs.montezuma`), registered here; the first one asked is the last registered.
+(:mod:`~sb3_hacl.envs.native`), ``minigrid`` (:mod:`~sb3_hacl.envs.minigrid`, which also registers
+``HACL/MiniGrid-*``), ``montezuma`` (:mod:`~sb3_hacl.envs.montezuma`) and ``pointmaze``
+(:mod:`~sb3_hacl.envs.pointmaze`, ``HACL/PointMaze15-v0`` and ``HACL/PointMaze20-v0``), registered
+here; the first one asked is the last registered.
 """
 
 from typing import Any
@@ -20,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
-from sb3_hacl.envs import minigrid, montezuma, native  # noqa: F401  (registers the adapters: native asked first)
+from sb3_hacl.envs import minigrid, montezuma, native, pointmaze  # noqa: F401  (registers the adapters: native asked first)
 from sb3_hacl.envs.adapter import METRICS_KEY, TaskAdapter, adapter_for, get_adapter, register_adapter
 from sb3_hacl.envs.chain import StochasticChainEnv
 from sb3_hacl.envs.maze import GridMazeEnv

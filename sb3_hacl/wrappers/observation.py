@@ -22,15 +22,23 @@ _GOAL_BOUND = 1e6
 def resolve_observation_layout(layout: str, task_space: spaces.Space) -> str:
     """
     The layout ``"auto"`` stands for with this task observation space: ``"flat"`` for vectors
-    (one-hot or concatenated, the same network input as the Dict's, cheaper per step), ``"dict"``
-    for anything else (images keep their shape for a CNN). ``"dict"`` and ``"flat"`` stay as asked.
+    (one-hot or concatenated, the same network input as the Dict's, cheaper per step), and for a
+    Dict or Tuple of vectors (a goal env's, e.g. Gymnasium-Robotics' mazes: SB3 takes no Dict inside
+    a Dict); ``"dict"`` for anything else (images keep their shape for a CNN). ``"dict"`` and
+    ``"flat"`` stay as asked.
     """
     if layout != "auto":
         return layout
-    vector = isinstance(task_space, (spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)) or (
-        isinstance(task_space, spaces.Box) and len(task_space.shape) <= 1
+    return "flat" if _is_vector(task_space) else "dict"
+
+
+def _is_vector(space: spaces.Space) -> bool:
+    if isinstance(space, (spaces.Dict, spaces.Tuple)):
+        parts = space.spaces.values() if isinstance(space, spaces.Dict) else space.spaces
+        return all(_is_vector(part) for part in parts)
+    return isinstance(space, (spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)) or (
+        isinstance(space, spaces.Box) and len(space.shape) <= 1
     )
-    return "flat" if vector else "dict"
 
 
 class ExecutorObservation:
@@ -91,15 +99,20 @@ class ExecutorObservation:
         if self._discrete_n is not None:  # the paper's tasks: the one-hot gymnasium's flatten gives, written in place
             out[2 * goal_dim + int(observation)] = 1.0
         else:
-            out[2 * goal_dim :] = np.asarray(spaces.flatten(self.task_space, observation), dtype=np.float32)
+            out[2 * goal_dim :] = self._flat(observation)
         return out
+
+    def _flat(self, observation: Any) -> np.ndarray:
+        """The task observation flattened; a Dict or Tuple one may come flattened already (the evaluation wrapper's)."""
+        if isinstance(self.task_space, (spaces.Dict, spaces.Tuple)) and isinstance(observation, np.ndarray):
+            return observation.astype(np.float32, copy=False)
+        return np.asarray(spaces.flatten(self.task_space, observation), dtype=np.float32)
 
     def make(self, observation: Any, desired: np.ndarray, achieved: np.ndarray) -> Any:
         """The executor observation from an already encoded goal pair."""
         if self.layout == "dict":
             return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
-        flat = spaces.flatten(self.task_space, observation)
-        return np.concatenate([achieved, desired, np.asarray(flat, dtype=np.float32)])
+        return np.concatenate([achieved, desired, self._flat(observation)])
 
     def make_batch(self, observations: np.ndarray, desired: np.ndarray, achieved: np.ndarray) -> Any:
         if self.layout == "dict":

@@ -1,0 +1,88 @@
+"""PointMaze (Gymnasium-Robotics): the adapter, the registered tasks, the success check, and Box actions through HACL."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("gymnasium_robotics")
+
+import sb3_hacl  # noqa: F401  (registers HACL/PointMaze*)
+from sb3_hacl import HACL, HierarchicalPolicy
+from sb3_hacl.envs import adapter_for
+from sb3_hacl.envs.pointmaze import (
+    maze_map_from_layout,
+    pointmaze_position,
+    pointmaze_success,
+    shortest_path_cells,
+)
+from sb3_hacl.hacl import ALGORITHMS
+from sb3_hacl.policy import make_eval_env
+
+CORRIDOR = [[1, 1, 1, 1, 1], [1, "r", 0, "g", 1], [1, 1, 1, 1, 1]]
+
+
+def _corridor(steps=200):
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    return gym.make("PointMaze_UMaze-v3", maze_map=CORRIDOR, continuing_task=False, max_episode_steps=steps)
+
+
+def test_the_registered_task_is_maze15_ending_at_its_goal():
+    env = gym.make("HACL/PointMaze15-v0")
+    obs, _ = env.reset(seed=0)
+    assert adapter_for(env).name == "pointmaze" and env.spec.max_episode_steps == 3000
+    assert env.unwrapped.continuing_task is False
+    assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
+    np.testing.assert_allclose(pointmaze_position(env), obs["achieved_goal"])
+    assert shortest_path_cells(env.unwrapped.maze, obs["achieved_goal"], obs["desired_goal"]) == 73  # Maze15's
+    layout = maze_map_from_layout("maze15")
+    assert sum(row.count("r") for row in layout) == 1 and sum(row.count("g") for row in layout) == 1
+
+
+def test_the_stock_pointmaze_is_detected_too():
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    env = gym.make("PointMaze_Medium-v3", continuing_task=False)
+    env.reset(seed=0)
+    assert adapter_for(env).name == "pointmaze"
+
+
+def test_the_success_check_measures_success_and_path_length():
+    right = np.array([1.0, 0.0], dtype=np.float32)
+    result = pointmaze_success(lambda obs, state: (right, None), _corridor(), episodes=3)
+    assert result.optimal and result.success_rate == 1.0
+    assert result.shortest_path == 2.0 and 1.0 < result.path_length < 3.0  # start and goal carry noise
+    stuck = pointmaze_success(lambda obs, state: (-right, None), _corridor(steps=50), episodes=2)
+    assert not stuck.optimal and stuck.success_rate == 0.0 and stuck.path_length is None
+
+
+CONTINUOUS = ["sac", "td3", "ddpg", "tqc", "crossq", "ppo", "a2c", "trpo"]
+
+
+@pytest.mark.parametrize("algo", CONTINUOUS)
+def test_every_box_action_algorithm_serves_as_the_executor(algo, tmp_path):
+    """The CI matrix for Box actions: trains, saves, loads, and SB3's evaluate_policy plays it."""
+    if algo not in ALGORITHMS:
+        pytest.skip(f"{algo} needs sb3-contrib")
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    small = {"ppo": {"n_steps": 32, "batch_size": 64}, "a2c": {"n_steps": 8}, "trpo": {"n_steps": 32, "batch_size": 64}}
+    kwargs = small.get(algo, {"learning_starts": 50, "buffer_size": 1000, "batch_size": 32})
+    config = {"delta": 1.0, "seed_episodes": 1, "option_steps": 30, "n_explore": 1}
+    agent = HACL(lambda: _corridor(100), algo=algo, config=config, n_envs=2, seed=0, algo_kwargs=kwargs)
+    agent.learn(agent.seed_graph() + 300)
+    assert agent.model.num_timesteps > 0
+    agent.save(tmp_path / "agent.zip")
+    agent.close()
+    policy = HierarchicalPolicy.load(tmp_path / "agent.zip")
+    assert type(policy.executor).__name__.lower() == {"ppo": "ppo"}.get(algo, algo).replace("_", "")
+    mean, _ = evaluate_policy(policy, make_eval_env(_corridor(100)), n_eval_episodes=1)
+    assert 0.0 <= mean <= 1.0
+
+
+def test_an_algorithm_that_cannot_serve_is_refused_with_the_reason():
+    pytest.importorskip("sb3_contrib")
+    with pytest.raises(ValueError, match="algo ARS cannot be HACL's executor: it plays its candidate policies"):
+        HACL(lambda: _corridor(100), algo="ars", config={"n_explore": 1}, n_envs=2)
