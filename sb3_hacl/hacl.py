@@ -217,6 +217,7 @@ class HACL:
         )
         self.device = device
         self.env: VecEnv = self._make_envs(n_envs, position_fn)
+        _check_masks(self.algo_class, self.env)
         self.model = self._make_executor(algo_kwargs, verbose, tensorboard_log, device)
         self.learner = HighLevel(self.config)
         self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
@@ -616,6 +617,18 @@ CANNOT_SERVE = {
     "ARS": "it plays its candidate policies in episodes of its own and passes its callbacks no per-step "
     "infos, which carry HACL's option reports, so the high level would never learn",
 }
+
+
+def _check_masks(algo_class: type[BaseAlgorithm], env: VecEnv) -> None:
+    """MaskablePPO serves only where the task env gives action masks (sb3-contrib's ``ActionMasker``)."""
+    if "Maskable" not in algo_class.__name__ or env.has_attr("action_masks"):
+        return
+    env.close()
+    raise ValueError(
+        f"algo {algo_class.__name__} needs action masks, and the task env has no action_masks(): wrap it in "
+        "sb3_contrib.common.wrappers.ActionMasker (env_wrappers=[(ActionMasker, {'action_mask_fn': ...})], or "
+        "--wrapper on the command line), or use PPO"
+    )
 
 
 def _serves(algo_class: type[BaseAlgorithm]) -> type[BaseAlgorithm]:

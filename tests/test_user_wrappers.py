@@ -102,11 +102,18 @@ def test_known_wrappers_resolve_from_a_file_without_trust():
     assert cls is gym.wrappers.TimeLimit and kwargs == {"max_episode_steps": 9}
 
 
-@pytest.mark.parametrize("name", ["qrdqn", "trpo", "ppo_lstm", "stable_baselines3:A2C"])
-def test_any_sb3_or_contrib_executor_by_name(name):
-    if ":" not in name:
+@pytest.mark.parametrize("name", ["ppo", "dqn", "qrdqn", "trpo", "ppo_lstm", "stable_baselines3:A2C"])
+def test_any_sb3_or_contrib_executor_by_name(name, tmp_path):
+    """The CI matrix for Discrete actions: trains, saves, loads, and SB3's evaluate_policy plays it."""
+    if name in ("qrdqn", "trpo", "ppo_lstm"):
         pytest.importorskip("sb3_contrib")
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from sb3_hacl.policy import make_eval_env
+
     kwargs = {"qrdqn": {"learning_starts": 100, "buffer_size": 1000}, "trpo": {"n_steps": 64, "batch_size": 64}}
+    kwargs["dqn"] = kwargs["qrdqn"]
+    kwargs["ppo"] = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
     kwargs["ppo_lstm"] = {"n_steps": 32, "batch_size": 64, "n_epochs": 1}
     agent = HACL(
         "HACL/Maze15-v0",
@@ -121,8 +128,19 @@ def test_any_sb3_or_contrib_executor_by_name(name):
         .startswith({"ppo_lstm": "recurrentppo", "stable_baselines3:A2C": "a2c"}.get(name, name))
     )
     agent.learn(agent.seed_graph() + 256)
+    agent.save(tmp_path / "agent.zip")
     agent.close()
+    policy = HierarchicalPolicy.load(tmp_path / "agent.zip")
+    assert type(policy.executor) is type(agent.model)
+    mean, _ = evaluate_policy(policy, make_eval_env(gym.make("HACL/Maze15-v0", max_episode_steps=60)), n_eval_episodes=1)
+    assert 0.0 <= mean <= 1.0
     assert {"qrdqn", "trpo", "ars", "tqc", "ppo_lstm", "ppo_mask", "sac", "td3", "ddpg"} <= set(ALGORITHMS)
+
+
+def test_maskable_ppo_without_masks_is_refused_with_what_to_do():
+    pytest.importorskip("sb3_contrib")
+    with pytest.raises(ValueError, match=r"MaskablePPO needs action masks.*ActionMasker"):
+        _agent(algo="ppo_mask")
 
 
 def test_the_cli_takes_wrappers_kwargs_and_any_algo_and_resumes_them(tmp_path):
