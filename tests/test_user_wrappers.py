@@ -191,3 +191,19 @@ def test_a_known_wrapper_resolves_even_when_rl_zoo3_has_patched_it():
         assert cls is gym.wrappers.TimeLimit
     finally:
         known_classes.cache_clear()
+
+
+def _all_moves(env):
+    import numpy as np
+
+    return np.ones(env.action_space.n, dtype=bool)
+
+
+def test_maskable_ppo_serves_with_an_action_masker():
+    pytest.importorskip("sb3_contrib")
+    from sb3_contrib.common.wrappers import ActionMasker
+
+    agent = _agent(algo="ppo_mask", env_wrappers=[(ActionMasker, {"action_mask_fn": _all_moves})])
+    agent.learn(agent.seed_graph() + 200)
+    assert type(agent.model).__name__ == "MaskablePPO" and agent.model.num_timesteps > 0
+    agent.close()
