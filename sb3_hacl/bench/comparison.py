@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from collections import defaultdict
-from typing import Any
+from typing import Any, Optional
 
 import gymnasium as gym
 import numpy as np
@@ -300,8 +300,91 @@ def comparison_section(
             comparison_table(transfer),
             "",
         ]
+    minigrid = minigrid_rows(cells)
+    if minigrid:
+        lines += [
+            "### MiniGrid on fixed layouts",
+            "",
+            "The layout of seed 0 of each task (`sb3_hacl.envs.minigrid`). Here solved means that the greedy agent",
+            "**reaches the goal** within MiniGrid's step limit (its own notion of success) and still does at the",
+            "confirming check, not that it takes the fewest steps; the last columns say how far from the fewest",
+            "its way was. See [minigrid.md](minigrid.md).",
+            "",
+            minigrid_table(minigrid),
+            "",
+        ]
     scale_path, scale_rows = scaling_plot(cells, img_dir)
     if any(row["task"] in ("maze30", "maze40") for row in scale_rows):
         lines += ["### Scale: bigger mazes", "", scale_table(scale_rows), ""]
         lines += [f"![frames against path length]({os.path.join(relative, os.path.basename(scale_path))})", ""]
-    return lines, headline + robust + transfer + scale_rows
+    return lines, headline + robust + transfer + minigrid + scale_rows
+
+
+#: the methods of the MiniGrid cells: HACL (planner preset), PPO with the count bonus, plain PPO
+MINIGRID_METHODS = ("hacl-plan", "hacl", "ppo-count", "ppo")
+
+
+def minigrid_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per (MiniGrid task, method): the comparison row, with the greedy lengths at the end against the fewest steps."""
+    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
+    from sb3_hacl.bench.tasks import MINIGRID_TASKS
+
+    rows = []
+    for task in MINIGRID_TASKS:
+        methods = [m for m in MINIGRID_METHODS if (task, m) in grouped]
+        if not methods:
+            continue
+        fewest = _fewest_steps(TASKS[task].env_id)
+        for method in methods:
+            results = grouped[(task, method)]
+            frames = _frames(results)
+            low, high = iqm_interval(frames)
+            lengths = [r["curve"][-1].get("length") if r["curve"] else None for r in results]
+            rows.append(
+                {
+                    "section": "minigrid",
+                    "task": task,
+                    "method": method,
+                    "seeds": [r["seed"] for r in results],
+                    "runs": len(results),
+                    "solved": int(np.isfinite(frames).sum()),
+                    "median": float(np.median(frames)),
+                    "q1": float(np.percentile(frames, 25, method="lower")),
+                    "q3": float(np.percentile(frames, 75, method="higher")),
+                    "iqm": interquartile_mean(frames),
+                    "iqm_ci": [low, high],
+                    "shortest_at_end": int(sum(bool(r["optimal_at_end"]) for r in results)),
+                    "lengths_at_end": lengths,
+                    "fewest_steps": fewest,
+                    "budget": max(r["budget"] for r in results),
+                    "wall_seconds": float(sum(r["wall_seconds"] for r in results)),
+                }
+            )
+    return rows
+
+
+def _fewest_steps(env_id: str) -> Optional[int]:
+    import gymnasium as gym
+
+    from sb3_hacl.envs.minigrid import minigrid_shortest_path
+
+    return minigrid_shortest_path(gym.make(env_id))
+
+
+def minigrid_table(rows: list[dict[str, Any]]) -> str:
+    from sb3_hacl.bench.report import METHOD_LABELS
+
+    lines = [
+        "| task | method | reached the goal (stays) | frames: median [IQR] | IQM [95% CI] | "
+        "fewest steps at the end | greedy steps at the end (fewest) | budget |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        lengths = ", ".join("-" if length is None else str(length) for length in row["lengths_at_end"])
+        lines.append(
+            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
+            f"{_k(row['median'])} [{_k(row['q1'])}, {_k(row['q3'])}] | "
+            f"{_k(row['iqm'])} [{_k(row['iqm_ci'][0])}, {_k(row['iqm_ci'][1])}] | "
+            f"{row['shortest_at_end']}/{row['runs']} | {lengths} ({row['fewest_steps']}) | {row['budget'] / 1e6:g}M |"
+        )
+    return "\n".join(lines)
