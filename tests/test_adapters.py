@@ -113,7 +113,7 @@ def test_registry_refuses_duplicates_unknown_names_and_non_adapters(robot_family
     with pytest.raises(ValueError, match="'robot-corridor' is registered already"):
         register_adapter(robot_family)
     assert register_adapter(robot_family, override=True) is robot_family
-    with pytest.raises(ValueError, match="no task adapter named 'nope'; registered: robot-corridor, native"):
+    with pytest.raises(ValueError, match="no task adapter named 'nope'; registered: robot-corridor, pointmaze, native"):
         get_adapter("nope")
     with pytest.raises(TypeError, match="needs a TaskAdapter, got dict"):
         register_adapter({"name": "x"})

@@ -22,7 +22,7 @@ from typing import Any
 import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
-from sb3_hacl.envs import minigrid, montezuma, native, pointmaze  # noqa: F401  (registers the adapters: native asked first)
+from sb3_hacl.envs import minigrid, montezuma, native, pointmaze  # noqa: F401  (registers the adapters; the last is asked first)
 from sb3_hacl.envs.adapter import METRICS_KEY, TaskAdapter, adapter_for, get_adapter, register_adapter
 from sb3_hacl.envs.chain import StochasticChainEnv
 from sb3_hacl.envs.maze import GridMazeEnv
