@@ -320,6 +320,9 @@ PRESETS["minigrid"] = PRESETS["maze15"].replace(max_macros=512, max_targets=192)
 for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
     PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
 
+# PointMaze (not in the paper; untuned): the planner on one-cell macro-states, with options long
+# enough for a ball that needs about 40 steps per cell (sb3_hacl.envs.pointmaze)
+PRESETS["pointmaze"] = PRESETS["maze15-plan"].replace(delta=1.0, option_steps=100)
 _MINIGRID_NAMES = ("FourRooms", "MultiRoom-N4-S5", "MultiRoom-N6", "DoorKey-8x8", "KeyCorridorS3R3")
 #: Which preset a task uses by default.
 TASK_PRESETS = {
@@ -330,6 +333,8 @@ TASK_PRESETS = {
     "HACL/Maze40-v0": "maze40",
     "ALE/MontezumaRevenge-v5": "montezuma",
     **{f"HACL/MiniGrid-{name}-v0": "minigrid" for name in _MINIGRID_NAMES},
+    "HACL/PointMaze15-v0": "pointmaze",
+    "HACL/PointMaze20-v0": "pointmaze",
 }
 
 ABLATIONS = ("none", "noabs", "no2hl", "random")

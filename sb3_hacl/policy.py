@@ -326,11 +326,16 @@ class HierarchicalPolicy:
             the task's own position (the chain: the state; the mazes: decoded from the cell index)
         """
 
-        def step(obs: Any, policy_state: Any) -> tuple[int, Any]:
+        discrete = isinstance(self.executor.action_space, spaces.Discrete)
+
+        def step(obs: Any, policy_state: Any) -> tuple[Any, Any]:
             observation = to_observation(obs) if to_observation is not None else obs
             state = None if policy_state is None else OptionStates.from_array(np.array(policy_state)[None])
             action, new_state = self.predict(observation, state, deterministic=True)
-            return int(np.asarray(action).reshape(-1)[0]), tuple(int(v) for v in new_state.as_array()[0])
+            options = tuple(int(v) for v in new_state.as_array()[0])
+            if discrete:
+                return int(np.asarray(action).reshape(-1)[0]), options
+            return np.asarray(action), options  # a Box action (continuous control) stays an array
 
         return step
 

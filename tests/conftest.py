@@ -4,6 +4,7 @@ import zipfile
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
 from hypothesis import HealthCheck, settings
 from stable_baselines3.common.monitor import Monitor
 
@@ -18,6 +19,10 @@ from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWra
 settings.register_profile("ci", max_examples=60, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("dev", max_examples=200, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+# One torch thread, as every training command here runs: the tests' networks are small, and two
+# threads on two cores beside other work are far slower than one (SAC's updates by about 50x)
+torch.set_num_threads(1)
 
 
 @pytest.fixture

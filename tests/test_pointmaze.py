@@ -86,3 +86,17 @@ def test_an_algorithm_that_cannot_serve_is_refused_with_the_reason():
     pytest.importorskip("sb3_contrib")
     with pytest.raises(ValueError, match="algo ARS cannot be HACL's executor: it plays its candidate policies"):
         HACL(lambda: _corridor(100), algo="ars", config={"n_explore": 1}, n_envs=2)
+
+
+def test_the_cli_trains_sac_on_pointmaze15_and_evaluate_reports_a_success_rate(tmp_path, capsys):
+    from sb3_hacl.cli import main
+
+    out = tmp_path / "pointmaze"
+    command = ["train", "--env", "HACL/PointMaze15-v0", "--algo", "sac", "--env-kwargs", '{"max_episode_steps": 100}']
+    command += ["--algo-kwargs", '{"learning_starts": 100}', "--set", "seed_episodes=1", "--set", "n_explore=1"]
+    command += ["--n-envs", "2", "--timesteps", "1500", "--eval-episodes", "1", "--no-progress-bar", "--out", str(out)]
+    assert main(command) == 0
+    capsys.readouterr()
+    assert main(["evaluate", str(out / "agent.zip"), "--episodes", "2"]) == 0
+    assert "HACL/PointMaze15-v0: 2 episodes, success rate 0.00" in capsys.readouterr().out  # 1500 frames: no success yet
+    assert HierarchicalPolicy.load(out / "agent.zip").config.option_steps == 100  # the pointmaze preset
