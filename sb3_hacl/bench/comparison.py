@@ -60,8 +60,6 @@ def _frames(results: list[dict[str, Any]], key: str = "frames_to_solve") -> np.n
 
 def comparison_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]], tasks: tuple[str, ...]) -> list[dict[str, Any]]:
     """Per (task, method): solved under the rule, first optimal, lost solves, median [IQR], IQM [CI]."""
-    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
-
     rows = []
     for task in tasks:
         for method in COMPARED:
@@ -69,28 +67,56 @@ def comparison_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]], tasks:
             if not results:
                 continue
             frames, first = _frames(results), _frames(results, "first_optimal")
-            low, high = iqm_interval(frames)
+            stats = _frame_stats(frames)
             rows.append(
                 {
-                    "section": "comparison",
-                    "task": task,
-                    "method": method,
-                    "seeds": [r["seed"] for r in results],
-                    "runs": len(results),
-                    "solved": int(np.isfinite(frames).sum()),
+                    **_row_head("comparison", task, method, results, frames),
                     "ever_optimal": int(np.isfinite(first).sum()),
                     "lost": int(sum(len(r.get("lost_solves", [])) for r in results)),
-                    "median": float(np.median(frames)),
-                    "q1": float(np.percentile(frames, 25, method="lower")),
-                    "q3": float(np.percentile(frames, 75, method="higher")),
-                    "iqm": interquartile_mean(frames),
-                    "iqm_ci": [low, high],
+                    **stats,
                     "median_first_optimal": float(np.median(first)),
-                    "budget": max(r["budget"] for r in results),
-                    "wall_seconds": float(sum(r["wall_seconds"] for r in results)),
+                    **_row_tail(results),
                 }
             )
     return rows
+
+
+def _row_head(section: str, task: str, method: str, results: list[dict[str, Any]], frames: np.ndarray) -> dict[str, Any]:
+    """A summary row's first entries: where it belongs, its seeds, and how many runs solved."""
+    return {
+        "section": section,
+        "task": task,
+        "method": method,
+        "seeds": [r["seed"] for r in results],
+        "runs": len(results),
+        "solved": int(np.isfinite(frames).sum()),
+    }
+
+
+def _frame_stats(frames: np.ndarray) -> dict[str, Any]:
+    """Median, quartiles, IQM and its interval of frames to solve (unsolved runs infinite)."""
+    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
+
+    low, high = iqm_interval(frames)
+    return {
+        "median": float(np.median(frames)),
+        "q1": float(np.percentile(frames, 25, method="lower")),
+        "q3": float(np.percentile(frames, 75, method="higher")),
+        "iqm": interquartile_mean(frames),
+        "iqm_ci": [low, high],
+    }
+
+
+def _row_tail(results: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"budget": max(r["budget"] for r in results), "wall_seconds": float(sum(r["wall_seconds"] for r in results))}
+
+
+def _frame_cells(row: dict[str, Any]) -> str:
+    """A table's solved, median [IQR] and IQM [CI] cells of a row."""
+    return (
+        f"{row['solved']}/{row['runs']} | {_k(row['median'])} [{_k(row['q1'])}, {_k(row['q3'])}] | "
+        f"{_k(row['iqm'])} [{_k(row['iqm_ci'][0])}, {_k(row['iqm_ci'][1])}]"
+    )
 
 
 def _k(value: float) -> str:
@@ -109,9 +135,7 @@ def comparison_table(rows: list[dict[str, Any]]) -> str:
     ]
     for row in rows:
         lines.append(
-            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
-            f"{_k(row['median'])} [{_k(row['q1'])}, {_k(row['q3'])}] | "
-            f"{_k(row['iqm'])} [{_k(row['iqm_ci'][0])}, {_k(row['iqm_ci'][1])}] | "
+            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {_frame_cells(row)} | "
             f"{row['ever_optimal']}/{row['runs']} | {row['lost']} | {row['budget'] / 1e6:g}M |"
         )
     return "\n".join(lines)
@@ -326,7 +350,6 @@ MINIGRID_METHODS = ("hacl-plan", "hacl", "ppo-count", "ppo")
 
 def minigrid_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
     """Per (MiniGrid task, method): the comparison row, with the greedy lengths at the end against the fewest steps."""
-    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
     from sb3_hacl.bench.tasks import MINIGRID_TASKS
 
     rows = []
@@ -338,26 +361,15 @@ def minigrid_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[
         for method in methods:
             results = grouped[(task, method)]
             frames = _frames(results)
-            low, high = iqm_interval(frames)
             lengths = [r["curve"][-1].get("length") if r["curve"] else None for r in results]
             rows.append(
                 {
-                    "section": "minigrid",
-                    "task": task,
-                    "method": method,
-                    "seeds": [r["seed"] for r in results],
-                    "runs": len(results),
-                    "solved": int(np.isfinite(frames).sum()),
-                    "median": float(np.median(frames)),
-                    "q1": float(np.percentile(frames, 25, method="lower")),
-                    "q3": float(np.percentile(frames, 75, method="higher")),
-                    "iqm": interquartile_mean(frames),
-                    "iqm_ci": [low, high],
+                    **_row_head("minigrid", task, method, results, frames),
+                    **_frame_stats(frames),
                     "shortest_at_end": int(sum(bool(r["optimal_at_end"]) for r in results)),
                     "lengths_at_end": lengths,
                     "fewest_steps": fewest,
-                    "budget": max(r["budget"] for r in results),
-                    "wall_seconds": float(sum(r["wall_seconds"] for r in results)),
+                    **_row_tail(results),
                 }
             )
     return rows
@@ -382,9 +394,7 @@ def minigrid_table(rows: list[dict[str, Any]]) -> str:
     for row in rows:
         lengths = ", ".join("-" if length is None else str(length) for length in row["lengths_at_end"])
         lines.append(
-            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
-            f"{_k(row['median'])} [{_k(row['q1'])}, {_k(row['q3'])}] | "
-            f"{_k(row['iqm'])} [{_k(row['iqm_ci'][0])}, {_k(row['iqm_ci'][1])}] | "
+            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {_frame_cells(row)} | "
             f"{row['shortest_at_end']}/{row['runs']} | {lengths} ({row['fewest_steps']}) | {row['budget'] / 1e6:g}M |"
         )
     return "\n".join(lines)
