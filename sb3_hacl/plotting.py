@@ -16,6 +16,24 @@ from sb3_hacl.io_utils import PathLike, atomic_write
 Background = tuple[np.ndarray, tuple[float, float, float, float]]
 
 
+def _plane_points(graph: StateGraph) -> np.ndarray:
+    """Macro-state positions on the picture's plane: 1-d ones on a horizontal line, the first two coordinates of others."""
+    points = graph.positions
+    if graph.position_dim == 1 or (len(points) and points.shape[1] == 1):
+        return np.concatenate([points, np.zeros_like(points)], axis=1)
+    return points[:, :2] if len(points) and points.shape[1] > 2 else points
+
+
+def _draw_ground(axes: Any, graph: StateGraph, points: np.ndarray, background: Optional[Background], linewidth: float) -> None:
+    """The task's picture (if any) and the graph's transitions as dotted lines."""
+    if background is not None:
+        image, extent = background
+        axes.imshow(image, extent=extent, interpolation="nearest")
+    edges = graph.edges()
+    if len(edges):
+        axes.add_collection(LineCollection(points[edges], colors="tab:blue", linestyles=":", linewidths=linewidth))
+
+
 def plot_state_graph(
     graph: StateGraph,
     path: PathLike,
@@ -41,20 +59,11 @@ def plot_state_graph(
     :param title: the figure title
     :param label_limit: above this many macro-states, only targets are labelled
     """
-    points = graph.positions
-    if graph.position_dim == 1 or (len(points) and points.shape[1] == 1):
-        points = np.concatenate([points, np.zeros_like(points)], axis=1)
-    elif len(points) and points.shape[1] > 2:
-        points = points[:, :2]
+    points = _plane_points(graph)
     figure = Figure(figsize=(7, 7) if graph.position_dim != 1 else (10, 2.2), dpi=110)
     FigureCanvasAgg(figure)
     axes = figure.add_subplot(1, 1, 1)
-    if background is not None:
-        image, extent = background
-        axes.imshow(image, extent=extent, interpolation="nearest")
-    edges = graph.edges()
-    if len(edges):
-        axes.add_collection(LineCollection(points[edges], colors="tab:blue", linestyles=":", linewidths=1.0))
+    _draw_ground(axes, graph, points, background, linewidth=1.0)
     if false_edges is not None and len(false_edges):
         axes.add_collection(LineCollection(points[np.asarray(false_edges)], colors="red", linewidths=2.0))
     if len(points):
@@ -122,18 +131,10 @@ def plot_target_success(
     :param background: as :func:`plot_state_graph`'s
     :param title: the figure title
     """
-    points = graph.positions
-    if len(points) and points.shape[1] == 1:
-        points = np.concatenate([points, np.zeros_like(points)], axis=1)
-    points = points[:, :2]
+    points = _plane_points(graph)
     figure, axes_grid = _figure(1, 1, (7.6, 7))
     axes = axes_grid[0, 0]
-    if background is not None:
-        image, extent = background
-        axes.imshow(image, extent=extent, interpolation="nearest")
-    edges = graph.edges()
-    if len(edges):
-        axes.add_collection(LineCollection(points[edges], colors="tab:blue", linestyles=":", linewidths=0.8))
+    _draw_ground(axes, graph, points, background, linewidth=0.8)
     if len(points):
         axes.scatter(points[:, 0], points[:, 1], s=10, c="grey", zorder=3)
     rated = [int(t) for t in targets if int(t) in success]
