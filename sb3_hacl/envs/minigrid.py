@@ -99,7 +99,10 @@ class NavigationObservation(gym.ObservationWrapper[np.ndarray, Any, Any], gym.ut
         gym.ObservationWrapper.__init__(self, env)
         if not hasattr(env.unwrapped, "agent_dir"):
             raise ValueError(f"NavigationObservation needs a MiniGrid env, got {type(env.unwrapped).__name__}")
+        from minigrid.core.constants import OBJECT_TO_IDX
+
         self.view = view
+        self._object_index = dict(OBJECT_TO_IDX)
         size = 4 + 11
         if view:
             image = env.observation_space["image"]  # type: ignore[index]
@@ -112,9 +115,7 @@ class NavigationObservation(gym.ObservationWrapper[np.ndarray, Any, Any], gym.ut
         head[int(unwrapped.agent_dir)] = 1.0  # type: ignore[attr-defined]
         carrying = getattr(unwrapped, "carrying", None)
         if carrying is not None:
-            from minigrid.core.constants import OBJECT_TO_IDX
-
-            head[4 + OBJECT_TO_IDX[carrying.type]] = 1.0
+            head[4 + self._object_index[carrying.type]] = 1.0
         if not self.view:
             return head
         image = np.asarray(observation["image"], dtype=np.float32) / _VIEW_SCALE
