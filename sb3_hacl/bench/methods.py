@@ -30,7 +30,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
 
-from sb3_hacl.envs import GridMazeEnv, StochasticChainEnv, adapter_for, is_optimal_chain_policy, is_optimal_maze_policy
+from sb3_hacl.envs import StochasticChainEnv, adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult, sample_chain_policy
 from sb3_hacl.exploration import GoalPositionEnv, RNDCallback, make_count_bonus_env
 from sb3_hacl.hacl import EXECUTOR_DEFAULTS
@@ -96,22 +96,15 @@ class MethodRun:
 
 
 def exact_result(step: PolicyStep, env: gym.Env) -> OptimalityResult:
-    """The exact optimality check of the chain, a maze or another family's task (its adapter's), for a flat policy."""
-    unwrapped = env.unwrapped
-    if isinstance(unwrapped, StochasticChainEnv):
-        return is_optimal_chain_policy(step, n_states=unwrapped.n_states)
-    if isinstance(unwrapped, GridMazeEnv):
-        return is_optimal_maze_policy(step, env)
+    """
+    A flat policy's exact check: its task family's (the chain's and the mazes' in the ``native``
+    adapter, MiniGrid's), given the policy as it is, since it reads the raw observation.
+    """
     adapter = adapter_for(env)
     result = None if adapter is None or adapter.optimality is None else adapter.optimality(lambda _: step, env)
     if result is None:
-        raise ValueError(f"no optimality check for {type(unwrapped).__name__}")
+        raise ValueError(f"no optimality check for {type(env.unwrapped).__name__}")
     return result  # type: ignore[no-any-return]
-
-
-def exact_check(step: PolicyStep, env: gym.Env) -> bool:
-    """Whether a flat policy is exactly optimal (:func:`exact_result`)."""
-    return bool(exact_result(step, env).optimal)
 
 
 def solves_by_goal(env: gym.Env) -> bool:
