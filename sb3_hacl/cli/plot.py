@@ -13,6 +13,7 @@ From the run folder of ``sb3-hacl train``, it writes into ``RUN_DIR/plots`` (or 
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -21,9 +22,6 @@ from typing import Any, Optional
 import numpy as np
 
 from sb3_hacl.plotting import plot_curriculum, plot_curves, plot_target_success
-
-#: the agent file of a finished run, and the checkpoint a run in progress leaves
-RUN_FILES = ("agent.zip", "checkpoint.zip")
 
 
 def read_metrics(path: str) -> dict[str, np.ndarray]:
@@ -60,8 +58,6 @@ def _learner_of(run_dir: str, trust: bool) -> tuple[Any, dict[str, Any], str]:
         from sb3_hacl.checkpoint import open_checkpoint
 
         _, members = open_checkpoint(checkpoint, trust)
-        import io
-
         learner, metadata = HierarchicalPolicy.load_learner(io.BytesIO(members["agent.zip"]), trust=trust)
         return learner, metadata, checkpoint
     raise ValueError(f"{run_dir}: holds neither agent.zip nor checkpoint.zip (is it an 'sb3-hacl train' folder?)")
