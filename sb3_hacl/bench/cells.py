@@ -26,7 +26,7 @@ from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
 
-#: method -> what it runs; HACL methods use PPO as the executor
+#: method -> what it runs; HACL methods use PPO as the executor, but ``hacl-sac`` (SAC, continuous tasks)
 HACL_METHODS = (
     "hacl",
     "hacl-paper",
@@ -38,18 +38,19 @@ HACL_METHODS = (
     "hacl-warm",
     "hacl-warm-map",
     "hacl-warm-graph",
+    "hacl-sac",
 )
 #: the methods on the graph-planner preset (the warm starts' variants of hacl-plan)
 PLANNER_METHODS = ("hacl-plan", "hacl-warm", "hacl-warm-map", "hacl-warm-graph")
 #: frames the source agent of ``hacl-warm`` trains on its own task before the transfer (not counted)
 WARM_SOURCE_FRAMES = 400_000
-FLAT_METHODS = ("ppo", "a2c", "dqn")
+FLAT_METHODS = ("ppo", "a2c", "dqn", "sac")
 METHODS = HACL_METHODS + FLAT_METHODS + BASELINE_METHODS
 CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
-REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in PLANNER_METHODS) + FLAT_METHODS
+REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-sac")) + ("ppo", "a2c", "dqn")
 
 
 def native_rule(method: str) -> str:
@@ -262,7 +263,8 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
     if cell.method in HACL_METHODS:
         config = _hacl_config(cell, out)
         source = warm_source(cell, config) if cell.method.startswith("hacl-warm") else None
-        agent = HACL(env_id, algo="ppo", config=config, n_envs=cell.n_envs, seed=cell.seed, env_kwargs=kwargs or None)
+        algo = "sac" if cell.method == "hacl-sac" else "ppo"
+        agent = HACL(env_id, algo=algo, config=config, n_envs=cell.n_envs, seed=cell.seed, env_kwargs=kwargs or None)
         if source is not None:
             method = cell.method
             keep_executor = method != "hacl-warm-graph"

@@ -16,6 +16,12 @@ Baselines (their defaults, :data:`BASELINE_DEFAULTS`, come from the recorded swe
   agent that can represent the optimal policy at all (a reactive one never can). Its chain check
   samples episodes (:func:`~sb3_hacl.envs.optimality.sample_chain_policy`): an LSTM state cannot
   be enumerated, so the check errs in its favour.
+
+On the continuous PointMaze tasks (all with ``EXECUTOR_DEFAULTS["sac"]``, HACL's SAC executor's
+settings, and SB3's ``MultiInputPolicy`` on the task's goal-env observation):
+
+- ``sac-her``: SAC with ``HerReplayBuffer`` on the task's own ``achieved_goal``/``desired_goal``;
+- ``sac-count``: SAC with the count bonus over cells of the ball's ``(x, y)``.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from typing import Any, Optional
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3 import A2C, DQN, PPO, HerReplayBuffer
+from stable_baselines3 import A2C, DQN, PPO, SAC, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.env_util import make_vec_env
@@ -41,10 +47,19 @@ BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
     "ppo-rnd": {"int_coef": 1.0, "ext_coef": 2.0, "warmup_steps": 1024},
     "dqn-her": {"n_sampled_goal": 4},
     "rppo-count": {"beta": 0.1, "cell_size": 1.0, "lstm_hidden_size": 32},
+    "sac-her": {"n_sampled_goal": 4},
+    "sac-count": {"beta": 0.1, "cell_size": 1.0},
 }
 BASELINE_METHODS = tuple(BASELINE_DEFAULTS)
 
-PolicyStep = Callable[[Any, Any], tuple[int, Any]]
+PolicyStep = Callable[[Any, Any], tuple[Any, Any]]
+
+
+def as_env_action(action: Any, space: gym.Space) -> Any:
+    """A predicted action as one env takes it: an ``int`` for a discrete space, an array otherwise."""
+    if isinstance(space, gym.spaces.Discrete):
+        return int(np.asarray(action).reshape(-1)[0])
+    return np.asarray(action).reshape(space.shape)
 
 
 class MethodRun:
@@ -74,8 +89,10 @@ class MethodRun:
     def step_fn(self) -> PolicyStep:
         """The greedy policy as ``step(obs, state) -> (action, state)``."""
 
-        def step(obs: Any, state: Any) -> tuple[int, Any]:
-            return int(self.model.predict(obs, deterministic=True)[0]), None
+        space = self.model.action_space
+
+        def step(obs: Any, state: Any) -> tuple[Any, Any]:
+            return as_env_action(self.model.predict(obs, deterministic=True)[0], space), None
 
         return step
 
@@ -126,6 +143,11 @@ def check_point(result: OptimalityResult, env: gym.Env) -> dict[str, Any]:
     if solves_by_goal(env):
         point["solved"] = result.counterexample is not None
         point["length"] = result.counterexample
+    success_rate = getattr(result, "success_rate", None)
+    if success_rate is not None:  # a continuous task's check (pointmaze_success)
+        point["success_rate"] = success_rate
+        point["path_length"] = result.path_length  # type: ignore[attr-defined]
+        point["shortest_path"] = result.shortest_path  # type: ignore[attr-defined]
     return point
 
 
@@ -176,11 +198,15 @@ def baseline_params(method: str, params: dict[str, Any]) -> dict[str, Any]:
     return {**defaults, **params}
 
 
+def _policy_name(venv: Any) -> str:
+    return "MultiInputPolicy" if isinstance(venv.observation_space, gym.spaces.Dict) else "MlpPolicy"
+
+
 def make_flat_run(method: str, env_id: str, n_envs: int, seed: int, env_kwargs: Optional[dict[str, Any]] = None) -> MethodRun:
-    """A plain SB3 agent (``ppo``, ``a2c``, ``dqn``) with the executor's settings."""
-    algo: Any = {"ppo": PPO, "a2c": A2C, "dqn": DQN}[method]
+    """A plain SB3 agent (``ppo``, ``a2c``, ``dqn``, ``sac``) with the executor's settings."""
+    algo: Any = {"ppo": PPO, "a2c": A2C, "dqn": DQN, "sac": SAC}[method]
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
-    return MethodRun(algo("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS[method]))
+    return MethodRun(algo(_policy_name(venv), venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS[method]))
 
 
 def _ppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
@@ -229,11 +255,39 @@ def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], e
     return RecurrentRun(RecurrentPPO("MlpLstmPolicy", venv, seed=seed, verbose=0, **kwargs))
 
 
+def _sac_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+    venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
+    her = {"n_sampled_goal": settings["n_sampled_goal"], "goal_selection_strategy": "future"}
+    kwargs = dict(EXECUTOR_DEFAULTS["sac"])
+    # HER samples only from finished episodes: the random start lasts until every env has ended one
+    limit = venv.get_attr("spec")[0].max_episode_steps
+    kwargs["learning_starts"] = max(kwargs["learning_starts"], n_envs * (limit or 0) + n_envs)
+    model = SAC(
+        "MultiInputPolicy",
+        venv,
+        seed=seed,
+        verbose=0,
+        replay_buffer_class=HerReplayBuffer,
+        replay_buffer_kwargs=her,
+        **kwargs,
+    )
+    return MethodRun(model)
+
+
+def _sac_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+    venv = make_count_bonus_env(
+        env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed, env_kwargs=env_kwargs or None
+    )
+    return MethodRun(SAC(_policy_name(venv), venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["sac"]))
+
+
 _BUILDERS: dict[str, Callable[[str, int, int, dict[str, Any], dict[str, Any]], MethodRun]] = {
     "ppo-count": _ppo_count,
     "ppo-rnd": _ppo_rnd,
     "dqn-her": _dqn_her,
     "rppo-count": _rppo_count,
+    "sac-her": _sac_her,
+    "sac-count": _sac_count,
 }
 
 

@@ -23,7 +23,7 @@ class BenchTask:
     :param env_id: the gymnasium id
     :param preset: our HACL preset for it
     :param paper_preset: the paper's (Table B.4) preset, if it has one
-    :param family: ``"chain"``, ``"maze"`` or ``"minigrid"`` (which methods apply)
+    :param family: ``"chain"``, ``"maze"``, ``"minigrid"`` or ``"pointmaze"`` (which methods apply)
     :param env_kwargs: keyword arguments of ``gym.make`` (a generated layout)
     :param robustness: one of the robustness layouts
     :param source: the task whose trained agent ``hacl-warm`` starts from (the same maze, another goal)
@@ -91,8 +91,11 @@ TASKS: dict[str, BenchTask] = {
     "multiroom6": BenchTask("HACL/MiniGrid-MultiRoom-N6-v0", "minigrid", None, "minigrid"),
     "doorkey8": BenchTask("HACL/MiniGrid-DoorKey-8x8-v0", "minigrid", None, "minigrid"),
     "keycorridor": BenchTask("HACL/MiniGrid-KeyCorridorS3R3-v0", "minigrid", None, "minigrid"),
+    # continuous actions (sb3_hacl.envs.pointmaze): Maze15's layout for a ball
+    "pointmaze15": BenchTask("HACL/PointMaze15-v0", "pointmaze", None, "pointmaze"),
 }
 MINIGRID_TASKS = ("fourrooms", "multiroom4", "multiroom6", "doorkey8", "keycorridor")
+POINTMAZE_TASKS = ("pointmaze15",)
 HEADLINE_TASKS = ("chain", "maze15", "maze20")
 SCALE_TASKS = ("maze15", "maze20", "maze30", "maze40")
 
@@ -105,7 +108,13 @@ METHOD_FAMILIES: dict[str, tuple[str, ...]] = {
     "hacl-warm-map": ("maze",),
     "hacl-warm-graph": ("maze",),
     "rppo-count": ("chain",),
+    "hacl-sac": ("pointmaze",),
+    "sac": ("pointmaze",),
+    "sac-her": ("pointmaze",),
+    "sac-count": ("pointmaze",),
 }
+#: the methods a continuous-action task runs (the others are built for discrete actions)
+CONTINUOUS_METHODS = ("hacl-sac", "sac", "sac-her", "sac-count")
 #: methods that need the paper's preset of the task
 PAPER_METHODS = ("hacl-paper",)
 
@@ -116,6 +125,8 @@ def task_supports(task: str, method: str) -> Optional[str]:
     families = METHOD_FAMILIES.get(method)
     if families is not None and spec.family not in families:
         return f"{method} runs on {' and '.join(families)} tasks only, not {task!r}"
+    if spec.family == "pointmaze" and method not in CONTINUOUS_METHODS:
+        return f"{task!r} has continuous actions; its methods are {list(CONTINUOUS_METHODS)}"
     if method in PAPER_METHODS and spec.paper_preset is None:
         return f"{task!r} has no paper preset for {method}"
     if method.startswith("hacl-warm") and spec.source is None:

@@ -1,0 +1,61 @@
+"""
+Tuning runs on PointMaze (tuning seeds 100+ only, never the reported seeds 0-2): one benchmark
+cell of ``hacl-sac`` or a baseline with a preset variant, written under
+``docs/results/tuning/pointmaze/<variant>/`` and summarised as one line of
+``docs/results/tuning/pointmaze.jsonl``.
+
+    python scripts/pointmaze_tune.py --variant probes100 --override probe_steps=100 --seed 100
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+from sb3_hacl.bench.cells import Cell, run_cell
+from sb3_hacl.config import PRESETS
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--variant", required=True)
+    parser.add_argument("--method", default="hacl-sac")
+    parser.add_argument("--task", default="pointmaze15")
+    parser.add_argument("--override", action="append", default=[], help="preset field=JSON value")
+    parser.add_argument("--seed", type=int, default=100)
+    parser.add_argument("--budget", type=int, default=500_000)
+    parser.add_argument("--check-freq", type=int, default=25_000)
+    parser.add_argument("--out", default="docs/results/tuning/pointmaze")
+    args = parser.parse_args()
+    if args.seed < 100:
+        raise SystemExit("tuning uses seeds 100+ only; seeds below 100 are reported")
+    overrides = {}
+    for item in args.override:
+        name, _, value = item.partition("=")
+        overrides[name] = json.loads(value)
+    if overrides:
+        PRESETS["pointmaze"] = PRESETS["pointmaze"].replace(**overrides)
+    out = os.path.join(args.out, args.variant)
+    result = run_cell(Cell(args.task, args.method, args.seed, args.budget, check_freq=args.check_freq), out)
+    summary = {
+        "variant": args.variant,
+        "method": args.method,
+        "task": args.task,
+        "seed": args.seed,
+        "overrides": overrides,
+        "budget": args.budget,
+        "frames_to_solve": result["frames_to_solve"],
+        "first_optimal": result["first_optimal"],
+        "best_success": max((point.get("success_rate", 0.0) for point in result["curve"]), default=0.0),
+        "final_success": result["curve"][-1].get("success_rate") if result["curve"] else None,
+        "wall_seconds": result["wall_seconds"],
+        "file": os.path.join(out, args.task, result["method"], f"seed{args.seed}.json"),
+    }
+    with open(args.out + ".jsonl", "a") as stream:
+        stream.write(json.dumps(summary) + "\n")
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
