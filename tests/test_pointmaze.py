@@ -100,3 +100,43 @@ def test_the_cli_trains_sac_on_pointmaze15_and_evaluate_reports_a_success_rate(t
     assert main(["evaluate", str(out / "agent.zip"), "--episodes", "2"]) == 0
     assert "HACL/PointMaze15-v0: 2 episodes, success rate 0.00" in capsys.readouterr().out  # 1500 frames: no success yet
     assert HierarchicalPolicy.load(out / "agent.zip").config.option_steps == 100  # the pointmaze preset
+
+
+def test_the_bench_runs_only_continuous_methods_on_pointmaze():
+    from sb3_hacl.bench.tasks import CONTINUOUS_METHODS, task_supports
+
+    for method in CONTINUOUS_METHODS:
+        assert task_supports("pointmaze15", method) is None
+    assert "continuous actions" in task_supports("pointmaze15", "ppo-count")
+    assert "pointmaze" in task_supports("maze15", "sac-her")
+
+
+def test_the_bench_sac_her_waits_for_every_env_to_finish_an_episode():
+    from sb3_hacl.bench.methods import make_baseline_run
+
+    run = make_baseline_run("sac-her", "HACL/PointMaze15-v0", n_envs=2, seed=0, params={})
+    try:
+        # HER samples only finished episodes; the step limit is 3000, so 2 envs need 6000 steps
+        assert run.model.learning_starts == 2 * 3000 + 2
+        assert type(run.model.replay_buffer).__name__ == "HerReplayBuffer"
+    finally:
+        run.close()
+
+
+def test_a_flat_continuous_policy_acts_with_arrays_and_its_check_records_success():
+    from sb3_hacl.bench.methods import as_env_action, check_point, make_flat_run
+    from sb3_hacl.envs.pointmaze import SuccessResult
+
+    box = gym.spaces.Box(-1.0, 1.0, shape=(2,))
+    assert as_env_action(np.array([[0.5, -0.5]]), box).shape == (2,)
+    assert as_env_action(np.array([3]), gym.spaces.Discrete(4)) == 3
+    run = make_flat_run("sac", "HACL/PointMaze15-v0", n_envs=1, seed=0)
+    try:
+        env = gym.make("HACL/PointMaze15-v0")
+        obs, _ = env.reset(seed=0)
+        action, _ = run.step_fn()(obs, None)
+        assert isinstance(action, np.ndarray) and action.shape == (2,) and env.action_space.contains(action.astype(np.float32))
+    finally:
+        run.close()
+    point = check_point(SuccessResult(False, 5, 0.4, 80.0, 73.0), env)
+    assert point == {"optimal": False, "success_rate": 0.4, "path_length": 80.0, "shortest_path": 73.0}
