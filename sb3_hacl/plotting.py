@@ -141,8 +141,16 @@ def plot_target_success(
     unrated = [int(t) for t in targets if int(t) not in success]
     if rated:
         scatter = axes.scatter(
-            points[rated, 0], points[rated, 1], s=80, c=[success[t] for t in rated], cmap="RdYlGn", vmin=0.0, vmax=1.0,
-            edgecolors="black", linewidths=0.5, zorder=4,
+            points[rated, 0],
+            points[rated, 1],
+            s=80,
+            c=[success[t] for t in rated],
+            cmap="RdYlGn",
+            vmin=0.0,
+            vmax=1.0,
+            edgecolors="black",
+            linewidths=0.5,
+            zorder=4,
         )
         figure.colorbar(scatter, ax=axes, fraction=0.046, pad=0.04, label="executor success rate at the target")
     if unrated:

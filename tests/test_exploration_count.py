@@ -69,3 +69,19 @@ def test_bad_parameters_and_missing_positions_are_refused_by_name():
     bare.reset()
     with pytest.raises(ValueError, match="AgentPositionWrapper"):
         bare.step(np.array([DOWN]))
+
+
+def test_the_counts_are_saved_and_restored_and_refused_under_other_settings():
+    import json
+
+    venv = make_count_bonus_env("HACL/Maze15-v0", n_envs=2, beta=0.1, seed=0)
+    venv.reset()
+    for _ in range(5):
+        venv.step(np.array([RIGHT, DOWN]))
+    state = json.loads(json.dumps(venv.state_dict()))  # JSON all the way
+    again = make_count_bonus_env("HACL/Maze15-v0", n_envs=2, beta=0.1, seed=0)
+    again.load_state_dict(state)
+    assert again.counts == venv.counts and again.n_cells == venv.n_cells > 1
+    other = make_count_bonus_env("HACL/Maze15-v0", n_envs=2, beta=0.3, seed=0)
+    with pytest.raises(ValueError, match=r"beta=0\.1"):
+        other.load_state_dict(state)

@@ -112,3 +112,30 @@ def test_bad_parameters_are_refused_by_name(name, value):
 def test_unsupported_observations_are_refused():
     with pytest.raises(ValueError, match="RND supports"):
         ObservationFeatures(spaces.Dict({"a": spaces.Discrete(3)}))
+
+
+def test_its_state_is_saved_and_a_restored_callback_continues_without_a_second_warm_up(tmp_path):
+    import torch
+
+    venv = make_vec_env(FewStates, n_envs=4, seed=0)
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=4, seed=0)
+    rnd = RNDCallback(warmup_steps=16, learning_rate=1e-3)
+    model.learn(256, callback=rnd)
+    torch.save(rnd.state_dict(), tmp_path / "rnd.pt")
+    restored = RNDCallback(warmup_steps=16, learning_rate=1e-3)
+    restored.load_state_dict(torch.load(tmp_path / "rnd.pt", weights_only=True))  # kept until the networks exist
+    again = PPO("MlpPolicy", make_vec_env(FewStates, n_envs=4, seed=1), n_steps=32, batch_size=64, n_epochs=4, seed=0)
+    restored.init_callback(again)
+    observations = np.arange(40)
+    assert np.allclose(restored.intrinsic_reward(observations), rnd.intrinsic_reward(observations))
+    assert restored.warmup_frames == 64 and np.allclose(restored.obs_rms.mean, rnd.obs_rms.mean)
+    steps_before = again.num_timesteps
+    again.learn(128, callback=restored, reset_num_timesteps=False)
+    assert restored.warmup_frames == 64 and again.num_timesteps - steps_before == 128  # no second warm-up
+    other = PPO("MlpPolicy", make_vec_env(FewStates, n_envs=2, seed=1), n_steps=32, batch_size=64, seed=0)
+    mismatched = RNDCallback()
+    mismatched.load_state_dict(torch.load(tmp_path / "rnd.pt", weights_only=True))
+    with pytest.raises(ValueError, match="saved for 4 envs, the model has 2"):
+        mismatched.init_callback(other)
+    with pytest.raises(RuntimeError, match="has not been used"):
+        RNDCallback().state_dict()

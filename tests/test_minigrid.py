@@ -63,8 +63,12 @@ def test_the_position_tells_a_key_in_hand_from_none():
     env = make_minigrid_task("DoorKey-8x8")
     env.reset()
     unwrapped = env.unwrapped
-    key = next((i, j) for i in range(unwrapped.width) for j in range(unwrapped.height)
-               if unwrapped.grid.get(i, j) is not None and unwrapped.grid.get(i, j).type == "key")
+    key = next(
+        (i, j)
+        for i in range(unwrapped.width)
+        for j in range(unwrapped.height)
+        if unwrapped.grid.get(i, j) is not None and unwrapped.grid.get(i, j).type == "key"
+    )
     unwrapped.agent_pos = np.array(key) - np.array([1, 0])
     unwrapped.agent_dir = 0  # facing the key (+x)
     if unwrapped.grid.get(*unwrapped.agent_pos) is not None:

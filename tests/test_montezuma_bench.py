@@ -1,6 +1,7 @@
 """The Montezuma CPU benchmark's runs and report (tiny budgets)."""
 
 import json
+import os
 
 import pytest
 
@@ -56,3 +57,75 @@ def test_bad_arguments_name_the_parameter(tmp_path):
             bench.run_montezuma("random", 0, out=str(tmp_path), **arguments)
     with pytest.raises(SystemExit, match="no Montezuma runs"):
         bench.main(["report", str(tmp_path / "empty")])
+
+
+def test_the_count_baseline_counts_hacls_cells_with_the_key(tmp_path):
+    from sb3_hacl.envs import make_task_env
+    from sb3_hacl.envs.montezuma import KEY_COORDINATE, montezuma_position, montezuma_position_with_key
+
+    env = make_task_env(bench.ENV_ID)
+    env.reset(seed=0)
+    plain = montezuma_position_with_key(env)
+    assert plain[2] == 0.0 and list(plain[:2]) == list(montezuma_position(env))
+    ale = env.unwrapped.ale
+    ale.setRAM(65, int(ale.getRAM()[65]) | 2)  # the key in the inventory
+    assert montezuma_position_with_key(env)[2] == KEY_COORDINATE
+    env.close()
+    result = bench.run_montezuma("ppo-count", 0, 256, str(tmp_path), n_envs=2, record_every=128, threads=1)
+    assert result["params"] == {"beta": 0.01, "cell_size": 20.0} and result["n_cells"] >= 1
+    with pytest.raises(ValueError, match=r"ppo-count has no parameter\(s\) \['coef'\]"):
+        bench.run_montezuma("ppo-count", 0, 256, str(tmp_path), params={"coef": 1.0})
+
+
+def test_a_killed_run_continues_from_its_last_checkpoint(tmp_path):
+    """A real kill (SIGKILL) after the first checkpoint, the same command again, then one valid JSON."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = str(tmp_path / "runs")
+    command = [sys.executable, "-m", "sb3_hacl.bench.montezuma", "run", "--method", "ppo-rnd", "--seed", "0"]
+    command += ["--frames", "1536", "--n-envs", "2", "--record-every", "256", "--threads", "1", "--out", out]
+    command += ["--checkpoint-every", "512", "--param", "warmup_steps=16"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    process = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    latest = os.path.join(bench.checkpoint_dir(out, "ppo-rnd", 0), "latest.json")
+    deadline = time.time() + 240
+    while not os.path.exists(latest) and process.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert process.poll() is None, "the run ended before its first checkpoint: " + process.stderr.read().decode()[-2000:]
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert not os.path.exists(bench.run_path(out, "ppo-rnd", 0))
+    saved = bench.load_checkpoint(out, "ppo-rnd", 0)
+    assert saved is not None and 0 < saved["frames"] < 1536
+    assert os.path.isfile(os.path.join(bench.checkpoint_dir(out, "ppo-rnd", 0), saved["piece"], "rnd.pt"))
+    finished = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
+    assert finished.returncode == 0, finished.stderr[-2000:]
+    with open(bench.run_path(out, "ppo-rnd", 0)) as stream:
+        result = json.load(stream)
+    assert result["format"] == bench.RUN_FORMAT and result["frames"] >= 1536
+    # the second piece began where the checkpoint ended, and the curve kept its earlier points
+    assert result["pieces"][-1]["from"] == saved["frames"] and len(result["pieces"]) >= 2
+    frames = [point["frames"] for point in result["curve"]]
+    assert frames == sorted(frames) and frames[: len(saved["curve"]["curve"])] == [
+        p["frames"] for p in saved["curve"]["curve"]
+    ]
+    assert result["params"]["warmup_steps"] == 16 and "--checkpoint-every 512" in result["command"]
+    assert not os.path.exists(bench.checkpoint_dir(out, "ppo-rnd", 0))  # removed once the JSON is written
+
+
+def test_a_hacl_run_resumes_its_whole_run(tmp_path):
+    out = str(tmp_path)
+    run = bench.MontezumaRun("hacl", 0, 2, {})
+    run.learn(1500, bench.KeyPointCurve(lambda: run.frames, 500, run.learner))
+    curve = bench.KeyPointCurve(lambda: run.frames, 500)
+    bench.save_checkpoint(out, "hacl", 0, run, curve, {"wall_seconds": 1.0, "pieces": []})
+    n_macros, frames = run.learner.graph.n_macros, run.frames
+    run.close()
+    saved = bench.load_checkpoint(out, "hacl", 0)
+    restored = bench.MontezumaRun.restore(os.path.join(bench.checkpoint_dir(out, "hacl", 0), saved["piece"]), "hacl", 0, 2, {})
+    assert restored.frames == frames == saved["frames"] and restored.learner.graph.n_macros == n_macros
+    restored.close()

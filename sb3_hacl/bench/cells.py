@@ -50,7 +50,7 @@ CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
-REPRODUCTION_METHODS = tuple(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-sac")) + ("ppo", "a2c", "dqn")
+REPRODUCTION_METHODS = (*(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-sac")), "ppo", "a2c", "dqn")
 
 
 def native_rule(method: str) -> str:

@@ -1,13 +1,29 @@
 """
-The CPU benchmark of Montezuma's Revenge (issue 6): HACL+PPO against plain PPO over a fixed
-budget, recording the four key points of the paper's Fig. 5 over training, as one JSON per run.
+The CPU benchmark of Montezuma's Revenge: HACL+PPO against plain PPO, PPO with a count bonus on
+HACL's cells, PPO with RND and random play over a fixed budget, recording the four key points of
+the paper's Fig. 5 over training, as one JSON per run.
 
     python -m sb3_hacl.bench.montezuma run --method hacl --seed 0 --frames 1000000 --out DIR
     python -m sb3_hacl.bench.montezuma report DIR --img docs/img
 
 Frames are agent steps (one ``env.step`` of ``ALE/MontezumaRevenge-v5``, i.e. 4 emulator frames);
-every one is counted, HACL's graph seeding included, and neither method takes hidden steps (no
-no-op starts, no fire-on-reset, no step on life loss).
+every one is counted, HACL's graph seeding and RND's warm-up included, and no method takes hidden
+steps (no no-op starts, no fire-on-reset, no step on life loss).
+
+Methods:
+
+- ``hacl``: preset ``montezuma``, PPO executor (:data:`~sb3_hacl.hacl.IMAGE_EXECUTOR_DEFAULTS`);
+- ``ppo``: the same PPO on the executor's image without the subgoal (:class:`PlainExecutorView`);
+- ``ppo-count``: that PPO with ``beta / sqrt(n(cell))`` over HACL's cells: room, x and y at the
+  preset's ``delta``, and the key (:func:`~sb3_hacl.envs.montezuma.montezuma_position_with_key`);
+- ``ppo-rnd``: that PPO with random network distillation on the frames (:class:`~sb3_hacl.exploration.RNDCallback`);
+- ``random``: uniform random actions.
+
+Runs are resumable (all but ``random``, which is cheap): with ``--checkpoint-every N`` a run
+saves itself every ``N`` agent steps under ``DIR/<method>/seed<k>.ckpt/``, and the same command
+run again after a kill continues from the last checkpoint. The model, HACL's whole run, the
+count table, RND's networks and statistics and the curve so far are restored; the games that were
+under way at the kill are lost, and the new piece starts new games.
 """
 
 from __future__ import annotations
@@ -26,9 +42,10 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.atari_wrappers import ClipRewardEnv
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, unwrap_vec_wrapper
 
 from sb3_hacl.bench.cells import _versions, machine_description
+from sb3_hacl.config import get_preset
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.montezuma import (
     KEYPOINTS,
@@ -37,21 +54,52 @@ from sb3_hacl.envs.montezuma import (
     LifeLossEndsEpisode,
     MontezumaKeyPoints,
     executor_view,
+    montezuma_position_with_key,
 )
+from sb3_hacl.exploration import RNDCallback, VecCountBonus
 from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
 from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.wrappers.position import AgentPositionWrapper
 
 ENV_ID = "ALE/MontezumaRevenge-v5"
 #: ``random``: uniform random actions on the same env, the reference for what play finds by chance
-METHODS = ("hacl", "ppo", "random")
+METHODS = ("hacl", "ppo", "ppo-count", "ppo-rnd", "random")
 RUN_FORMAT = "sb3-hacl/montezuma-run"
-LABELS = {"hacl": "HACL+PPO", "ppo": "PPO", "random": "random play"}
+LABELS = {
+    "hacl": "HACL+PPO",
+    "ppo": "PPO",
+    "ppo-count": "PPO + count bonus (HACL's cells)",
+    "ppo-rnd": "PPO + RND",
+    "random": "random play",
+}
+#: the baselines' settings (``--param name=value`` overrides them; the sweep does):
+#: ``beta`` of the bonus on clipped rewards, the cell side (the ``montezuma`` preset's delta), and
+#: RND's coefficients and warm-up (vector steps; their frames count)
+BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo-count": {"beta": 0.01, "cell_size": get_preset("montezuma").delta},
+    "ppo-rnd": {"int_coef": 1.0, "ext_coef": 2.0, "warmup_steps": 128},
+}
 #: games over which the key-point success rates are taken (as ``hacl/keypoint/*``)
 WINDOW = 100
 
 
 def run_path(out: str, method: str, seed: int) -> str:
     return os.path.join(out, method, f"seed{seed}.json")
+
+
+def checkpoint_dir(out: str, method: str, seed: int) -> str:
+    """Where a run's checkpoints live (removed once its JSON is written)."""
+    return os.path.join(out, method, f"seed{seed}.ckpt")
+
+
+def method_params(method: str, params: Optional[dict[str, Any]] = None) -> dict[str, Any]:
+    """A method's settings: :data:`BASELINE_DEFAULTS` with ``params`` over them (unknown names refused)."""
+    params = dict(params or {})
+    defaults = BASELINE_DEFAULTS.get(method, {})
+    unknown = set(params) - set(defaults)
+    if unknown:
+        raise ValueError(f"{method} has no parameter(s) {sorted(unknown)}; it has {sorted(defaults) or 'none'}")
+    return {**defaults, **params}
 
 
 class KeyPointCurve(BaseCallback):
@@ -100,6 +148,25 @@ class KeyPointCurve(BaseCallback):
                 if game[name] and self.first[name] is None:
                     self.first[name] = self.frames_of()
 
+    def state_dict(self) -> dict[str, Any]:
+        """The curve so far, as JSON (a continued run's)."""
+        return {
+            "games": list(self.games),
+            "n_games": self.n_games,
+            "first": self.first,
+            "most_rooms": self.most_rooms,
+            "best_score": self.best_score,
+            "curve": self.curve,
+            "next": self._next,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`'s output."""
+        self.games = deque(state["games"], maxlen=WINDOW)
+        self.n_games, self.first = int(state["n_games"]), dict(state["first"])
+        self.most_rooms, self.best_score = int(state["most_rooms"]), float(state["best_score"])
+        self.curve, self._next = list(state["curve"]), int(state["next"])
+
     def point(self) -> dict[str, Any]:
         games = list(self.games)
         point: dict[str, Any] = {"frames": self.frames_of(), "games": self.n_games}
@@ -147,15 +214,19 @@ class PlainExecutorView(gym.ObservationWrapper):
         return executor_view(observation, None, START_ROOM, self.size)
 
 
-def make_ppo_env(seed: int, n_envs: int) -> DummyVecEnv:
+def make_ppo_env(seed: int, n_envs: int, position: bool = False) -> DummyVecEnv:
     """
     Plain PPO's env: the image HACL's executor sees, less the subgoal, and the same life-loss
     episodes, so the two differ by HACL alone. Rewards are clipped, as in SB3's Atari setup.
+
+    :param position: report ``info["agent_position"]`` (HACL's cells with the key) for a count bonus
     """
 
     def make(rank: int) -> Callable[[], gym.Env]:
         def thunk() -> gym.Env:
-            env = ClipRewardEnv(PlainExecutorView(_game_env()))
+            env: gym.Env = ClipRewardEnv(PlainExecutorView(_game_env()))
+            if position:
+                env = AgentPositionWrapper(env, montezuma_position_with_key)
             env.reset(seed=seed + rank)
             env.action_space.seed(seed + rank)
             return env
@@ -167,6 +238,190 @@ def make_ppo_env(seed: int, n_envs: int) -> DummyVecEnv:
     return venv
 
 
+class MontezumaRun:
+    """
+    One learning method's run: its frames, ``learn`` up to a total, and a checkpoint of itself
+    (a folder) that :meth:`restore` continues.
+
+    :param method: a value of :data:`METHODS` other than ``random``
+    :param seed: the run's seed
+    :param n_envs: parallel envs
+    :param params: the method's settings (:func:`method_params`)
+    """
+
+    def __init__(self, method: str, seed: int, n_envs: int, params: dict[str, Any]) -> None:
+        self.method, self.seed, self.n_envs, self.params = method, seed, n_envs, params
+        self.rnd: Optional[RNDCallback] = None
+        self.agent: Optional[HACL] = None
+        if method == "hacl":
+            # one process: two runs at a time already fill this machine's two cores
+            self.agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed)
+            self.model: Any = self.agent.model
+            return
+        self.model = PPO("CnnPolicy", self._env(), seed=seed, verbose=0, **IMAGE_EXECUTOR_DEFAULTS["ppo"])
+        if method == "ppo-rnd":
+            self.rnd = RNDCallback(params["int_coef"], params["ext_coef"], warmup_steps=int(params["warmup_steps"]))
+
+    def _env(self) -> Any:
+        venv = make_ppo_env(self.seed, self.n_envs, position=self.method == "ppo-count")
+        if self.method == "ppo-count":
+            return VecCountBonus(venv, beta=self.params["beta"], cell_size=self.params["cell_size"])
+        return venv
+
+    @property
+    def frames(self) -> int:
+        if self.agent is not None:
+            return self.agent.frames
+        return int(self.model.num_timesteps) + (self.rnd.warmup_frames if self.rnd is not None else 0)
+
+    @property
+    def learner(self) -> Any:
+        return None if self.agent is None else self.agent.learner
+
+    def counts(self) -> Optional[VecCountBonus]:
+        """The count bonus under SB3's image transpose (``ppo-count``), else ``None``."""
+        env = self.model.get_env()
+        return None if env is None else unwrap_vec_wrapper(env, VecCountBonus)
+
+    def learn(self, total: int, callback: BaseCallback) -> None:
+        """Train on until ``total`` frames in all."""
+        if self.agent is not None:
+            self.agent.learn(total, callback=callback)
+            return
+        remaining = total - self.frames
+        if remaining > 0:
+            callbacks = [callback] if self.rnd is None else [self.rnd, callback]
+            self.model.learn(remaining, callback=callbacks, reset_num_timesteps=False)
+
+    def save(self, folder: str) -> None:
+        """Write the run into ``folder`` (a new one; :func:`save_checkpoint` makes it the latest atomically)."""
+        os.makedirs(folder)
+        if self.agent is not None:
+            self.agent.save_checkpoint(os.path.join(folder, "hacl.zip"))
+            return
+        self.model.save(os.path.join(folder, "model.zip"))
+        env = self.counts()
+        if env is not None:
+            atomic_write_text(os.path.join(folder, "counts.json"), json.dumps(env.state_dict()))
+        if self.rnd is not None:
+            import torch
+
+            torch.save(self.rnd.state_dict(), os.path.join(folder, "rnd.pt"))
+
+    @classmethod
+    def restore(cls, folder: str, method: str, seed: int, n_envs: int, params: dict[str, Any]) -> MontezumaRun:
+        """The run saved by :meth:`save` in ``folder``, ready to ``learn`` on."""
+        run = cls.__new__(cls)
+        run.method, run.seed, run.n_envs, run.params = method, seed, n_envs, params
+        run.rnd, run.agent = None, None
+        if method == "hacl":
+            run.agent = HACL.resume(os.path.join(folder, "hacl.zip"))
+            run.model = run.agent.model
+            return run
+        env = run._env()
+        if isinstance(env, VecCountBonus):
+            with open(os.path.join(folder, "counts.json")) as stream:
+                env.load_state_dict(json.load(stream))
+        run.model = PPO.load(os.path.join(folder, "model.zip"), env=env, device="cpu")
+        if method == "ppo-rnd":
+            import torch
+
+            run.rnd = RNDCallback(params["int_coef"], params["ext_coef"], warmup_steps=int(params["warmup_steps"]))
+            run.rnd.load_state_dict(torch.load(os.path.join(folder, "rnd.pt"), weights_only=True))
+        return run
+
+    def describe(self) -> dict[str, Any]:
+        """What the result file records of the run's end state."""
+        if self.agent is None:
+            counts = self.counts()
+            return {} if counts is None else {"n_cells": counts.n_cells}
+        learner = self.agent.learner
+        return {
+            "config": self.agent.config.to_dict(),
+            "seed_frames": learner.seed_frames,
+            "n_macros": learner.graph.n_macros,
+            "n_targets": len(learner.targets),
+            "stage": learner.targets.stage,
+        }
+
+    def close(self) -> None:
+        if self.agent is not None:
+            self.agent.close()
+        else:
+            self.model.get_env().close()
+
+
+def save_checkpoint(
+    out: str, method: str, seed: int, run: MontezumaRun, curve: KeyPointCurve, progress: dict[str, Any]
+) -> None:
+    """
+    A new checkpoint of ``run``: a fresh piece folder, then ``latest.json`` naming it (replaced
+    atomically, so a kill at any moment leaves the previous checkpoint or this one whole), then
+    the older pieces removed.
+    """
+    import shutil
+
+    root = checkpoint_dir(out, method, seed)
+    os.makedirs(root, exist_ok=True)
+    piece = f"piece-{run.frames}"
+    if os.path.exists(os.path.join(root, piece)):
+        shutil.rmtree(os.path.join(root, piece))
+    run.save(os.path.join(root, piece))
+    latest = {"piece": piece, "frames": run.frames, "curve": curve.state_dict(), **progress}
+    atomic_write_text(os.path.join(root, "latest.json"), json.dumps(latest))
+    for name in os.listdir(root):
+        if name.startswith("piece-") and name != piece:
+            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+
+
+def load_checkpoint(out: str, method: str, seed: int) -> Optional[dict[str, Any]]:
+    """The latest checkpoint's record (``None``: none); its ``piece`` folder is complete."""
+    path = os.path.join(checkpoint_dir(out, method, seed), "latest.json")
+    if not os.path.exists(path):
+        return None
+    with open(path) as stream:
+        return json.load(stream)  # type: ignore[no-any-return]
+
+
+def _train(
+    method: str,
+    seed: int,
+    frames: int,
+    out: str,
+    n_envs: int,
+    record_every: int,
+    params: dict[str, Any],
+    checkpoint_every: Optional[int],
+) -> tuple[KeyPointCurve, int, dict[str, Any], dict[str, Any]]:
+    """Train (continuing a checkpoint if there is one); the curve, frames, end state and resume record."""
+    saved = load_checkpoint(out, method, seed) if checkpoint_every else None
+    progress: dict[str, Any] = {"wall_seconds": 0.0, "pieces": []}
+    if saved is None:
+        run = MontezumaRun(method, seed, n_envs, params)
+    else:
+        folder = os.path.join(checkpoint_dir(out, method, seed), saved["piece"])
+        run = MontezumaRun.restore(folder, method, seed, n_envs, params)
+        progress = {"wall_seconds": saved["wall_seconds"], "pieces": saved["pieces"]}
+    if run.agent is not None:
+        run.agent.seed_graph()
+    curve = KeyPointCurve(lambda: run.frames, record_every, run.learner)
+    if saved is not None:
+        curve.load_state_dict(saved["curve"])
+    piece_start, started_at = time.time(), run.frames
+    while run.frames < frames:
+        target = frames if not checkpoint_every else min(frames, (run.frames // checkpoint_every + 1) * checkpoint_every)
+        run.learn(target, curve)
+        if checkpoint_every and run.frames < frames:
+            wall = progress["wall_seconds"] + time.time() - piece_start
+            pieces = [*progress["pieces"], {"from": started_at, "to": run.frames}]
+            save_checkpoint(out, method, seed, run, curve, {"wall_seconds": wall, "pieces": pieces})
+    progress["wall_seconds"] += time.time() - piece_start
+    progress["pieces"] = [*progress["pieces"], {"from": started_at, "to": run.frames}]
+    done_frames, state = run.frames, run.describe()
+    run.close()
+    return curve, done_frames, state, progress
+
+
 def run_montezuma(
     method: str,
     seed: int,
@@ -175,64 +430,58 @@ def run_montezuma(
     n_envs: int = 10,
     record_every: int = 25_000,
     threads: Optional[int] = None,
+    params: Optional[dict[str, Any]] = None,
+    checkpoint_every: Optional[int] = None,
 ) -> dict[str, Any]:
     """
     One run, written atomically to ``run_path(out, method, seed)``; returns its result.
 
-    :param method: ``"hacl"`` (preset ``montezuma``, PPO executor with
-        :data:`~sb3_hacl.hacl.IMAGE_EXECUTOR_DEFAULTS`), ``"ppo"`` (the same PPO settings and image,
-        CnnPolicy) or ``"random"``
+    :param method: a value of :data:`METHODS` (see the module docstring)
     :param seed: the run's seed
-    :param frames: agent steps in all (HACL's graph seeding included)
+    :param frames: agent steps in all (HACL's graph seeding and RND's warm-up included)
     :param out: results folder
     :param n_envs: parallel envs (Table B.4: 10, one of them HC-explore for HACL)
     :param record_every: agent steps between curve points
     :param threads: torch threads (default: torch's choice)
+    :param params: a baseline's settings over :data:`BASELINE_DEFAULTS` (``ppo-count``, ``ppo-rnd``)
+    :param checkpoint_every: agent steps between checkpoints (``None``: none); a checkpoint left
+        by a killed run of the same method and seed is continued (``random`` is not checkpointed)
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     for name, value in (("frames", frames), ("n_envs", n_envs), ("record_every", record_every)):
         if not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if checkpoint_every is not None and (not isinstance(checkpoint_every, int) or checkpoint_every < 1):
+        raise ValueError(f"checkpoint_every must be a positive integer or None, got {checkpoint_every!r}")
+    settings = method_params(method, params)
     import torch
 
     if threads is not None:
         torch.set_num_threads(threads)
-    start = time.time()
     extra: dict[str, Any] = {}
-    if method == "hacl":
-        # one process: two runs at a time already fill this machine's two cores
-        agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed)
-        agent.seed_graph()
-        curve = KeyPointCurve(lambda: agent.frames, record_every, agent.learner)
-        agent.learn(frames, callback=curve)
-        done_frames = agent.frames
-        extra = {
-            "config": agent.config.to_dict(),
-            "seed_frames": agent.learner.seed_frames,
-            "n_macros": agent.learner.graph.n_macros,
-            "n_targets": len(agent.learner.targets),
-            "stage": agent.learner.targets.stage,
-        }
-        executor_kwargs = {**IMAGE_EXECUTOR_DEFAULTS["ppo"]}
-        agent.close()
-    elif method == "random":
-        executor_kwargs = {}
+    executor_kwargs: dict[str, Any] = {}
+    if method == "random":
+        start = time.time()
         curve = _random_play(seed, frames, record_every)
-        done_frames = frames
+        done_frames, wall, progress = frames, time.time() - start, None
     else:
         executor_kwargs = {**IMAGE_EXECUTOR_DEFAULTS["ppo"]}
-        model = PPO("CnnPolicy", make_ppo_env(seed, n_envs), seed=seed, verbose=0, **executor_kwargs)
-        curve = KeyPointCurve(lambda: int(model.num_timesteps), record_every)
-        model.learn(frames, callback=curve)
-        done_frames = int(model.num_timesteps)
-        model.get_env().close()  # type: ignore[union-attr]
-    wall = time.time() - start
+        curve, done_frames, extra, progress = _train(
+            method, seed, frames, out, n_envs, record_every, settings, checkpoint_every
+        )
+        wall = progress["wall_seconds"]
     curve.curve.append(curve.point())
+    command = (
+        f"python -m sb3_hacl.bench.montezuma run --method {method} --seed {seed} --frames {frames} "
+        f"--n-envs {n_envs} --record-every {record_every}" + (f" --threads {threads}" if threads else "")
+    )
+    command += "".join(f" --param {name}={value}" for name, value in (params or {}).items())
+    if checkpoint_every:
+        command += f" --checkpoint-every {checkpoint_every}"
     result = {
         "format": RUN_FORMAT,
-        "command": f"python -m sb3_hacl.bench.montezuma run --method {method} --seed {seed} --frames {frames} "
-        f"--n-envs {n_envs} --record-every {record_every}" + (f" --threads {threads}" if threads else ""),
+        "command": command,
         "method": method,
         "seed": seed,
         "env_id": ENV_ID,
@@ -241,6 +490,7 @@ def run_montezuma(
         "emulator_frames": 4 * done_frames,
         "n_envs": n_envs,
         "executor_kwargs": executor_kwargs,
+        "params": settings,
         "wall_seconds": round(wall, 1),
         "agent_steps_per_second": round(done_frames / wall, 1),
         "games": curve.n_games,
@@ -253,11 +503,16 @@ def run_montezuma(
         "threads": threads,
         "versions": _versions(),
         "date": time.strftime("%Y-%m-%d %H:%M"),
+        **({} if progress is None else {"pieces": progress["pieces"]}),
         **extra,
     }
     path = run_path(out, method, seed)
     os.makedirs(os.path.dirname(path), exist_ok=True)
     atomic_write_text(path, json.dumps(result, indent=1) + "\n")
+    if checkpoint_every:
+        import shutil
+
+        shutil.rmtree(checkpoint_dir(out, method, seed), ignore_errors=True)
     return result
 
 
@@ -374,6 +629,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     run.add_argument("--n-envs", type=int, default=10)
     run.add_argument("--record-every", type=int, default=25_000)
     run.add_argument("--threads", type=int, default=None)
+    run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a baseline's setting (repeatable)")
+    run.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=None,
+        help="agent steps between checkpoints; run the same command again to continue a killed run",
+    )
     run.add_argument("--out", default="docs/results/montezuma")
     report = commands.add_parser("report", help="plot and markdown table of the finished runs")
     report.add_argument("dir")
@@ -383,7 +645,23 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if os.path.exists(run_path(args.out, args.method, args.seed)):
             print(f"{run_path(args.out, args.method, args.seed)} exists: skipped")
             return 0
-        result = run_montezuma(args.method, args.seed, args.frames, args.out, args.n_envs, args.record_every, args.threads)
+        params = {}
+        for item in args.param:
+            name, sep, value = item.partition("=")
+            if not sep:
+                raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
+            params[name] = float(value)
+        result = run_montezuma(
+            args.method,
+            args.seed,
+            args.frames,
+            args.out,
+            args.n_envs,
+            args.record_every,
+            args.threads,
+            params,
+            args.checkpoint_every,
+        )
         print(json.dumps({k: result[k] for k in ("method", "seed", "frames", "wall_seconds", "first_reached")}))
         return 0
     runs = load_runs(args.dir)

@@ -258,7 +258,6 @@ MINIGRID = register_adapter(
 )
 
 
-
 def register_minigrid_tasks() -> None:
     """Register ``HACL/MiniGrid-<name>-v0`` for each of :data:`MINIGRID_TASKS` (idempotent; MiniGrid loads on ``make``)."""
     from gymnasium.envs.registration import register, registry

@@ -75,6 +75,21 @@ _FLOOR_WALK_PIXELS = 2
 _RESPAWN_WAIT_STEPS = 60
 
 
+#: the third coordinate of :func:`montezuma_position_with_key` while Joe holds a key: far beyond
+#: any cell size, so a cell with the key is never the cell without it
+KEY_COORDINATE = 100_000.0
+
+
+def montezuma_position_with_key(env: gym.Env) -> np.ndarray:
+    """
+    :func:`montezuma_position` and a third coordinate, :data:`KEY_COORDINATE` while the inventory
+    (``RAM[65]``) holds a key, else 0: the cells of the count-bonus baseline (room, x, y and the key).
+    """
+    ram = env.unwrapped.ale.getRAM()  # type: ignore[attr-defined]
+    has_key = bool(int(ram[65]) & KEY_BIT)
+    return np.append(montezuma_global_position(*montezuma_room_and_xy(ram)), KEY_COORDINATE if has_key else 0.0)
+
+
 def is_montezuma(env: gym.Env) -> bool:
     """Whether ``env`` wraps ALE's Montezuma's Revenge."""
     return getattr(env.unwrapped, "_game", None) == "montezuma_revenge"
@@ -355,6 +370,7 @@ __all__ = [
     "KEYPOINTS",
     "KEYPOINTS_KEY",
     "KEY_BIT",
+    "KEY_COORDINATE",
     "MONTEZUMA",
     "MONTEZUMA_ROOMS",
     "MONTEZUMA_ROOM_PITCH",
@@ -370,6 +386,7 @@ __all__ = [
     "is_montezuma",
     "montezuma_global_position",
     "montezuma_position",
+    "montezuma_position_with_key",
     "montezuma_room_and_xy",
     "paint_subgoal",
     "room_background",

@@ -77,6 +77,28 @@ class VecCountBonus(VecEnvWrapper):
             bonus[index] = self.beta / math.sqrt(count)
         return observations, (rewards + bonus).astype(rewards.dtype), dones, infos
 
+    def state_dict(self) -> dict[str, Any]:
+        """The visit counts and settings, as JSON-serialisable values (a continued run's counts)."""
+        return {
+            "beta": self.beta,
+            "cell_size": self.cell_size,
+            "counts": [[*cell, count] for cell, count in sorted(self.counts.items())],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """
+        Restore :meth:`state_dict`'s counts.
+
+        :raises ValueError: if they were counted with another ``beta`` or ``cell_size``
+        """
+        for name in ("beta", "cell_size"):
+            if float(state[name]) != getattr(self, name):
+                raise ValueError(
+                    f"VecCountBonus.load_state_dict: the counts were made with {name}={state[name]}, this wrapper has "
+                    f"{getattr(self, name)}"
+                )
+        self.counts = {tuple(int(v) for v in row[:-1]): int(row[-1]) for row in state["counts"]}
+
     @property
     def n_cells(self) -> int:
         """Distinct cells visited so far."""

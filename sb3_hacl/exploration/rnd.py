@@ -196,6 +196,7 @@ class RNDCallback(BaseCallback):
         self.warmup_frames = 0
         self._next: list[np.ndarray] = []
         self._return_filter: Optional[np.ndarray] = None
+        self._pending_state: Optional[dict[str, Any]] = None
 
     # --- setup -------------------------------------------------------------------------------------------
     def _init_callback(self) -> None:
@@ -212,6 +213,60 @@ class RNDCallback(BaseCallback):
         self.obs_rms = RunningMeanStd(shape=self.features.shape)
         self.return_rms = RunningMeanStd(shape=())
         self._return_filter = np.zeros(self.model.n_envs)
+        if self._pending_state is not None:
+            state, self._pending_state = self._pending_state, None
+            self.load_state_dict(state)
+
+    # --- persistence -------------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """
+        Everything a continued run needs (tensors and numbers only, for ``torch.save`` and
+        ``torch.load(weights_only=True)``): the networks and their optimiser, the observation and
+        return statistics, the return filter and the warm-up's frames.
+        """
+        if not hasattr(self, "networks"):
+            raise RuntimeError("RNDCallback.state_dict: the callback has not been used by a model yet")
+        assert self._return_filter is not None
+
+        def rms(stats: RunningMeanStd) -> dict[str, Any]:
+            return {"mean": th.as_tensor(stats.mean), "var": th.as_tensor(stats.var), "count": float(stats.count)}
+
+        return {
+            "networks": self.networks.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "obs_rms": rms(self.obs_rms),
+            "return_rms": rms(self.return_rms),
+            "return_filter": th.as_tensor(self._return_filter),
+            "warmup_frames": int(self.warmup_frames),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """
+        Restore :meth:`state_dict`'s output; before the callback's first ``learn`` it is kept and
+        applied when the networks are built (then the warm-up is not repeated).
+
+        :raises ValueError: if the saved networks do not fit this model's observations or envs
+        """
+        self.warmup_frames = int(state["warmup_frames"])
+        if not hasattr(self, "networks"):
+            self._pending_state = state
+            return
+        try:
+            self.networks.load_state_dict(state["networks"])
+        except RuntimeError as error:
+            raise ValueError(f"RNDCallback.load_state_dict: the saved networks do not fit this model: {error}") from None
+        self.optimizer.load_state_dict(state["optimizer"])
+        for name in ("obs_rms", "return_rms"):
+            stats: RunningMeanStd = getattr(self, name)
+            stats.mean = np.asarray(state[name]["mean"].numpy(), dtype=np.float64).reshape(stats.mean.shape)
+            stats.var = np.asarray(state[name]["var"].numpy(), dtype=np.float64).reshape(stats.var.shape)
+            stats.count = float(state[name]["count"])
+        return_filter = state["return_filter"].numpy()
+        if return_filter.shape != (self.model.n_envs,):
+            raise ValueError(
+                f"RNDCallback.load_state_dict: saved for {return_filter.shape[0]} envs, the model has {self.model.n_envs}"
+            )
+        self._return_filter = return_filter.astype(np.float64)
 
     def _on_training_start(self) -> None:
         if self.warmup_frames == 0 and self.warmup_steps > 0:
