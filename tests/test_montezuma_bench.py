@@ -129,3 +129,15 @@ def test_a_hacl_run_resumes_its_whole_run(tmp_path):
     restored = bench.MontezumaRun.restore(os.path.join(bench.checkpoint_dir(out, "hacl", 0), saved["piece"]), "hacl", 0, 2, {})
     assert restored.frames == frames == saved["frames"] and restored.learner.graph.n_macros == n_macros
     restored.close()
+
+
+def test_the_spread_over_seeds_is_taken_on_a_common_grid():
+    runs = [
+        {"curve": [{"frames": 0, "key": 0.0}, {"frames": 100, "key": 1.0}]},
+        {"curve": [{"frames": 0, "key": 0.0}, {"frames": 50, "key": 0.0}, {"frames": 200, "key": 0.0}]},
+        {"curve": [{"frames": 0, "key": 0.5}, {"frames": 100, "key": 0.5}]},
+    ]
+    grid, median, low, high = bench.method_spread(runs, "key", points=3)
+    assert list(grid) == [0.0, 50.0, 100.0]  # up to the shortest run's end
+    assert list(low) == [0.0, 0.0, 0.0] and list(high) == [0.5, 0.5, 1.0] and list(median) == [0.0, 0.5, 0.5]
+    assert bench.method_spread(runs, "door") is None

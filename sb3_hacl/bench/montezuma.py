@@ -532,8 +532,35 @@ def load_runs(out: str) -> list[dict[str, Any]]:
     return sorted(runs, key=lambda run: (METHODS.index(run["method"]), run["seed"]))
 
 
+#: colour of each method's lines
+COLOURS = {"hacl": "tab:blue", "ppo": "tab:orange", "ppo-count": "tab:green", "ppo-rnd": "tab:red", "random": "tab:grey"}
+
+
+def method_spread(runs: Sequence[dict[str, Any]], panel: str, points: int = 60) -> Optional[tuple[np.ndarray, ...]]:
+    """
+    One method's curve of ``panel`` over its seeds: frames, median, lowest and highest, with each
+    run's curve interpolated onto a common grid up to the shortest run's end (``None``: no data).
+    """
+    curves = []
+    for run in runs:
+        xs = np.array([p["frames"] for p in run["curve"] if panel in p], dtype=float)
+        ys = np.array([p[panel] for p in run["curve"] if panel in p], dtype=float)
+        if len(xs) >= 2:
+            curves.append((xs, ys))
+    if not curves:
+        return None
+    end = min(xs[-1] for xs, _ in curves)
+    start = max(xs[0] for xs, _ in curves)
+    grid = np.linspace(start, end, points) if end > start else np.array([end])
+    values = np.stack([np.interp(grid, xs, ys) for xs, ys in curves])
+    return grid, np.median(values, axis=0), values.min(axis=0), values.max(axis=0)
+
+
 def plot_runs(runs: Sequence[dict[str, Any]], path: str) -> None:
-    """Key-point success rates over training, one line per run, and HACL's macro-state count."""
+    """
+    Key-point success rates, score and HACL's macro-states over training: one line per method
+    (the median over its seeds) with the band from its lowest to its highest seed.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -549,18 +576,18 @@ def plot_runs(runs: Sequence[dict[str, Any]], path: str) -> None:
         "n_macros": "HACL macro-states",
     }
     figure, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
-    hacl_colours = ["tab:blue", "tab:green", "tab:purple", "tab:red", "tab:brown"]
+    methods = [method for method in METHODS if any(run["method"] == method for run in runs)]
     for axis, panel in zip(axes.flat, panels, strict=True):
-        for run in runs:
-            xs = [p["frames"] / 1e6 for p in run["curve"] if panel in p]
-            ys = [p[panel] for p in run["curve"] if panel in p]
-            if not xs:
+        for method in methods:
+            mine = [run for run in runs if run["method"] == method]
+            spread = method_spread(mine, panel)
+            if spread is None:
                 continue
-            if run["method"] == "hacl":
-                colour, style = hacl_colours[run["seed"] % len(hacl_colours)], "-"
-            else:
-                colour, style = ("tab:orange", "--") if run["method"] == "ppo" else ("tab:grey", ":")
-            axis.plot(xs, ys, style, color=colour, label=f"{LABELS[run['method']]} seed {run['seed']}")
+            grid, median, low, high = spread
+            seeds = ",".join(str(run["seed"]) for run in mine)
+            axis.plot(grid / 1e6, median, color=COLOURS[method], label=f"{LABELS[method]} (seeds {seeds})")
+            if len(mine) > 1:
+                axis.fill_between(grid / 1e6, low, high, color=COLOURS[method], alpha=0.2)
         axis.set_title(titles[panel])
         axis.grid(alpha=0.3)
         if panel in KEYPOINTS:
@@ -568,8 +595,8 @@ def plot_runs(runs: Sequence[dict[str, Any]], path: str) -> None:
             axis.set_ylabel(f"success rate, last {WINDOW} games")
     for axis in axes[1]:
         axis.set_xlabel("agent steps (M); x4 for emulator frames")
-    axes.flat[0].legend(fontsize=8)
-    figure.suptitle("Montezuma's Revenge on 2 CPU cores: key points of Fig. 5 over training")
+    axes.flat[0].legend(fontsize=7)
+    figure.suptitle("Montezuma's Revenge on 2 CPU cores: key points of Fig. 5 (median over seeds, band: lowest to highest)")
     figure.tight_layout()
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     figure.savefig(path, dpi=90)
