@@ -336,3 +336,24 @@ def test_without_stop_on_solve_the_checks_go_on_after_the_solve():
         clock.num_timesteps = step * 100_000
         assert checks.on_step()
     assert checks.solved_at == 100_000 and checks.confirmed_at == 300_000 and len(checks.curve) == 4
+
+
+def test_a_running_cell_logs_each_check_and_drops_the_log_with_its_result(tmp_path, monkeypatch):
+    from sb3_hacl.bench import cells as cells_module
+
+    cell = tiny_cells(methods=("ppo",))[0]
+    real_write = cells_module.atomic_write_text
+
+    def crash(path, text):
+        raise OSError("simulated crash at the end")
+
+    monkeypatch.setattr(cells_module, "atomic_write_text", crash)
+    with pytest.raises(OSError, match="simulated"):
+        cells_module.run_cell(cell, str(tmp_path))
+    progress = cells_module.progress_path(cell, str(tmp_path))
+    with open(progress) as stream:
+        lines = [json.loads(line) for line in stream]
+    assert len(lines) >= 1 and all({"frames", "wall_seconds", "optimal"} <= set(line) for line in lines)
+    monkeypatch.setattr(cells_module, "atomic_write_text", real_write)
+    result = cells_module.run_cell(cell, str(tmp_path))
+    assert not os.path.exists(progress) and [p["frames"] for p in result["curve"]] == [line["frames"] for line in lines]

@@ -287,7 +287,19 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
     start = time.time()
     task_env = gym.make(TASKS[cell.task].env_id, **TASKS[cell.task].env_kwargs)
     run = make_run(cell, out, task_env)
-    checks = SolveChecks(lambda: run.check(task_env), lambda: run.frames, cell.check_freq, cell.rule == "stays-solved")
+    progress = progress_path(cell, out)
+    os.makedirs(os.path.dirname(progress), exist_ok=True)
+    if os.path.exists(progress):
+        os.remove(progress)  # a crashed attempt's: the rerun starts from scratch
+
+    def check() -> Optional[dict[str, Any]]:
+        point = run.check(task_env)
+        if point is not None:
+            with open(progress, "a") as stream:
+                stream.write(json.dumps({"frames": run.frames, "wall_seconds": round(time.time() - start, 1), **point}) + "\n")
+        return point
+
+    checks = SolveChecks(check, lambda: run.frames, cell.check_freq, cell.rule == "stays-solved")
     run.learn(cell.budget, checks)
     while checks.pending:
         before = run.frames
@@ -335,7 +347,17 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
     }
     os.makedirs(os.path.dirname(cell.path(out)), exist_ok=True)
     atomic_write_text(cell.path(out), json.dumps(result, indent=1) + "\n")
+    if os.path.exists(progress):
+        os.remove(progress)
     return result
+
+
+def progress_path(cell: Cell, out: str) -> str:
+    """
+    Where a running cell appends each check as one JSON line (frames, wall seconds and the check),
+    to follow a long run; removed once the cell's result is written.
+    """
+    return cell.path(out).replace(".json", ".progress.jsonl")
 
 
 def _eval_obs_fn(task_env: gym.Env):
