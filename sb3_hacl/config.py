@@ -335,6 +335,7 @@ TASK_PRESETS = {
     **{f"HACL/MiniGrid-{name}-v0": "minigrid" for name in _MINIGRID_NAMES},
     "HACL/PointMaze15-v0": "pointmaze",
     "HACL/PointMaze20-v0": "pointmaze",
+    "HACL/PointMazeMedium-v0": "pointmaze",
 }
 
 ABLATIONS = ("none", "noabs", "no2hl", "random")

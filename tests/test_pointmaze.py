@@ -140,3 +140,19 @@ def test_a_flat_continuous_policy_acts_with_arrays_and_its_check_records_success
         run.close()
     point = check_point(SuccessResult(False, 5, 0.4, 80.0, 73.0), env)
     assert point == {"optimal": False, "success_rate": 0.4, "path_length": 80.0, "shortest_path": 73.0}
+
+
+def test_the_stock_medium_maze_is_registered_with_a_fixed_start_and_goal():
+    from sb3_hacl.envs.pointmaze import maze_map_from_layout, pointmaze_position, shortest_path_cells
+
+    env = gym.make("HACL/PointMazeMedium-v0")
+    assert env.spec.max_episode_steps == 600 and env.unwrapped.continuing_task is False
+    goals = set()
+    for seed in range(3):
+        env.reset(seed=seed)
+        unwrapped = env.unwrapped
+        assert shortest_path_cells(unwrapped.maze, pointmaze_position(env), unwrapped.goal) == 10
+        goals.add(tuple(int(v) for v in unwrapped.maze.cell_xy_to_rowcol(unwrapped.goal)))
+    assert goals == {(6, 6)}
+    medium = maze_map_from_layout("medium")
+    assert medium[1][1] == "r" and medium[6][6] == "g" and len(medium) == 8

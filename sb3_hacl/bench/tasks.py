@@ -93,9 +93,10 @@ TASKS: dict[str, BenchTask] = {
     "keycorridor": BenchTask("HACL/MiniGrid-KeyCorridorS3R3-v0", "minigrid", None, "minigrid"),
     # continuous actions (sb3_hacl.envs.pointmaze): Maze15's layout for a ball
     "pointmaze15": BenchTask("HACL/PointMaze15-v0", "pointmaze", None, "pointmaze"),
+    "pointmaze-medium": BenchTask("HACL/PointMazeMedium-v0", "pointmaze", None, "pointmaze"),
 }
 MINIGRID_TASKS = ("fourrooms", "multiroom4", "multiroom6", "doorkey8", "keycorridor")
-POINTMAZE_TASKS = ("pointmaze15",)
+POINTMAZE_TASKS = ("pointmaze15", "pointmaze-medium")
 HEADLINE_TASKS = ("chain", "maze15", "maze20")
 SCALE_TASKS = ("maze15", "maze20", "maze30", "maze40")
 

@@ -12,6 +12,9 @@ fixed by the map (one ``"r"`` cell and one ``"g"`` cell), as the reset options `
 - ``HACL/PointMaze15-v0``, ``HACL/PointMaze20-v0``: our Maze15 and Maze20 as PointMaze maps (one
   cell = one unit), step limits 3000 and 4000 (about 40 steps per cell of the shortest path; the
   stock Medium maze's 600 steps are about 40 per cell of its own).
+- ``HACL/PointMazeMedium-v0``: the stock ``PointMaze_Medium`` map with its start fixed at the
+  top-left free cell (row 1, column 1) and its goal at the far corner (row 6, column 6), 10 cells
+  apart; the stock step limit, 600.
 
 The exact check of the grid tasks does not apply to a continuous one. Instead, the check
 (:func:`pointmaze_success`) is the greedy success rate over a few episodes, with the path the ball
@@ -34,13 +37,29 @@ from sb3_hacl.envs.maze_layout import load_shipped_layout
 POINTMAZE_TASKS: dict[str, tuple[str, int]] = {
     "HACL/PointMaze15-v0": ("maze15", 3000),
     "HACL/PointMaze20-v0": ("maze20", 4000),
+    "HACL/PointMazeMedium-v0": ("medium", 600),
 }
+#: the stock maps a task may name, with the start and goal cells (row, column) fixed on them
+STOCK_MAPS = {"medium": ("MEDIUM_MAZE", (1, 1), (6, 6))}
 #: greedy episodes of one success check
 CHECK_EPISODES = 5
 
 
 def maze_map_from_layout(name: str) -> list[list[Any]]:
-    """A shipped layout as a PointMaze ``maze_map``: 1 wall, 0 free, ``"r"`` the start, ``"g"`` the goal."""
+    """
+    A shipped layout (or a stock map of :data:`STOCK_MAPS`) as a PointMaze ``maze_map``: 1 wall,
+    0 free, ``"r"`` the start, ``"g"`` the goal.
+    """
+    if name in STOCK_MAPS:
+        from gymnasium_robotics.envs.maze import maps
+
+        attribute, start, goal = STOCK_MAPS[name]
+        stock: list[list[Any]] = [list(row) for row in getattr(maps, attribute)]
+        for (row, column), mark in ((start, "r"), (goal, "g")):
+            if stock[row][column] != 0:
+                raise ValueError(f"the {mark!r} cell {(row, column)} is not a free cell of {attribute}")
+            stock[row][column] = mark
+        return stock
     layout = load_shipped_layout(name)
     rows: list[list[Any]] = [[1 if wall else 0 for wall in row] for row in layout.walls]
     rows[layout.start[0]][layout.start[1]] = "r"
@@ -52,7 +71,7 @@ def make_pointmaze_task(layout: str, **kwargs: Any) -> gym.Env:
     """
     The env of an id of :data:`POINTMAZE_TASKS`: PointMaze on the layout's map, ending at the goal.
 
-    :param layout: a shipped layout (``"maze15"``, ``"maze20"``)
+    :param layout: a shipped layout (``"maze15"``, ``"maze20"``) or a stock map (``"medium"``)
     :param kwargs: more keyword arguments of Gymnasium-Robotics' ``PointMazeEnv``
     """
     try:
