@@ -156,3 +156,31 @@ def test_the_stock_medium_maze_is_registered_with_a_fixed_start_and_goal():
     assert goals == {(6, 6)}
     medium = maze_map_from_layout("medium")
     assert medium[1][1] == "r" and medium[6][6] == "g" and len(medium) == 8
+
+
+def test_the_report_tabulates_success_rates_and_paths_of_the_pointmaze_cells():
+    from sb3_hacl.bench.comparison import pointmaze_rows, pointmaze_table
+
+    def cell(seed, solved, rates):
+        curve = [
+            {
+                "frames": 25_000 * (i + 1),
+                "optimal": rate == 1.0,
+                "success_rate": rate,
+                "path_length": 90.0 if rate else None,
+                "shortest_path": 73.0,
+            }
+            for i, rate in enumerate(rates)
+        ]
+        return {"seed": seed, "frames_to_solve": solved, "curve": curve, "budget": 500_000, "wall_seconds": 10.0}
+
+    grouped = {
+        ("pointmaze15", "hacl-sac"): [cell(0, 50_000, [0.4, 1.0, 1.0]), cell(1, None, [0.0, 0.2, 0.0])],
+        ("pointmaze15", "sac-her"): [cell(0, None, [0.0, 0.0])],
+    }
+    rows = pointmaze_rows(grouped)
+    assert [(row["method"], row["solved"], row["runs"]) for row in rows] == [("hacl-sac", 1, 2), ("sac-her", 0, 1)]
+    assert rows[0]["best_success"] == [1.0, 0.2] and rows[0]["success_at_end"] == [1.0, 0.0]
+    assert rows[0]["path_at_end"] == [90.0, None] and rows[0]["shortest_path"] == 73.0
+    table = pointmaze_table(rows)
+    assert "| pointmaze15 | HACL + SAC | 1/2 |" in table and "| 1.0, 0.2 | 1.0, 0.0 | 90, - (73) | 0.5M |" in table

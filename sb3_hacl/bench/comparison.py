@@ -337,11 +337,25 @@ def comparison_section(
             minigrid_table(minigrid),
             "",
         ]
+    pointmaze = pointmaze_rows(cells)
+    if pointmaze:
+        lines += [
+            "### Continuous actions: PointMaze",
+            "",
+            "A ball pushed by a force in [-1, 1]^2 (Gymnasium-Robotics, `sb3_hacl.envs.pointmaze`); every method",
+            "runs SAC with `EXECUTOR_DEFAULTS['sac']`. There is no exact optimum: a check plays 5 greedy episodes,",
+            "and solved means **all 5 reach the goal** (a success rate of at least 0.9), at a check and still at",
+            "the confirming one. The last columns give the best greedy success rate of any check, the rate at the",
+            "end, and the ball's path at the end against the shortest path in cells. See [pointmaze.md](pointmaze.md).",
+            "",
+            pointmaze_table(pointmaze),
+            "",
+        ]
     scale_path, scale_rows = scaling_plot(cells, img_dir)
     if any(row["task"] in ("maze30", "maze40") for row in scale_rows):
         lines += ["### Scale: bigger mazes", "", scale_table(scale_rows), ""]
         lines += [f"![frames against path length]({os.path.join(relative, os.path.basename(scale_path))})", ""]
-    return lines, headline + robust + transfer + minigrid + scale_rows
+    return lines, headline + robust + transfer + minigrid + pointmaze + scale_rows
 
 
 #: the methods of the MiniGrid cells: HACL (planner preset), PPO with the count bonus, plain PPO
@@ -373,6 +387,53 @@ def minigrid_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[
                 }
             )
     return rows
+
+
+def pointmaze_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
+    """Per (PointMaze task, method): the comparison row, with the greedy success rates and path lengths."""
+    from sb3_hacl.bench.tasks import CONTINUOUS_METHODS, POINTMAZE_TASKS
+
+    rows = []
+    for task in POINTMAZE_TASKS:
+        for method in CONTINUOUS_METHODS:
+            results = grouped.get((task, method))
+            if not results:
+                continue
+            frames = _frames(results)
+            ends = [r["curve"][-1] if r["curve"] else {} for r in results]
+            rows.append(
+                {
+                    **_row_head("pointmaze", task, method, results, frames),
+                    **_frame_stats(frames),
+                    "best_success": [max((p.get("success_rate", 0.0) for p in r["curve"]), default=0.0) for r in results],
+                    "success_at_end": [end.get("success_rate") for end in ends],
+                    "path_at_end": [end.get("path_length") for end in ends],
+                    "shortest_path": next((end["shortest_path"] for end in ends if end.get("shortest_path")), None),
+                    **_row_tail(results),
+                }
+            )
+    return rows
+
+
+def pointmaze_table(rows: list[dict[str, Any]]) -> str:
+    from sb3_hacl.bench.report import METHOD_LABELS
+
+    def rates(values: list[Any]) -> str:
+        return ", ".join("-" if value is None else f"{value:.1f}" for value in values)
+
+    lines = [
+        "| task | method | solved (stays) | frames: median [IQR] | IQM [95% CI] | best success | success at the end | "
+        "path at the end (shortest) | budget |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        paths = ", ".join("-" if value is None else f"{value:.0f}" for value in row["path_at_end"])
+        shortest = "-" if row["shortest_path"] is None else f"{row['shortest_path']:.0f}"
+        lines.append(
+            f"| {row['task']} | {METHOD_LABELS[row['method']]} | {_frame_cells(row)} | {rates(row['best_success'])} | "
+            f"{rates(row['success_at_end'])} | {paths} ({shortest}) | {row['budget'] / 1e6:g}M |"
+        )
+    return "\n".join(lines)
 
 
 def _fewest_steps(env_id: str) -> Optional[int]:

@@ -49,6 +49,10 @@ METHOD_LABELS = {
     "ppo-rnd": "PPO + RND",
     "dqn-her": "DQN + HER",
     "rppo-count": "RecurrentPPO + count bonus",
+    "hacl-sac": "HACL + SAC",
+    "sac": "SAC",
+    "sac-her": "SAC + HER",
+    "sac-count": "SAC + count bonus",
 }
 
 
