@@ -198,3 +198,29 @@ def test_the_zoo_wrapper_records_its_yaml_arguments_in_the_spec():
     env = HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=5)
     (spec,) = [w for w in env.spec.additional_wrappers if w.name == "HACLZooWrapper"]
     assert spec.kwargs == {"config": "maze15", "position_fn": None, "seed": None, "seed_episodes": 5}
+
+
+CONTINUOUS_ALGOS = ("sac", "td3", "tqc")
+CONTINUOUS_ENTRIES = ("HACL/PointMaze15-v0", "HACL/PointMazeMedium-v0")
+
+
+@pytest.mark.parametrize("algo", CONTINUOUS_ALGOS)
+def test_the_continuous_config_files_train_through_rl_zoo3(algo, tmp_path, monkeypatch, capsys):
+    pytest.importorskip("gymnasium_robotics")
+    from sb3_hacl.hacl import EXECUTOR_DEFAULTS
+
+    config = load_config(algo)
+    assert set(CONTINUOUS_ENTRIES) <= set(config)
+    for env_id in CONTINUOUS_ENTRIES:  # the executor settings are the package's
+        entry = config[env_id]
+        for name in ("learning_starts", "batch_size", "train_freq", "gradient_steps"):
+            assert entry[name] == EXECUTOR_DEFAULTS[algo][name]
+    env_id = "HACL/PointMaze15-v0"
+    conf = write_fast_copy(algo, tmp_path, env_id)
+    args = ["--algo", algo, "--env", env_id, "--gym-packages", "sb3_hacl", "-conf", str(conf), "-n", "300"]
+    args += ["--eval-freq", "-1", "--log-interval", "1", "--log-folder", str(tmp_path / "logs"), "--seed", "0"]
+    args += ["-params", "n_envs:2", "learning_starts:100", "buffer_size:2000"]
+    zoo_train(monkeypatch, args)
+    assert "n_macros" in capsys.readouterr().out
+    agent = HierarchicalPolicy.load(run_folder(tmp_path / "logs", algo, env_id) / "hacl_agent.zip")
+    assert agent.learner.ready and type(agent.executor).__name__ == algo.upper()
