@@ -54,8 +54,10 @@ def test_the_success_check_measures_success_and_path_length():
     result = pointmaze_success(lambda obs, state: (right, None), _corridor(), episodes=3)
     assert result.optimal and result.success_rate == 1.0
     assert result.shortest_path == 2.0 and 1.0 < result.path_length < 3.0  # start and goal carry noise
+    assert result.closest_cells == 0  # it reached the goal's cell
     stuck = pointmaze_success(lambda obs, state: (-right, None), _corridor(steps=50), episodes=2)
     assert not stuck.optimal and stuck.success_rate == 0.0 and stuck.path_length is None
+    assert stuck.closest_cells == 2  # pushed into the wall behind the start: never a cell nearer
 
 
 CONTINUOUS = ["sac", "td3", "ddpg", "tqc", "crossq", "ppo", "a2c", "trpo"]
@@ -138,8 +140,8 @@ def test_a_flat_continuous_policy_acts_with_arrays_and_its_check_records_success
         assert isinstance(action, np.ndarray) and action.shape == (2,) and env.action_space.contains(action.astype(np.float32))
     finally:
         run.close()
-    point = check_point(SuccessResult(False, 5, 0.4, 80.0, 73.0), env)
-    assert point == {"optimal": False, "success_rate": 0.4, "path_length": 80.0, "shortest_path": 73.0}
+    point = check_point(SuccessResult(False, 5, 0.4, 80.0, 73.0, 3), env)
+    assert point == {"optimal": False, "success_rate": 0.4, "path_length": 80.0, "shortest_path": 73.0, "closest_cells": 3}
 
 
 def test_the_stock_medium_maze_is_registered_with_a_fixed_start_and_goal():
@@ -169,6 +171,7 @@ def test_the_report_tabulates_success_rates_and_paths_of_the_pointmaze_cells():
                 "success_rate": rate,
                 "path_length": 90.0 if rate else None,
                 "shortest_path": 73.0,
+                "closest_cells": 0 if rate else 40,
             }
             for i, rate in enumerate(rates)
         ]
@@ -183,4 +186,5 @@ def test_the_report_tabulates_success_rates_and_paths_of_the_pointmaze_cells():
     assert rows[0]["best_success"] == [1.0, 0.2] and rows[0]["success_at_end"] == [1.0, 0.0]
     assert rows[0]["path_at_end"] == [90.0, None] and rows[0]["shortest_path"] == 73.0
     table = pointmaze_table(rows)
-    assert "| pointmaze15 | HACL + SAC | 1/2 |" in table and "| 1.0, 0.2 | 1.0, 0.0 | 90, - (73) | 0.5M |" in table
+    assert rows[0]["closest_at_end"] == [0, 40]
+    assert "| pointmaze15 | HACL + SAC | 1/2 |" in table and "| 1.0, 0.2 | 1.0, 0.0 | 90, - (73) | 0, 40 | 0.5M |" in table

@@ -346,7 +346,8 @@ def comparison_section(
             "runs SAC with `EXECUTOR_DEFAULTS['sac']`. There is no exact optimum: a check plays 5 greedy episodes,",
             "and solved means **all 5 reach the goal** (a success rate of at least 0.9), at a check and still at",
             "the confirming one. The last columns give the best greedy success rate of any check, the rate at the",
-            "end, and the ball's path at the end against the shortest path in cells. See [pointmaze.md](pointmaze.md).",
+            "end, the ball's path at the end against the shortest path in cells, and how near the goal (in cells)",
+            "the ball came in the last check's episodes. See [pointmaze.md](pointmaze.md).",
             "",
             pointmaze_table(pointmaze),
             "",
@@ -408,6 +409,7 @@ def pointmaze_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list
                     "best_success": [max((p.get("success_rate", 0.0) for p in r["curve"]), default=0.0) for r in results],
                     "success_at_end": [end.get("success_rate") for end in ends],
                     "path_at_end": [end.get("path_length") for end in ends],
+                    "closest_at_end": [end.get("closest_cells") for end in ends],
                     "shortest_path": next((end["shortest_path"] for end in ends if end.get("shortest_path")), None),
                     **_row_tail(results),
                 }
@@ -423,15 +425,16 @@ def pointmaze_table(rows: list[dict[str, Any]]) -> str:
 
     lines = [
         "| task | method | solved (stays) | frames: median [IQR] | IQM [95% CI] | best success | success at the end | "
-        "path at the end (shortest) | budget |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "path at the end (shortest) | closest to the goal at the end (cells) | budget |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         paths = ", ".join("-" if value is None else f"{value:.0f}" for value in row["path_at_end"])
         shortest = "-" if row["shortest_path"] is None else f"{row['shortest_path']:.0f}"
+        closest = ", ".join("-" if value is None else str(value) for value in row["closest_at_end"])
         lines.append(
             f"| {row['task']} | {METHOD_LABELS[row['method']]} | {_frame_cells(row)} | {rates(row['best_success'])} | "
-            f"{rates(row['success_at_end'])} | {paths} ({shortest}) | {row['budget'] / 1e6:g}M |"
+            f"{rates(row['success_at_end'])} | {paths} ({shortest}) | {closest} | {row['budget'] / 1e6:g}M |"
         )
     return "\n".join(lines)
 

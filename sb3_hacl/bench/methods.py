@@ -148,6 +148,7 @@ def check_point(result: OptimalityResult, env: gym.Env) -> dict[str, Any]:
         point["success_rate"] = success_rate
         point["path_length"] = result.path_length  # type: ignore[attr-defined]
         point["shortest_path"] = result.shortest_path  # type: ignore[attr-defined]
+        point["closest_cells"] = result.closest_cells  # type: ignore[attr-defined]
     return point
 
 

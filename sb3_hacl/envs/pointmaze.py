@@ -111,23 +111,30 @@ def _cells(maze: Any) -> np.ndarray:
     return np.array([[cell == 1 for cell in row] for row in maze.maze_map], dtype=bool)
 
 
-def shortest_path_cells(maze: Any, start: np.ndarray, goal: np.ndarray) -> Optional[int]:
-    """Steps between the cells of two ``(x, y)`` points on the maze's grid (``None``: not connected)."""
+def _cell_of(maze: Any, point: np.ndarray) -> tuple[int, int]:
+    row, column = (int(v) for v in maze.cell_xy_to_rowcol(np.asarray(point)))
+    return row, column
+
+
+def cell_distances(maze: Any, goal: np.ndarray) -> dict[tuple[int, int], int]:
+    """Steps from every free cell connected to the cell of ``goal`` (an ``(x, y)`` point) to it."""
     walls = _cells(maze)
-    source = tuple(int(v) for v in maze.cell_xy_to_rowcol(np.asarray(start)))
-    target = tuple(int(v) for v in maze.cell_xy_to_rowcol(np.asarray(goal)))
+    source = _cell_of(maze, goal)
     distance, queue = {source: 0}, deque([source])
     while queue:
         cell = queue.popleft()
-        if cell == target:
-            return distance[cell]
         for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
             step = (cell[0] + dr, cell[1] + dc)
             inside = 0 <= step[0] < walls.shape[0] and 0 <= step[1] < walls.shape[1]
             if inside and not walls[step] and step not in distance:
                 distance[step] = distance[cell] + 1
                 queue.append(step)
-    return None
+    return distance
+
+
+def shortest_path_cells(maze: Any, start: np.ndarray, goal: np.ndarray) -> Optional[int]:
+    """Steps between the cells of two ``(x, y)`` points on the maze's grid (``None``: not connected)."""
+    return cell_distances(maze, goal).get(_cell_of(maze, start))
 
 
 @dataclass(frozen=True)
@@ -141,6 +148,8 @@ class SuccessResult:
     :param success_rate: episodes that reached the goal, as a fraction
     :param path_length: mean distance the ball travelled in the successful episodes (``None``: none)
     :param shortest_path: mean shortest path in cells times the cell size, start cell to goal cell
+    :param closest_cells: the fewest cells between the ball and the goal at any step of any
+        episode (0: it reached the goal's cell), how far an unsolved policy got
     """
 
     optimal: bool
@@ -148,6 +157,7 @@ class SuccessResult:
     success_rate: float
     path_length: Optional[float]
     shortest_path: Optional[float]
+    closest_cells: Optional[int] = None
 
     @property
     def counterexample(self) -> Optional[float]:
@@ -168,11 +178,12 @@ def pointmaze_success(step_fn: Any, env: gym.Env, episodes: int = CHECK_EPISODES
     :param seed: seed of the first reset
     """
     unwrapped: Any = env.unwrapped
-    successes, lengths, shortest = 0, [], []
+    successes, lengths, shortest, closest = 0, [], [], None
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
         start = pointmaze_position(env)
-        cells = shortest_path_cells(unwrapped.maze, start, np.asarray(unwrapped.goal))
+        to_goal = cell_distances(unwrapped.maze, np.asarray(unwrapped.goal))
+        cells = to_goal.get(_cell_of(unwrapped.maze, start))
         if cells is not None:
             shortest.append(cells * float(unwrapped.maze.maze_size_scaling))
         state, travelled, previous, done, reached = None, 0.0, start, False, False
@@ -182,6 +193,9 @@ def pointmaze_success(step_fn: Any, env: gym.Env, episodes: int = CHECK_EPISODES
             here = pointmaze_position(env)
             travelled += float(np.linalg.norm(here - previous))
             previous = here
+            left = to_goal.get(_cell_of(unwrapped.maze, here))
+            if left is not None and (closest is None or left < closest):
+                closest = left
             reached = bool(info.get("success", terminated))
             done = terminated or truncated
         if reached:
@@ -193,6 +207,7 @@ def pointmaze_success(step_fn: Any, env: gym.Env, episodes: int = CHECK_EPISODES
         success_rate=successes / episodes,
         path_length=float(np.mean(lengths)) if lengths else None,
         shortest_path=float(np.mean(shortest)) if shortest else None,
+        closest_cells=closest,
     )
 
 
@@ -230,6 +245,7 @@ __all__ = [
     "POINTMAZE",
     "POINTMAZE_TASKS",
     "SuccessResult",
+    "cell_distances",
     "make_pointmaze_task",
     "maze_map_from_layout",
     "pointmaze_background",
