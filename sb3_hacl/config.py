@@ -10,7 +10,7 @@ from typing import Any, Optional, Union
 from sb3_hacl.curriculum import ExponentialBudget
 from sb3_hacl.validation import check_float, check_int
 
-GOAL_ENCODINGS = ("onehot", "relative")
+GOAL_ENCODINGS = ("onehot", "relative", "absolute")
 CONDUCTORS = ("tabular", "random")
 OBSERVATION_LAYOUTS = ("auto", "dict", "flat")
 TARGET_SAMPLING = ("window", "count")
@@ -50,9 +50,10 @@ class HACLConfig:
         *terminates* before its subgoal is reached is a failure (``-c2``) like an exceeded one.
         Without it, ending the episode (falling into the chain's ``s0``, dying in Montezuma) is the
         executor's cheapest way out of a hard option; the paper presets keep Eq. 6 as printed
-    :param goal_encoding: ``"onehot"`` (the paper) or ``"relative"`` (subgoal position minus
-        agent position, times ``goal_scale``)
-    :param goal_scale: scale of the relative encoding
+    :param goal_encoding: ``"onehot"`` (the paper), ``"relative"`` (subgoal position minus
+        agent position, times ``goal_scale``) or ``"absolute"`` (the subgoal's and the agent's
+        positions, times ``goal_scale``: HER's relabelling applies, as with one-hot)
+    :param goal_scale: scale of the relative and absolute encodings
     :param observation_layout: ``"dict"`` (``Dict(observation, desired_goal, achieved_goal)``, for
         ``MultiInputPolicy`` and HER), ``"flat"`` (one ``Box``: ``achieved_goal``, ``desired_goal``,
         then the flattened task observation, for ``MlpPolicy``: the very input vector
@@ -323,6 +324,9 @@ for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
 # PointMaze (not in the paper; untuned): the planner on one-cell macro-states, with options long
 # enough for a ball that needs about 40 steps per cell (sb3_hacl.envs.pointmaze)
 PRESETS["pointmaze"] = PRESETS["maze15-plan"].replace(delta=1.0, option_steps=100)
+#: ... with subgoals as absolute positions, so that an off-policy executor's HerReplayBuffer can
+#: relabel them (the benchmark's ``hacl-sac-her``; untuned)
+PRESETS["pointmaze-her"] = PRESETS["pointmaze"].replace(goal_encoding="absolute")
 _MINIGRID_NAMES = ("FourRooms", "MultiRoom-N4-S5", "MultiRoom-N6", "DoorKey-8x8", "KeyCorridorS3R3")
 #: Which preset a task uses by default.
 TASK_PRESETS = {

@@ -158,7 +158,7 @@ def decide(
 def _start_probe(learner: HighLevel, state: OptionState, rng: np.random.Generator, position: Optional[np.ndarray]) -> bool:
     """Make the option a probe (see ``HACLConfig.probe_steps``); ``False`` where probes are off or impossible."""
     config = learner.config
-    if position is None or config.probe_steps == 0 or config.goal_encoding != "relative":
+    if position is None or config.probe_steps == 0 or config.goal_encoding == "onehot":
         return False
     direction = rng.normal(size=len(position))
     distance = config.probe_distance * config.delta
@@ -207,8 +207,8 @@ def _plan(
 
 
 def _relative(learner: HighLevel) -> bool:
-    """A point subgoal (a probe, the reward's point) needs the relative encoding."""
-    return learner.config.goal_encoding == "relative"
+    """A point subgoal (a probe, the reward's point) needs a position encoding (relative or absolute)."""
+    return learner.config.goal_encoding != "onehot"
 
 
 def _point_subgoal(learner: HighLevel, state: OptionState) -> tuple[np.ndarray, float, int]:

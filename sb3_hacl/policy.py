@@ -166,6 +166,9 @@ class HierarchicalPolicy:
         if isinstance(task_space, spaces.Dict):
             task_space = task_space["observation"]
             layout = "dict"
+            given = task_observation_space
+            if isinstance(given, (spaces.Dict, spaces.Tuple)) and spaces.flatten_space(given) == task_space:
+                task_space = given  # a Dict task observation, flattened for the executor
         else:
             layout = "flat"
             if task_observation_space is None:

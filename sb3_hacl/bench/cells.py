@@ -39,6 +39,7 @@ HACL_METHODS = (
     "hacl-warm-map",
     "hacl-warm-graph",
     "hacl-sac",
+    "hacl-sac-her",
 )
 #: the methods on the graph-planner preset (the warm starts' variants of hacl-plan)
 PLANNER_METHODS = ("hacl-plan", "hacl-warm", "hacl-warm-map", "hacl-warm-graph")
@@ -50,7 +51,14 @@ CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
-REPRODUCTION_METHODS = (*(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-sac")), "ppo", "a2c", "dqn")
+REPRODUCTION_METHODS = (
+    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-sac", "hacl-sac-her")),
+    "ppo",
+    "a2c",
+    "dqn",
+)
+#: HACL with SAC as the executor, and with SAC relabelling its subgoals through HER
+SAC_HACL_METHODS = ("hacl-sac", "hacl-sac-her")
 
 
 def native_rule(method: str) -> str:
@@ -150,6 +158,8 @@ def _hacl_config(cell: Cell, out: str):
         return get_preset(task.paper_preset)  # type: ignore[arg-type]
     if cell.method in PLANNER_METHODS:
         return get_preset(f"{task.preset}-plan")
+    if cell.method == "hacl-sac-her":
+        return get_preset(f"{task.preset}-her")
     config = get_preset(task.preset)
     if cell.method in ("hacl-noabs", "hacl-no2hl", "hacl-random"):
         return apply_ablation(config, cell.method.removeprefix("hacl-"))
@@ -263,8 +273,17 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
     if cell.method in HACL_METHODS:
         config = _hacl_config(cell, out)
         source = warm_source(cell, config) if cell.method.startswith("hacl-warm") else None
-        algo = "sac" if cell.method == "hacl-sac" else "ppo"
-        agent = HACL(env_id, algo=algo, config=config, n_envs=cell.n_envs, seed=cell.seed, env_kwargs=kwargs or None)
+        algo = "sac" if cell.method in SAC_HACL_METHODS else "ppo"
+        algo_kwargs = _her_executor() if cell.method == "hacl-sac-her" else None
+        agent = HACL(
+            env_id,
+            algo=algo,
+            config=config,
+            n_envs=cell.n_envs,
+            seed=cell.seed,
+            env_kwargs=kwargs or None,
+            algo_kwargs=algo_kwargs,
+        )
         if source is not None:
             method = cell.method
             keep_executor = method != "hacl-warm-graph"
@@ -273,6 +292,16 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
     if cell.method in FLAT_METHODS:
         return make_flat_run(cell.method, env_id, cell.n_envs, cell.seed, kwargs)
     return make_baseline_run(cell.method, env_id, cell.n_envs, cell.seed, dict(cell.params), kwargs)
+
+
+def _her_executor() -> dict[str, Any]:
+    """``hacl-sac-her``'s executor: SAC's defaults with ``HerReplayBuffer`` over the subgoals (as ``sac-her``'s)."""
+    from stable_baselines3 import HerReplayBuffer
+
+    from sb3_hacl.bench.methods import BASELINE_DEFAULTS
+
+    her = {"n_sampled_goal": BASELINE_DEFAULTS["sac-her"]["n_sampled_goal"], "goal_selection_strategy": "future"}
+    return {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": her}
 
 
 def run_cell(cell: Cell, out: str) -> dict[str, Any]:

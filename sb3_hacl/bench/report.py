@@ -50,6 +50,7 @@ METHOD_LABELS = {
     "dqn-her": "DQN + HER",
     "rppo-count": "RecurrentPPO + count bonus",
     "hacl-sac": "HACL + SAC",
+    "hacl-sac-her": "HACL + SAC, HER over its subgoals",
     "sac": "SAC",
     "sac-her": "SAC + HER",
     "sac-count": "SAC + count bonus",

@@ -110,12 +110,13 @@ METHOD_FAMILIES: dict[str, tuple[str, ...]] = {
     "hacl-warm-graph": ("maze",),
     "rppo-count": ("chain",),
     "hacl-sac": ("pointmaze",),
+    "hacl-sac-her": ("pointmaze",),
     "sac": ("pointmaze",),
     "sac-her": ("pointmaze",),
     "sac-count": ("pointmaze",),
 }
 #: the methods a continuous-action task runs (the others are built for discrete actions)
-CONTINUOUS_METHODS = ("hacl-sac", "sac", "sac-her", "sac-count")
+CONTINUOUS_METHODS = ("hacl-sac", "hacl-sac-her", "sac", "sac-her", "sac-count")
 #: methods that need the paper's preset of the task
 PAPER_METHODS = ("hacl-paper",)
 

@@ -61,10 +61,11 @@ class ExecutorObservation:
         self.task_space = task_space
         desired, achieved = goal_spaces
         self._discrete_n = int(task_space.n) if isinstance(task_space, spaces.Discrete) and task_space.start == 0 else None
+        # SB3 takes no Dict inside a Dict: a Dict or Tuple task observation goes in flattened
+        self._nested = isinstance(task_space, (spaces.Dict, spaces.Tuple))
         if layout == "dict":
-            self.space: spaces.Space = spaces.Dict(
-                {"observation": task_space, "desired_goal": desired, "achieved_goal": achieved}
-            )
+            inner = spaces.flatten_space(task_space) if self._nested else task_space
+            self.space: spaces.Space = spaces.Dict({"observation": inner, "desired_goal": desired, "achieved_goal": achieved})
         elif layout == "flat":
             flat = spaces.flatten_space(task_space)
             if not isinstance(flat, spaces.Box):
@@ -91,7 +92,8 @@ class ExecutorObservation:
         """
         if self.layout == "dict":
             desired, achieved = encoder.encode(learner, subgoal, position, nearest, probe)
-            return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
+            inner = self._flat(observation) if self._nested else observation
+            return {"observation": inner, "desired_goal": desired, "achieved_goal": achieved}
         goal_dim = encoder.goal_dim
         out = np.zeros(2 * goal_dim + self._task_dim, dtype=np.float32)
         achieved, desired = out[:goal_dim], out[goal_dim : 2 * goal_dim]
@@ -111,11 +113,14 @@ class ExecutorObservation:
     def make(self, observation: Any, desired: np.ndarray, achieved: np.ndarray) -> Any:
         """The executor observation from an already encoded goal pair."""
         if self.layout == "dict":
-            return {"observation": observation, "desired_goal": desired, "achieved_goal": achieved}
+            inner = self._flat(observation) if self._nested else observation
+            return {"observation": inner, "desired_goal": desired, "achieved_goal": achieved}
         return np.concatenate([achieved, desired, self._flat(observation)])
 
     def make_batch(self, observations: np.ndarray, desired: np.ndarray, achieved: np.ndarray) -> Any:
         if self.layout == "dict":
+            if self._nested:  # an object array of Dict observations, or a batch flattened already
+                observations = np.stack([self._flat(obs) for obs in observations])
             return {"observation": observations, "desired_goal": desired, "achieved_goal": achieved}
         return np.stack([self.make(obs, d, a) for obs, d, a in zip(observations, desired, achieved, strict=True)])
 
@@ -129,16 +134,20 @@ class GoalEncoder:
     - ``"relative"``: ``desired_goal = (subgoal position - agent position) * scale`` and
       ``achieved_goal = agent position * scale``. It generalises to new macro-states (no new input
       unit), but HER's relabelling does not apply to it.
+    - ``"absolute"``: ``desired_goal = subgoal position * scale`` and ``achieved_goal = agent
+      position * scale``. It generalises like the relative one, and HER's relabelling applies: a
+      later ``achieved_goal`` is a valid ``desired_goal``, reached where the agent's nearest
+      macro-state is the goal's.
 
-    :param encoding: ``"onehot"`` or ``"relative"``
+    :param encoding: ``"onehot"``, ``"relative"`` or ``"absolute"``
     :param max_macros: one-hot size
     :param position_dim: dimension of agent positions
     :param scale: position scale of the relative encoding
     """
 
     def __init__(self, encoding: str, max_macros: int, position_dim: int, scale: float) -> None:
-        if encoding not in ("onehot", "relative"):
-            raise ValueError(f"goal_encoding must be 'onehot' or 'relative', got {encoding!r}")
+        if encoding not in ("onehot", "relative", "absolute"):
+            raise ValueError(f"goal_encoding must be 'onehot', 'relative' or 'absolute', got {encoding!r}")
         self.encoding = encoding
         self.max_macros = max_macros
         self.position_dim = position_dim
@@ -204,6 +213,9 @@ class GoalEncoder:
         else:
             return
         scale = self.scale
+        if self.encoding == "absolute":
+            desired[:] = [g * scale for g in goal]
+            return
         desired[:] = [(g - p) * scale for g, p in zip(goal, position.tolist(), strict=True)]
 
     def _goal_position(self, learner: HighLevel, macro: int) -> list[float]:
@@ -224,6 +236,11 @@ class GoalEncoder:
         if learner.graph.n_macros == 0:
             return np.zeros(len(achieved), dtype=bool)
         agent = achieved / self.scale
+        if self.encoding == "absolute":
+            # a goal is a position: the origin is one too (PointMaze's centre), so no "no goal" test
+            agent_macro, _ = learner.graph.nearest(agent.astype(float))
+            goal_macro, _ = learner.graph.nearest((desired / self.scale).astype(float))
+            return np.asarray(agent_macro == goal_macro)
         goal = agent + desired / self.scale
         agent_macro, _ = learner.graph.nearest(agent.astype(float))
         goal_macro, _ = learner.graph.nearest(goal.astype(float))
