@@ -162,7 +162,7 @@ class HierarchicalPolicy:
             raise ValueError("the learner's graph is empty: train (or seed) before building a policy")
         self.encoder = GoalEncoder(config.goal_encoding, config.max_macros, dim, config.goal_scale)
         # the executor's input space says which layout the (possibly "auto") config resolved to
-        task_space = executor.observation_space
+        task_space: spaces.Space = executor.observation_space
         if isinstance(task_space, spaces.Dict):
             task_space = task_space["observation"]
             layout = "dict"
@@ -179,7 +179,7 @@ class HierarchicalPolicy:
                 f"the executor takes {layout}-layout observations but the config says "
                 f"observation_layout={config.observation_layout!r}"
             )
-        self.task_observation_space = task_space
+        self.task_observation_space: spaces.Space = task_space
         self._layout = ExecutorObservation(layout, task_space, self.encoder.spaces())
         view = self.metadata.get("executor_view")  # a task family's executor view, rebuilt here
         self._saved_view = None if view is None else get_adapter(view).saved_view
