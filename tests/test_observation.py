@@ -49,3 +49,38 @@ def test_auto_layout_is_flat_for_vectors_and_dict_for_images():
     assert resolve_observation_layout("dict", gym_spaces.Discrete(5)) == "dict"
     with pytest.raises(ValueError, match="observation_layout"):
         HACLConfig(observation_layout="flattened")
+
+
+def test_the_absolute_encoding_gives_positions_that_her_can_relabel():
+    from sb3_hacl.wrappers.observation import GoalEncoder
+
+    learner = corridor_learner(goal_encoding="absolute", goal_scale=0.5)  # macro-states at x = 1, 3, 5, 7
+    encoder = GoalEncoder("absolute", 16, 2, 0.5)
+    desired, achieved = encoder.encode(learner, 2, np.array([2.0, 1.0]), 0)
+    assert desired.tolist() == [2.5, 0.5] and achieved.tolist() == [1.0, 0.5]  # (5, 1) and (2, 1), times 0.5
+    # a later achieved goal is a valid desired one: reached where the nearest macro-states agree
+    later = np.array([[2.6, 0.5], [1.4, 0.5]])
+    assert encoder.reached(learner, later, np.stack([desired, desired])).tolist() == [True, False]
+    # the origin is a position like any other, not "no goal"
+    learner.graph.update(np.array([[0.0, 0.0]]))
+    assert encoder.reached(learner, np.zeros((1, 2)), np.zeros((1, 2))).tolist() == [True]
+    with pytest.raises(ValueError, match="absolute"):
+        GoalEncoder("polar", 16, 2, 0.5)
+
+
+def test_a_dict_task_observation_is_flattened_inside_the_dict_layout():
+    from gymnasium import spaces as gym_spaces
+
+    from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
+
+    task_space = gym_spaces.Dict({"a": gym_spaces.Box(-1.0, 1.0, (2,)), "b": gym_spaces.Box(-1.0, 1.0, (3,))})
+    encoder = GoalEncoder("absolute", 16, 2, 1.0)
+    layout = ExecutorObservation("dict", task_space, encoder.spaces())
+    assert layout.space["observation"] == gym_spaces.flatten_space(task_space)  # SB3 takes no Dict in a Dict
+    observation = {"a": np.array([0.1, 0.2], np.float32), "b": np.array([0.3, 0.4, 0.5], np.float32)}
+    built = layout.build(observation, encoder, corridor_learner(goal_encoding="absolute"), 1, np.array([2.0, 1.0]), 0)
+    assert built["observation"].tolist() == pytest.approx([0.1, 0.2, 0.3, 0.4, 0.5])
+    batch = np.empty(2, dtype=object)
+    batch[0], batch[1] = observation, observation
+    made = layout.make_batch(batch, np.zeros((2, 2)), np.zeros((2, 2)))
+    assert made["observation"].shape == (2, 5)

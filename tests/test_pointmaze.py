@@ -188,3 +188,28 @@ def test_the_report_tabulates_success_rates_and_paths_of_the_pointmaze_cells():
     table = pointmaze_table(rows)
     assert rows[0]["closest_at_end"] == [0, 40]
     assert "| pointmaze15 | HACL + SAC | 1/2 |" in table and "| 1.0, 0.2 | 1.0, 0.0 | 90, - (73) | 0, 40 | 0.5M |" in table
+
+
+def test_hacl_with_sac_relabels_its_subgoals_through_her_and_the_saved_agent_plays(tmp_path):
+    from stable_baselines3 import HerReplayBuffer
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    from sb3_hacl.config import get_preset
+
+    config = get_preset("pointmaze-her").replace(seed_episodes=1)
+    assert config.goal_encoding == "absolute"
+    her = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
+    algo_kwargs = {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": her, "learning_starts": 300}
+    agent = HACL("HACL/PointMazeMedium-v0", algo="sac", config=config, n_envs=2, seed=0, algo_kwargs=algo_kwargs)
+    assert agent.config.observation_layout == "dict"
+    assert agent.env.observation_space["observation"].shape == (8,)  # the goal env's Dict, flattened
+    agent.learn(agent.seed_graph() + 1500)
+    assert isinstance(agent.model.replay_buffer, HerReplayBuffer) and agent.model.replay_buffer.size() > 0
+    agent.policy().save(tmp_path / "agent.zip")
+    loaded = HierarchicalPolicy.load(tmp_path / "agent.zip")
+    env = make_eval_env(gym.make("HACL/PointMazeMedium-v0"))
+    mean_return, _ = evaluate_policy(loaded, env, n_eval_episodes=1)
+    assert mean_return in (0.0, 1.0)
+    obs, _ = env.reset(seed=0)
+    assert np.allclose(loaded.predict(obs, deterministic=True)[0], agent.policy().predict(obs, deterministic=True)[0])
+    agent.close()
