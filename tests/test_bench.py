@@ -137,7 +137,7 @@ def test_iqm_and_its_interval():
 
 @pytest.mark.parametrize(
     "kwargs, match",
-    [({"task": "maze99"}, "task"), ({"method": "sac"}, "method"), ({"budget": 0}, "budget")],
+    [({"task": "maze99"}, "task"), ({"method": "dreamer"}, "method"), ({"budget": 0}, "budget")],
 )
 def test_bad_cells_are_refused_by_name(kwargs, match):
     with pytest.raises(ValueError, match=match):
