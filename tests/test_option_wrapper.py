@@ -177,3 +177,20 @@ def test_a_callable_position_fn_is_named_in_the_spec_so_subprocess_envs_can_send
         ":test_a_callable_position_fn_is_named_in_the_spec_so_subprocess_envs_can_send_it.<locals>.<lambda>"
     )
     assert pickle.loads(pickle.dumps(env.spec)).additional_wrappers[-1].kwargs == spec.kwargs
+
+
+@pytest.mark.parametrize("encoding", ["onehot", "absolute"])
+def test_her_recomputes_the_reward_the_wrapper_paid(encoding):
+    """compute_reward on a step's own goals gives that step's reward (no extrinsic reward before the goal)."""
+    learner = corridor_learner(goal_encoding=encoding)
+    force_choice(learner, EXPLOIT, learner.config.max_targets, 3)
+    env, _, _ = corridor_env(learner)
+    env.reset(seed=0)
+    paid, goals = [], []
+    for _ in range(6):
+        obs, reward, terminated, _, _ = env.step(RIGHT)
+        paid.append(reward)
+        goals.append((obs["achieved_goal"], obs["desired_goal"]))
+    assert terminated  # x = 7: macro-state 3 reached at the last step
+    achieved, desired = (np.stack(column) for column in zip(*goals, strict=True))
+    assert env.compute_reward(achieved, desired, [{}] * 6).tolist() == pytest.approx(paid)
