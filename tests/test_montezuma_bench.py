@@ -46,6 +46,8 @@ def test_hacl_run_counts_its_graph_seeding(tmp_path):
     result = bench.run_montezuma("hacl", 0, 1000, str(tmp_path), n_envs=2, record_every=1000)
     assert result["seed_frames"] > 1000 and result["frames"] == result["seed_frames"]  # seeding alone spends it
     assert result["n_macros"] > 1 and result["curve"][-1]["n_macros"] == result["n_macros"]
+    last = result["curve"][-1]
+    assert last["stage"] == result["stage"] and isinstance(last["tallies"], dict)  # per-target attempts, reached
 
 
 def test_bad_arguments_name_the_parameter(tmp_path):

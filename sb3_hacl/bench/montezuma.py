@@ -105,8 +105,9 @@ def method_params(method: str, params: Optional[dict[str, Any]] = None) -> dict[
 class KeyPointCurve(BaseCallback):
     """
     Every ``record_every`` agent steps, the key-point success rates over the last
-    :data:`WINDOW` games, the games so far, rooms visited and (for HACL) the graph's size; and the
-    frames at the end of the first game that reached each key point.
+    :data:`WINDOW` games, the games so far, rooms visited and (for HACL) the graph's size, the
+    curriculum's stage and its per-target tallies (attempts, reached); and the frames at the end of
+    the first game that reached each key point.
 
     :param frames_of: the run's frames so far (HACL adds its graph seeding)
     :param record_every: agent steps between curve points
@@ -176,8 +177,13 @@ class KeyPointCurve(BaseCallback):
         scores = [g["score"] for g in games if "score" in g]
         point["score"] = float(np.mean(scores)) if scores else 0.0
         if self.learner is not None:
+            targets = self.learner.targets
             point["n_macros"] = int(self.learner.graph.n_macros)
-            point["n_targets"] = len(self.learner.targets)
+            point["n_targets"] = len(targets)
+            point["stage"] = int(targets.stage)
+            # HC-explore's attempts at each target and its successes, cumulative (differences
+            # between points give the executor's success per target over time)
+            point["tallies"] = {str(target): list(tally) for target, tally in sorted(targets.tallies.items())}
         return point
 
 
