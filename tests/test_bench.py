@@ -34,6 +34,8 @@ def test_grid_runs_in_process_resumes_and_reruns_missing_or_broken_cells(tmp_pat
     nocl = json.loads((tmp_path / "chain" / "hacl-nocl" / "seed0.json").read_text())
     hacl = json.loads((tmp_path / "chain" / "hacl" / "seed0.json").read_text())
     assert nocl["config"]["fixed_targets"] == hacl["final"]["targets"]  # HACL*'s targets, fixed
+    tallies = hacl["final"]["tallies"]  # per target: HC-explore's attempts, and how many reached it
+    assert tallies and all(attempts >= reached >= 0 for attempts, reached in tallies.values())
     assert pending_cells(cells, str(tmp_path)) == [] and run_grid(cells, str(tmp_path), use_ray=False) == []
     (tmp_path / "chain" / "ppo" / "seed0.json").unlink()  # a crashed cell leaves no result
     (tmp_path / "chain" / "hacl-nocl" / "seed0.json").write_text("{ truncated")

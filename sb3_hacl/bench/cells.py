@@ -231,6 +231,8 @@ class HACLRun(MethodRun):
             "n_macros": learner.graph.n_macros,
             "targets": list(learner.targets.targets),
             "stage": learner.targets.stage,
+            # HC-explore's attempts at each target and its successes over the run
+            "tallies": {str(target): list(tally) for target, tally in sorted(learner.targets.tallies.items())},
             "seed_frames": learner.seed_frames,
             **({} if self.source is None else {"source": self.source}),
         }
