@@ -271,7 +271,9 @@ def test_a_committed_cell_reruns_to_its_committed_numbers(tmp_path):
     cell = Cell("chain", "hacl", 1, committed["budget"], committed["check_freq"], rule="first-optimal")
     result = run_cell(cell, str(tmp_path))
     assert (result["frames_to_solve"], result["frames"]) == (committed["frames_to_solve"], committed["frames"])
-    assert result["curve"] == committed["curve"] and result["final"] == committed["final"]
+    assert result["curve"] == committed["curve"]
+    # the committed file predates the tallies a result now keeps; everything it has must agree
+    assert {key: result["final"][key] for key in committed["final"]} == committed["final"] and "tallies" in result["final"]
 
 
 def test_the_robustness_layouts_are_fixed_generated_mazes_no_preset_saw(tmp_path):
