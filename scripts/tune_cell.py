@@ -1,10 +1,11 @@
 """
-Tuning runs on PointMaze (tuning seeds 100+ only, never the reported seeds 0-2): one benchmark
-cell of ``hacl-sac`` or a baseline with a preset variant, written under
-``docs/results/tuning/pointmaze/<variant>/`` and summarised as one line of
-``docs/results/tuning/pointmaze.jsonl``.
+A tuning run (tuning seeds 100+ only, never the reported seeds 0-9): one benchmark cell of any
+task and method, with a HACL preset's fields overridden, written under ``<out>/<variant>/`` and
+summarised as one line of ``<out>.jsonl``. It is the benchmark's own cell (same checks, same
+frames, the stays-solved rule), so a tuning result reads like a reported one.
 
-    python scripts/pointmaze_tune.py --variant probes100 --override probe_steps=100 --seed 100
+    python scripts/tune_cell.py --variant probe100 --task pointmaze15 --method hacl-sac \
+        --preset pointmaze --override probe_steps=100 --seed 100 --out docs/results/tuning/pointmaze
 """
 
 from __future__ import annotations
@@ -23,19 +24,20 @@ def main() -> None:
     parser.add_argument("--method", default="hacl-sac")
     parser.add_argument("--task", default="pointmaze15")
     parser.add_argument("--override", action="append", default=[], help="preset field=JSON value")
+    parser.add_argument("--preset", default="pointmaze", help="the preset the overrides change (the one the method uses)")
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--budget", type=int, default=500_000)
     parser.add_argument("--check-freq", type=int, default=25_000)
     parser.add_argument("--out", default="docs/results/tuning/pointmaze")
     args = parser.parse_args()
     if args.seed < 100:
-        raise SystemExit("tuning uses seeds 100+ only; seeds below 100 are reported")
+        raise SystemExit(f"--seed {args.seed}: tuning uses seeds 100+ only; seeds below 100 are reported")
     overrides = {}
     for item in args.override:
         name, _, value = item.partition("=")
         overrides[name] = json.loads(value)
     if overrides:
-        PRESETS["pointmaze"] = PRESETS["pointmaze"].replace(**overrides)
+        PRESETS[args.preset] = PRESETS[args.preset].replace(**overrides)
     out = os.path.join(args.out, args.variant)
     result = run_cell(Cell(args.task, args.method, args.seed, args.budget, check_freq=args.check_freq), out)
     summary = {
@@ -43,6 +45,7 @@ def main() -> None:
         "method": args.method,
         "task": args.task,
         "seed": args.seed,
+        "preset": args.preset,
         "overrides": overrides,
         "budget": args.budget,
         "frames_to_solve": result["frames_to_solve"],
