@@ -187,7 +187,11 @@ def test_the_report_tabulates_success_rates_and_paths_of_the_pointmaze_cells():
     assert rows[0]["path_at_end"] == [90.0, None] and rows[0]["shortest_path"] == 73.0
     table = pointmaze_table(rows)
     assert rows[0]["closest_at_end"] == [0, 40]
-    assert "| pointmaze15 | HACL + SAC | 1/2 |" in table and "| 1.0, 0.2 | 1.0, 0.0 | 90, - (73) | 0, 40 | 0.5M |" in table
+    assert rows[0]["held_after_first"] == [[1, 1], None]  # 5/5 at the one check after the first, and never
+    assert (
+        "| pointmaze15 | HACL + SAC | 1/2 |" in table
+        and "| 1.0, 0.2 | 1.0, 0.0 | 1/1, - | 90, - (73) | 0, 40 | 0.5M |" in table
+    )
 
 
 def test_hacl_with_sac_relabels_its_subgoals_through_her_and_the_saved_agent_plays(tmp_path):

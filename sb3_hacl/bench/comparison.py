@@ -346,8 +346,9 @@ def comparison_section(
             "runs SAC with `EXECUTOR_DEFAULTS['sac']`. There is no exact optimum: a check plays 5 greedy episodes,",
             "and solved means **all 5 reach the goal** (a success rate of at least 0.9), at a check and still at",
             "the confirming one. The last columns give the best greedy success rate of any check, the rate at the",
-            "end, the ball's path at the end against the shortest path in cells, and how near the goal (in cells)",
-            "the ball came in the last check's episodes. See [pointmaze.md](pointmaze.md).",
+            "end, how many of the checks after a run's first 5/5 were 5/5 too (a steady solve holds them all), the",
+            "ball's path at the end against the shortest path in cells, and how near the goal (in cells) the ball came",
+            "in the last check's episodes. See [pointmaze.md](pointmaze.md).",
             "",
             pointmaze_table(pointmaze),
             "",
@@ -410,11 +411,21 @@ def pointmaze_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list
                     "success_at_end": [end.get("success_rate") for end in ends],
                     "path_at_end": [end.get("path_length") for end in ends],
                     "closest_at_end": [end.get("closest_cells") for end in ends],
+                    "held_after_first": [_held_after_first(r) for r in results],
                     "shortest_path": next((end["shortest_path"] for end in ends if end.get("shortest_path")), None),
                     **_row_tail(results),
                 }
             )
     return rows
+
+
+def _held_after_first(result: dict[str, Any]) -> Optional[list[int]]:
+    """``[checks solved, checks]`` after the first solved one (``None``: never solved): how steady a solve was."""
+    solved = [bool(p.get("solved", p["optimal"])) for p in result["curve"]]
+    if True not in solved:
+        return None
+    after = solved[solved.index(True) + 1 :]
+    return [sum(after), len(after)]
 
 
 def pointmaze_table(rows: list[dict[str, Any]]) -> str:
@@ -425,16 +436,17 @@ def pointmaze_table(rows: list[dict[str, Any]]) -> str:
 
     lines = [
         "| task | method | solved (stays) | frames: median [IQR] | IQM [95% CI] | best success | success at the end | "
-        "path at the end (shortest) | closest to the goal at the end (cells) | budget |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "5/5 at the checks after the first | path at the end (shortest) | closest to the goal at the end (cells) | budget |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         paths = ", ".join("-" if value is None else f"{value:.0f}" for value in row["path_at_end"])
         shortest = "-" if row["shortest_path"] is None else f"{row['shortest_path']:.0f}"
         closest = ", ".join("-" if value is None else str(value) for value in row["closest_at_end"])
+        held = ", ".join("-" if value is None else f"{value[0]}/{value[1]}" for value in row["held_after_first"])
         lines.append(
             f"| {row['task']} | {METHOD_LABELS[row['method']]} | {_frame_cells(row)} | {rates(row['best_success'])} | "
-            f"{rates(row['success_at_end'])} | {paths} ({shortest}) | {closest} | {row['budget'] / 1e6:g}M |"
+            f"{rates(row['success_at_end'])} | {held} | {paths} ({shortest}) | {closest} | {row['budget'] / 1e6:g}M |"
         )
     return "\n".join(lines)
 
