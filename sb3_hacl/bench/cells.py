@@ -298,12 +298,9 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
 
 def _her_executor() -> dict[str, Any]:
     """``hacl-sac-her``'s executor: SAC's defaults with ``HerReplayBuffer`` over the subgoals (as ``sac-her``'s)."""
-    from stable_baselines3 import HerReplayBuffer
+    from sb3_hacl.bench.methods import BASELINE_DEFAULTS, her_replay_kwargs
 
-    from sb3_hacl.bench.methods import BASELINE_DEFAULTS
-
-    her = {"n_sampled_goal": BASELINE_DEFAULTS["sac-her"]["n_sampled_goal"], "goal_selection_strategy": "future"}
-    return {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": her}
+    return her_replay_kwargs(BASELINE_DEFAULTS["sac-her"]["n_sampled_goal"])
 
 
 def run_cell(cell: Cell, out: str) -> dict[str, Any]:

@@ -190,6 +190,12 @@ class RecurrentRun(MethodRun):
         return super().check(task_env)
 
 
+def her_replay_kwargs(n_sampled_goal: int) -> dict[str, Any]:
+    """Keyword arguments of an off-policy algorithm for ``HerReplayBuffer`` ("future" goals), for every HER method here."""
+    her = {"n_sampled_goal": n_sampled_goal, "goal_selection_strategy": "future"}
+    return {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": her}
+
+
 def baseline_params(method: str, params: dict[str, Any]) -> dict[str, Any]:
     """The method's settings: its defaults with ``params`` over them (unknown names refused)."""
     defaults = BASELINE_DEFAULTS[method]
@@ -225,17 +231,8 @@ def _ppo_rnd(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_
 
 def _dqn_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, wrapper_class=GoalPositionEnv, env_kwargs=env_kwargs or None)
-    her = {"n_sampled_goal": settings["n_sampled_goal"], "goal_selection_strategy": "future"}
-    model = DQN(
-        "MultiInputPolicy",
-        venv,
-        seed=seed,
-        verbose=0,
-        replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs=her,
-        **EXECUTOR_DEFAULTS["dqn"],
-    )
-    return HERRun(model)
+    her = her_replay_kwargs(settings["n_sampled_goal"])
+    return HERRun(DQN("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **EXECUTOR_DEFAULTS["dqn"]))
 
 
 def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
@@ -258,21 +255,12 @@ def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], e
 
 def _sac_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
-    her = {"n_sampled_goal": settings["n_sampled_goal"], "goal_selection_strategy": "future"}
     kwargs = dict(EXECUTOR_DEFAULTS["sac"])
     # HER samples only from finished episodes: the random start lasts until every env has ended one
     limit = venv.get_attr("spec")[0].max_episode_steps
     kwargs["learning_starts"] = max(kwargs["learning_starts"], n_envs * (limit or 0) + n_envs)
-    model = SAC(
-        "MultiInputPolicy",
-        venv,
-        seed=seed,
-        verbose=0,
-        replay_buffer_class=HerReplayBuffer,
-        replay_buffer_kwargs=her,
-        **kwargs,
-    )
-    return MethodRun(model)
+    her = her_replay_kwargs(settings["n_sampled_goal"])
+    return MethodRun(SAC("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **kwargs))
 
 
 def _sac_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
