@@ -196,13 +196,19 @@ def her_replay_kwargs(n_sampled_goal: int) -> dict[str, Any]:
     return {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": her}
 
 
-def baseline_params(method: str, params: dict[str, Any]) -> dict[str, Any]:
-    """The method's settings: its defaults with ``params`` over them (unknown names refused)."""
-    defaults = BASELINE_DEFAULTS[method]
-    unknown = set(params) - set(defaults)
+def baseline_params(
+    method: str, params: dict[str, Any], defaults: Optional[dict[str, dict[str, Any]]] = None
+) -> dict[str, Any]:
+    """
+    The method's settings: its defaults with ``params`` over them (unknown names refused).
+
+    :param defaults: method -> its defaults (default: :data:`BASELINE_DEFAULTS`; a method not in it has none)
+    """
+    own = (BASELINE_DEFAULTS if defaults is None else defaults).get(method, {})
+    unknown = set(params) - set(own)
     if unknown:
-        raise ValueError(f"{method} has no parameter(s) {sorted(unknown)}; it has {sorted(defaults)}")
-    return {**defaults, **params}
+        raise ValueError(f"{method} has no parameter(s) {sorted(unknown)}; it has {sorted(own) or 'none'}")
+    return {**own, **params}
 
 
 def _policy_name(venv: Any) -> str:

@@ -45,6 +45,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, unwrap_vec_wrapper
 
 from sb3_hacl.bench.cells import _versions, machine_description
+from sb3_hacl.bench.methods import baseline_params
 from sb3_hacl.config import get_preset
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.montezuma import (
@@ -94,12 +95,7 @@ def checkpoint_dir(out: str, method: str, seed: int) -> str:
 
 def method_params(method: str, params: Optional[dict[str, Any]] = None) -> dict[str, Any]:
     """A method's settings: :data:`BASELINE_DEFAULTS` with ``params`` over them (unknown names refused)."""
-    params = dict(params or {})
-    defaults = BASELINE_DEFAULTS.get(method, {})
-    unknown = set(params) - set(defaults)
-    if unknown:
-        raise ValueError(f"{method} has no parameter(s) {sorted(unknown)}; it has {sorted(defaults) or 'none'}")
-    return {**defaults, **params}
+    return baseline_params(method, dict(params or {}), BASELINE_DEFAULTS)
 
 
 class KeyPointCurve(BaseCallback):
@@ -653,6 +649,8 @@ def report_markdown(runs: Sequence[dict[str, Any]], image: str) -> str:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    from sb3_hacl.cli import _param
+
     parser = argparse.ArgumentParser(prog="python -m sb3_hacl.bench.montezuma", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="one run (skipped if its JSON exists)")
@@ -662,7 +660,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     run.add_argument("--n-envs", type=int, default=10)
     run.add_argument("--record-every", type=int, default=25_000)
     run.add_argument("--threads", type=int, default=None)
-    run.add_argument("--param", action="append", default=[], metavar="NAME=VALUE", help="a baseline's setting (repeatable)")
+    run.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a baseline's setting (repeatable; JSON values)",
+    )
     run.add_argument(
         "--checkpoint-every",
         type=int,
@@ -678,12 +683,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if os.path.exists(run_path(args.out, args.method, args.seed)):
             print(f"{run_path(args.out, args.method, args.seed)} exists: skipped")
             return 0
-        params = {}
-        for item in args.param:
-            name, sep, value = item.partition("=")
-            if not sep:
-                raise SystemExit(f"--param {item!r}: expected NAME=VALUE")
-            params[name] = float(value)
         result = run_montezuma(
             args.method,
             args.seed,
@@ -692,7 +691,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             args.n_envs,
             args.record_every,
             args.threads,
-            params,
+            dict(args.param),
             args.checkpoint_every,
         )
         print(json.dumps({k: result[k] for k in ("method", "seed", "frames", "wall_seconds", "first_reached")}))
