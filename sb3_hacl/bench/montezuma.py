@@ -249,20 +249,35 @@ class MontezumaRun:
     :param seed: the run's seed
     :param n_envs: parallel envs
     :param params: the method's settings (:func:`method_params`)
+    :param folder: a checkpoint written by :meth:`save` to continue (``None``: a new run)
     """
 
-    def __init__(self, method: str, seed: int, n_envs: int, params: dict[str, Any]) -> None:
+    def __init__(self, method: str, seed: int, n_envs: int, params: dict[str, Any], folder: Optional[str] = None) -> None:
         self.method, self.seed, self.n_envs, self.params = method, seed, n_envs, params
         self.rnd: Optional[RNDCallback] = None
         self.agent: Optional[HACL] = None
         if method == "hacl":
             # one process: two runs at a time already fill this machine's two cores
-            self.agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed)
+            if folder is None:
+                self.agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed)
+            else:
+                self.agent = HACL.resume(os.path.join(folder, "hacl.zip"))
             self.model: Any = self.agent.model
             return
-        self.model = PPO("CnnPolicy", self._env(), seed=seed, verbose=0, **IMAGE_EXECUTOR_DEFAULTS["ppo"])
+        env = self._env()
+        if folder is None:
+            self.model = PPO("CnnPolicy", env, seed=seed, verbose=0, **IMAGE_EXECUTOR_DEFAULTS["ppo"])
+        else:
+            if isinstance(env, VecCountBonus):
+                with open(os.path.join(folder, "counts.json")) as stream:
+                    env.load_state_dict(json.load(stream))
+            self.model = PPO.load(os.path.join(folder, "model.zip"), env=env, device="cpu")
         if method == "ppo-rnd":
             self.rnd = RNDCallback(params["int_coef"], params["ext_coef"], warmup_steps=int(params["warmup_steps"]))
+            if folder is not None:
+                import torch
+
+                self.rnd.load_state_dict(torch.load(os.path.join(folder, "rnd.pt"), weights_only=True))
 
     def _env(self) -> Any:
         venv = make_ppo_env(self.seed, self.n_envs, position=self.method == "ppo-count")
@@ -313,24 +328,7 @@ class MontezumaRun:
     @classmethod
     def restore(cls, folder: str, method: str, seed: int, n_envs: int, params: dict[str, Any]) -> MontezumaRun:
         """The run saved by :meth:`save` in ``folder``, ready to ``learn`` on."""
-        run = cls.__new__(cls)
-        run.method, run.seed, run.n_envs, run.params = method, seed, n_envs, params
-        run.rnd, run.agent = None, None
-        if method == "hacl":
-            run.agent = HACL.resume(os.path.join(folder, "hacl.zip"))
-            run.model = run.agent.model
-            return run
-        env = run._env()
-        if isinstance(env, VecCountBonus):
-            with open(os.path.join(folder, "counts.json")) as stream:
-                env.load_state_dict(json.load(stream))
-        run.model = PPO.load(os.path.join(folder, "model.zip"), env=env, device="cpu")
-        if method == "ppo-rnd":
-            import torch
-
-            run.rnd = RNDCallback(params["int_coef"], params["ext_coef"], warmup_steps=int(params["warmup_steps"]))
-            run.rnd.load_state_dict(torch.load(os.path.join(folder, "rnd.pt"), weights_only=True))
-        return run
+        return cls(method, seed, n_envs, params, folder)
 
     def describe(self) -> dict[str, Any]:
         """What the result file records of the run's end state."""
