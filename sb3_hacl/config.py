@@ -13,7 +13,7 @@ from sb3_hacl.validation import check_float, check_int
 GOAL_ENCODINGS = ("onehot", "relative", "absolute")
 CONDUCTORS = ("tabular", "random")
 OBSERVATION_LAYOUTS = ("auto", "dict", "flat")
-TARGET_SAMPLING = ("window", "count")
+TARGET_SAMPLING = ("window", "count", "count-after-reward")
 #: Fields the envs' wrappers and the learner must share: they shape the executor's observation and options.
 SHARED_FIELDS = ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout")
 
@@ -87,7 +87,10 @@ class HACLConfig:
     :param target_sampling: how HC-explore draws its target: ``"window"`` (the paper: uniformly
         among the last ``n`` targets) or ``"count"`` (our extension, for the planner: any live
         target, with probability proportional to ``1 / sqrt(1 + arrivals there)``, so that
-        exploration leaves dead ends; the last ``n`` still decide the expansion rule)
+        exploration leaves dead ends; the last ``n`` still decide the expansion rule) or
+        ``"count-after-reward"`` (``"window"`` until the first extrinsic reward, ``"count"`` after
+        it: the curriculum grows as in the paper, then the executor keeps practising every branch
+        of the map, which is what :meth:`HierarchicalPolicy.predict` with ``goal=`` needs)
     """
 
     delta: float = math.sqrt(2)

@@ -111,7 +111,8 @@ class HighLevel:
 
     def draw_explore_target(self, rng: np.random.Generator) -> int:
         """HC-explore's next target slot, by ``config.target_sampling``."""
-        if self.config.target_sampling == "count":
+        sampling = self.config.target_sampling
+        if sampling == "count" or (sampling == "count-after-reward" and self.best_reward_position is not None):
             weights = 1.0 / np.sqrt(1.0 + self.arrivals[: self.n_live])
             return int(rng.choice(self.n_live, p=weights / weights.sum()))
         slots = self.explore_slots()

@@ -194,6 +194,17 @@ def test_count_sampling_draws_any_live_target_and_leaves_visited_ones():
     assert {window.draw_explore_target(rng) for _ in range(50)} == {3}  # the paper's rule: the last n only
 
 
+def test_count_after_reward_keeps_the_window_until_a_reward_then_draws_any_live_target():
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], target_sampling="count-after-reward", sample_window=1)
+    rng = np.random.default_rng(0)
+    assert {learner.draw_explore_target(rng) for _ in range(50)} == {3}  # the paper's window, before any reward
+    learner.best_reward, learner.best_reward_position = 1.0, (5.0, 0.0)
+    learner.arrivals[:4] = [99, 99, 99, 0]
+    draws = np.bincount([learner.draw_explore_target(rng) for _ in range(4000)], minlength=4)
+    expected = np.array([0.1, 0.1, 0.1, 1.0]) / 1.3  # 1 / sqrt(1 + arrivals), over every live slot
+    assert np.allclose(draws / 4000, expected, atol=0.03)
+
+
 def test_arrivals_are_counted_from_reports_and_saved_with_the_learner():
     from sb3_hacl.high_level import HighLevel as Learner
     from sb3_hacl.options import OptionReport
