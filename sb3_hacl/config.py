@@ -91,6 +91,12 @@ class HACLConfig:
         ``"count-after-reward"`` (``"window"`` until the first extrinsic reward, ``"count"`` after
         it: the curriculum grows as in the paper, then the executor keeps practising every branch
         of the map, which is what :meth:`HierarchicalPolicy.predict` with ``goal=`` needs)
+    :param explore_bonus: our extension, ``beta`` of a count bonus ``beta / sqrt(n(cell))`` added
+        to the executor's reward on the steps of HC-explore envs (their options and probes), where
+        ``n`` counts every env's visits to the cell (:class:`~sb3_hacl.exploration.VecCountBonus`);
+        it pays the explorers for going where nobody has been, e.g. through a door that no subgoal
+        is behind yet. 0: off (the paper)
+    :param explore_bonus_cell: the side of that bonus's cells, in position units
     """
 
     delta: float = math.sqrt(2)
@@ -129,6 +135,8 @@ class HACLConfig:
     probe_distance: float = 2.0
     target_sampling: str = "window"
     wanderer_attempts: bool = False
+    explore_bonus: float = 0.0
+    explore_bonus_cell: float = 1.0
 
     def __post_init__(self) -> None:
         check_float("delta", self.delta, minimum=0.0)
@@ -178,6 +186,8 @@ class HACLConfig:
         check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
         if self.target_sampling not in TARGET_SAMPLING:
             raise ValueError(f"target_sampling must be one of {TARGET_SAMPLING}, got {self.target_sampling!r}")
+        check_float("explore_bonus", self.explore_bonus, minimum=0.0)
+        check_float("explore_bonus_cell", self.explore_bonus_cell, minimum=0.0, min_inclusive=False)
         if (self.fixed_targets is None) != (self.fixed_graph is None):
             raise ValueError("fixed_targets and fixed_graph (NoCL) must be given together")
 

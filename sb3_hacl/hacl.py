@@ -42,6 +42,7 @@ from sb3_hacl.envs.user_wrappers import (
     resolve_wrappers,
     wrapper_specs,
 )
+from sb3_hacl.exploration.count import VecCountBonus
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import PathLike
@@ -50,6 +51,7 @@ from sb3_hacl.positions import PositionFn
 from sb3_hacl.save_util import replay_buffer_to_parts, resolve_class, space_mismatch
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers import make_hacl_env
+from sb3_hacl.wrappers.option import EXPLORE_STEP_KEY
 
 
 def _algorithms() -> dict[str, type[BaseAlgorithm]]:
@@ -257,6 +259,8 @@ class HACL:
         ]
         envs: VecEnv = SubprocVecEnv(factories) if self.vec_env == "subproc" else DummyVecEnv(factories)
         envs.seed(seed)
+        if config.explore_bonus > 0:  # the explorers' count bonus: counts of every env, paid to HC-explore's
+            envs = VecCountBonus(envs, config.explore_bonus, config.explore_bonus_cell, paid_key=EXPLORE_STEP_KEY)
         return envs
 
     def _make_executor(
@@ -389,6 +393,7 @@ class HACL:
             "config": self.config.to_dict(),
             "callback": self.callback.state_dict(),
             "rng": capture_rng(self.env),
+            "explore_bonus": self.env.state_dict() if isinstance(self.env, VecCountBonus) else None,
             "extra": extra or {},
         }
         write_checkpoint(path, meta, policy_bytes.getvalue(), buffer_parts)
@@ -457,6 +462,8 @@ class HACL:
         try:
             self.callback.load_state_dict(meta.get("callback") or {"returns": meta.get("returns", [])})
             restore_rng(meta["rng"], self.env)
+            if isinstance(self.env, VecCountBonus):
+                self.env.load_state_dict(meta["explore_bonus"])
         except (KeyError, TypeError, ValueError, IndexError) as error:
             raise ValueError(f"{path}: checkpoint.json's callback or rng state is invalid: {error!r}") from None
         if self.frames != meta["frames"]:

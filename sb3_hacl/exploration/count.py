@@ -49,12 +49,16 @@ class VecCountBonus(VecEnvWrapper):
     :param venv: the vectorised envs; each must report ``info["agent_position"]``
     :param beta: bonus scale (``beta``), > 0
     :param cell_size: side of a cell in position units, > 0 (1 on the grid mazes: one cell each)
+    :param paid_key: pay the bonus only on the steps whose ``info[paid_key]`` is true (every step
+        is still counted); ``None``: every step is paid. HACL's ``explore_bonus`` pays its
+        HC-explore envs only this way.
     """
 
-    def __init__(self, venv: VecEnv, beta: float = 0.1, cell_size: float = 1.0) -> None:
+    def __init__(self, venv: VecEnv, beta: float = 0.1, cell_size: float = 1.0, paid_key: Optional[str] = None) -> None:
         super().__init__(venv)
         self.beta = check_float("beta", beta, minimum=0.0, min_inclusive=False)
         self.cell_size = check_float("cell_size", cell_size, minimum=0.0, min_inclusive=False)
+        self.paid_key = paid_key
         self.counts: dict[Cell, int] = {}
         self.last_bonus = np.zeros(self.num_envs, dtype=np.float64)
 
@@ -74,7 +78,8 @@ class VecCountBonus(VecEnvWrapper):
             cell = position_cell(position, self.cell_size)
             count = self.counts.get(cell, 0) + 1
             self.counts[cell] = count
-            bonus[index] = self.beta / math.sqrt(count)
+            paid = self.paid_key is None or bool(info.get(self.paid_key, False))
+            bonus[index] = self.beta / math.sqrt(count) if paid else 0.0
         return observations, (rewards + bonus).astype(rewards.dtype), dones, infos
 
     def state_dict(self) -> dict[str, Any]:

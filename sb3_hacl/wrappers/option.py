@@ -22,6 +22,8 @@ from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
 
 REPORT_KEY = "hacl"
+#: ``info`` key of "this step is an HC-explore env's" (with ``config.explore_bonus``: its count bonus is paid)
+EXPLORE_STEP_KEY = "hacl_explore"
 ROLES = (EXPLORE, EXPLOIT)
 
 
@@ -137,6 +139,8 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         self._obs, extrinsic, terminated, truncated, info = self.env.step(action)
         # internal plumbing: SB3's DummyVecEnv deep-copies every info, so the position stops here
         self._position = np.asarray(info.pop(POSITION_KEY), dtype=float)
+        if self.config.explore_bonus > 0:  # the explorers' count bonus (a VecCountBonus above) needs them
+            info[POSITION_KEY], info[EXPLORE_STEP_KEY] = self._position, self.role == EXPLORE
         if self.owns_learner and TRAJECTORY_KEY in info:
             self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
         self._nearest = self._nearest_macro(self._position)
