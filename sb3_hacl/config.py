@@ -333,6 +333,11 @@ PLANNING: dict[str, Any] = {
 PRESETS["minigrid"] = PRESETS["maze15"].replace(max_macros=512, max_targets=192)
 for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
     PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
+#: For an agent that is to go anywhere afterwards (``HierarchicalPolicy.predict(..., goal=)``): the
+#: planner, and HC-explore practising every target once the reward is found (docs/reuse.md; chosen
+#: on Maze15's tuning seeds 100-102)
+for _maze in ("maze15", "maze20"):
+    PRESETS[f"{_maze}-map"] = PRESETS[f"{_maze}-plan"].replace(target_sampling="count-after-reward")
 
 # PointMaze (not in the paper; untuned): the planner on one-cell macro-states, with options long
 # enough for a ball that needs about 40 steps per cell (sb3_hacl.envs.pointmaze)

@@ -27,6 +27,8 @@ from sb3_hacl.io_utils import moved_names
 PROBE = -2
 #: ``OptionState.subgoal_macro`` of the planner's last approach: the very point where the best reward was
 REWARD = -3
+#: ``OptionState.subgoal_macro`` of go-anywhere's last approach: the goal point itself (held in ``probe``)
+GOAL = -4
 
 
 @dataclass(frozen=True)
@@ -89,7 +91,7 @@ class OptionState:
     :param planned: the graph planner chose the current subgoal
     :param reward: the largest positive one-step extrinsic reward of the current option
     :param reward_position: where the agent was at that step
-    :param probe: the probe point while ``subgoal_macro == PROBE``
+    :param probe: the probe point while ``subgoal_macro == PROBE`` (the goal point while ``GOAL``)
     :param probe_due: the next option probes (the env has just reached its frontier target)
     """
 
@@ -216,14 +218,16 @@ def _point_subgoal(learner: HighLevel, state: OptionState) -> tuple[np.ndarray, 
     config = learner.config
     if state.subgoal_macro == PROBE:
         return state.probe, config.delta, config.probe_steps  # type: ignore[return-value]
+    if state.subgoal_macro == GOAL:
+        return state.probe, config.delta / 2, config.option_steps  # type: ignore[return-value]
     return np.asarray(learner.best_reward_position, dtype=float), config.delta / 2, config.option_steps
 
 
 def subgoal_point(learner: HighLevel, subgoal: int, probe: Optional[np.ndarray]) -> Optional[np.ndarray]:
-    """The position of a subgoal: a macro-state's, a probe's, the reward's (``None`` without a subgoal)."""
+    """The position of a subgoal: a macro-state's, a probe's or goal's (``probe``), the reward's (``None``: no subgoal)."""
     if subgoal >= 0:
         return learner.graph.position_of(subgoal)
-    if subgoal == PROBE:
+    if subgoal in (PROBE, GOAL):
         return probe
     if subgoal == REWARD and learner.best_reward_position is not None:
         return np.asarray(learner.best_reward_position, dtype=float)
@@ -242,7 +246,7 @@ def advance(
     state.steps += 1
     state.extrinsic += extrinsic
     config = learner.config
-    if state.subgoal_macro < -1:  # a point: a probe (reached within delta) or the reward's (within delta / 2)
+    if state.subgoal_macro < -1:  # a point: a probe (reached within delta), the reward's or a goal (within delta / 2)
         point, radius, limit = _point_subgoal(learner, state)
         offset = np.asarray(position, dtype=float) - point if position is not None else None
         reached = offset is not None and float(offset @ offset) <= radius**2

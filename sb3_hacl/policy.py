@@ -18,7 +18,7 @@ from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, HighLevel
 from sb3_hacl.io_utils import PathLike, atomic_write, check_format_or_trusted, read_archive
-from sb3_hacl.options import OptionState, advance, decide, end_option, subgoal_point
+from sb3_hacl.options import GOAL, OptionState, advance, decide, end_option, subgoal_point
 from sb3_hacl.save_util import algorithm_from_parts, algorithm_to_parts, class_name, describe_space, resolve_class
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
@@ -84,7 +84,7 @@ class OptionStates(NamedTuple):
     :param previous: slot of the last reached subgoal (``max_targets`` before any)
     :param subgoal: target slot of the current subgoal, or -1
     :param subgoal_macro: the current subgoal's macro-state; -1 without one, -2 / -3 for the
-        planner's probe and reward points
+        planner's probe and reward points, -4 for go-anywhere's goal point
     :param steps: executor steps taken in the current option
     """
 
@@ -189,6 +189,15 @@ class HierarchicalPolicy:
         #: how :meth:`predict` with a ``goal`` walks the graph: ``"target"`` (each option's subgoal is
         #: the next live target on the path, as in training) or ``"macro"`` (the next macro-state)
         self.goal_hops = "target"
+        #: with a ``goal``, once the agent is in the goal's macro-state, aim the last option at the
+        #: goal point itself (reached within ``delta / 2``), as training aims at the reward's point;
+        #: ``False``: stop at the macro-state (within the graph's resolution of the goal)
+        self.goal_approach = True
+        #: with a ``goal``: a greedy option that has run more than this many steps without reaching
+        #: its subgoal samples the executor's actions instead (a deterministic executor that bumps
+        #: into a wall does so forever; chosen on Maze15's tuning seeds, docs/reuse.md); ``None``:
+        #: always greedy. Sampling draws from torch's global generator: seed it for repeatable runs
+        self.unstick_steps: Optional[int] = max(1, self.config.option_steps // 4)
 
     @property
     def config(self):
@@ -215,8 +224,8 @@ class HierarchicalPolicy:
             per env). The high level then plans over the state graph's transitions to the
             macro-state nearest it, and gives the executor the first target on that path (or the
             macro-state itself) as each option's subgoal; the conductor is not asked.
-            The agent is led to that macro-state, i.e. to within the graph's resolution of ``goal``;
-            an option under way when the goal changes ends as usual before the next one heads there
+            Once there, the last option aims at ``goal`` itself (:attr:`goal_approach`); an option
+            under way when the goal changes ends as usual before the next one heads there
         :return: the actions and the new state
         """
         if not isinstance(observation, dict) or "agent_position" not in observation:
@@ -227,17 +236,24 @@ class HierarchicalPolicy:
         raw_batch = _observation_batch(observation["observation"], single, len(positions))
         options = self._options_at_start(state, episode_start, len(positions))
         nearest, _ = self.learner.graph.nearest(positions)
-        destinations = self._goal_macros(goal, len(positions))
+        goals = self._goal_points(goal, len(positions))
+        destinations = None if goals is None else self.learner.graph.nearest(goals)[0]
         desired, achieved = [], []
         for i in range(len(positions)):
             destination = None if destinations is None else int(destinations[i])
-            subgoal, agent = self._step_option(options, i, int(nearest[i]), positions[i], deterministic, destination)
+            point = None if goals is None else goals[i]
+            subgoal, agent = self._step_option(options, i, int(nearest[i]), positions[i], deterministic, destination, point)
             desired.append(subgoal)
             achieved.append(agent)
         executor_obs = self._layout.make_batch(
-            self._task_view(raw_batch, options, positions), np.stack(desired), np.stack(achieved)
+            self._task_view(raw_batch, options, positions, goals), np.stack(desired), np.stack(achieved)
         )
         actions, _ = self.executor.predict(executor_obs, deterministic=deterministic)
+        if goals is not None and deterministic and self.unstick_steps is not None:
+            stuck = options[:, 3] > self.unstick_steps  # a greedy option this long without its subgoal: sample
+            if stuck.any():
+                sampled, _ = self.executor.predict(executor_obs, deterministic=False)
+                actions = np.where(stuck.reshape((-1,) + (1,) * (np.ndim(actions) - 1)), sampled, actions)
         return (actions[0] if single else actions), OptionStates.from_array(options)
 
     # --- predict, step by step ------------------------------------------------------------------------------
@@ -249,8 +265,8 @@ class HierarchicalPolicy:
             options[starts] = self.initial_state(int(starts.sum())).as_array()
         return options
 
-    def _goal_macros(self, goal: Optional[np.ndarray], n_envs: int) -> Optional[np.ndarray]:
-        """Each env's destination macro-state for ``goal`` (``None`` without one)."""
+    def _goal_points(self, goal: Optional[np.ndarray], n_envs: int) -> Optional[np.ndarray]:
+        """Each env's goal position, ``(n_envs, dim)`` (``None`` without one)."""
         if goal is None:
             return None
         goals = np.asarray(goal, dtype=float)
@@ -259,7 +275,7 @@ class HierarchicalPolicy:
             goals = np.broadcast_to(goals, (n_envs, dim))
         if goals.shape != (n_envs, dim) or not np.all(np.isfinite(goals)):
             raise ValueError(f"goal must be a finite position of dimension {dim} (or one per env), got shape {np.shape(goal)}")
-        return self.learner.graph.nearest(goals)[0]
+        return goals
 
     def _step_option(
         self,
@@ -269,16 +285,19 @@ class HierarchicalPolicy:
         position: np.ndarray,
         deterministic: bool,
         destination: Optional[int] = None,
+        goal: Optional[np.ndarray] = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """
         Env ``i``'s option after its last step (ended? then HC-exploit decides again, or the
-        planner heads for ``destination``), written back into ``options``; returns the
-        executor's goal pair for this step.
+        planner heads for ``destination``, the macro-state of the point ``goal``), written back
+        into ``options``; returns the executor's goal pair for this step.
         """
         row = options[i]
         option = OptionState(
             previous=int(row[0]), subgoal=None if row[1] < 0 else int(row[1]), subgoal_macro=int(row[2]), steps=int(row[3])
         )
+        if option.subgoal_macro == GOAL:
+            option.probe = goal
         if option.subgoal_macro != -1 and option.steps > 0:  # the previous step ended here: did it end the option?
             option.steps -= 1
             reached, exceeded = advance(self.learner, option, nearest, 0.0, position)
@@ -289,34 +308,46 @@ class HierarchicalPolicy:
             if destination is None:
                 decide(self.learner, EXPLOIT, option, self._rng, deterministic, nearest=nearest, position=position)
             else:
-                self._head_for(option, nearest, destination)
-        goal, agent = self.encoder.encode(self.learner, option.subgoal_macro, position, nearest)
+                self._head_for(option, nearest, destination, goal)
+        if option.subgoal_macro == GOAL and option.probe is None:  # the goal was dropped mid-option
+            option.subgoal_macro = -1
+        desired, agent = self.encoder.encode(self.learner, option.subgoal_macro, position, nearest, probe=option.probe)
         options[i] = (
             option.previous,
             -1 if option.subgoal is None else option.subgoal,
             option.subgoal_macro,
             option.steps + 1,
         )
-        return goal, agent
+        return desired, agent
 
-    def _head_for(self, option: OptionState, nearest: int, destination: int) -> None:
-        """A new option towards ``destination``: the first target on a shortest graph path, or the destination."""
+    def _head_for(self, option: OptionState, nearest: int, destination: int, goal: Optional[np.ndarray] = None) -> None:
+        """
+        A new option towards ``destination``: the first target on a shortest graph path, or the
+        destination; in the destination itself, the point ``goal`` (with :attr:`goal_approach`).
+        """
         if self.goal_hops not in ("target", "macro"):
             raise ValueError(f"goal_hops must be 'target' or 'macro', got {self.goal_hops!r}")
+        if self.goal_approach and goal is not None and nearest == destination:
+            option.steps = 0
+            option.subgoal, option.subgoal_macro, option.planned = None, GOAL, True
+            option.probe = np.asarray(goal, dtype=float)
+            return
         hop = self.learner.next_on_path(nearest, destination, first_hop=self.goal_hops == "macro")
         macro = destination if hop < 0 else hop  # no known path: aim straight at it
         option.steps = 0
         option.subgoal, option.subgoal_macro, option.planned = self.learner.slot_of(macro), macro, True
 
-    def _task_view(self, raw_batch: np.ndarray, options: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    def _task_view(
+        self, raw_batch: np.ndarray, options: np.ndarray, positions: np.ndarray, goals: Optional[np.ndarray] = None
+    ) -> np.ndarray:
         """The task observations as the executor saw them in training (a task family's view, e.g. a painted frame)."""
         if self._saved_view is None:
             return raw_batch
         view = self._saved_view
         return np.stack(
             [
-                view(frame, subgoal_point(self.learner, int(row[2]), None), position)
-                for frame, row, position in zip(raw_batch, options, positions, strict=True)
+                view(frame, subgoal_point(self.learner, int(row[2]), None if goals is None else goals[i]), position)
+                for i, (frame, row, position) in enumerate(zip(raw_batch, options, positions, strict=True))
             ]
         )
 

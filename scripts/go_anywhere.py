@@ -19,6 +19,7 @@ import time
 from typing import Any
 
 import numpy as np
+import torch
 
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.io_utils import atomic_write_text
@@ -51,9 +52,19 @@ def reach(policy: HierarchicalPolicy, env: Any, goal: np.ndarray, max_steps: int
     return {"reached": False, "steps": steps, "macro_steps": reached_macro_at}
 
 
-def go_anywhere(path: str, env_id: str | None = None, max_steps: int | None = None, hops: str = "target") -> dict[str, Any]:
+def go_anywhere(
+    path: str,
+    env_id: str | None = None,
+    max_steps: int | None = None,
+    hops: str = "target",
+    approach: bool = True,
+    unstick: bool = True,
+) -> dict[str, Any]:
+    torch.manual_seed(0)  # an unstuck option samples the executor's actions
     policy = HierarchicalPolicy.load(path)
-    policy.goal_hops = hops
+    policy.goal_hops, policy.goal_approach = hops, approach
+    if not unstick:
+        policy.unstick_steps = None
     env_id = env_id or policy.metadata["env_id"]
     task = make_task_env(env_id)
     maze = task.unwrapped
@@ -73,6 +84,8 @@ def go_anywhere(path: str, env_id: str | None = None, max_steps: int | None = No
     return {
         "agent": path,
         "goal_hops": hops,
+        "goal_approach": approach,
+        "unstick_steps": policy.unstick_steps,
         "env": env_id,
         "macro_states": len(records),
         "success_rate": len(reached) / len(records),
@@ -92,15 +105,31 @@ def main() -> int:
     parser.add_argument(
         "--hops", nargs="+", default=["target"], choices=["target", "macro"], help="HierarchicalPolicy.goal_hops"
     )
+    parser.add_argument(
+        "--approach",
+        nargs="+",
+        default=["on"],
+        choices=["on", "off"],
+        help="HierarchicalPolicy.goal_approach: aim the last option at the goal point (on) or stop at its macro-state",
+    )
+    parser.add_argument(
+        "--unstick",
+        nargs="+",
+        default=["on"],
+        choices=["on", "off"],
+        help="HierarchicalPolicy.unstick_steps: sample the executor in a long greedy option (on) or never (off)",
+    )
     parser.add_argument("--out", default=None, help="JSON to write (default: print the summary only)")
     args = parser.parse_args()
     results = []
-    for hops in args.hops:
+    settings = [(h, a, u) for u in args.unstick for a in args.approach for h in args.hops]
+    for hops, approach, unstick in settings:
         for path in args.agents:
-            result = go_anywhere(path, args.env, hops=hops)
+            result = go_anywhere(path, args.env, hops=hops, approach=approach == "on", unstick=unstick == "on")
             results.append(result)
             print(
-                f"{path} ({hops} hops): {result['env']}, {result['macro_states']} macro-states: "
+                f"{path} ({hops} hops, approach {approach}, unstick {unstick}): {result['env']}, "
+                f"{result['macro_states']} macro-states: "
                 f"reached {result['success_rate']:.3f} "
                 f"(their macro-state {result['macro_success_rate']:.3f}), {result['optimal_paths']} by a shortest path, "
                 f"median steps / shortest {result['median_steps_over_shortest']}"

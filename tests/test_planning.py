@@ -268,3 +268,57 @@ def test_a_goal_position_makes_the_planner_head_for_its_macro_state():
     policy.goal_hops = "nearest"
     with pytest.raises(ValueError, match="goal_hops must be 'target' or 'macro'"):
         policy.predict(at_start, goal=np.array([7.0, 1.0]))
+
+
+def test_in_the_goals_macro_state_the_last_option_aims_at_the_goal_point_itself():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_hacl.options import GOAL
+
+    learner = corridor_learner()
+    venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
+    model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
+    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    goal = np.array([1.4, 1.0])  # in macro-state 0 (x = 1), where the agent starts
+    at_start = {"observation": 8 * 1 + 1, "agent_position": np.array([1.0, 1.0])}
+    _, state = policy.predict(at_start, goal=goal)
+    assert state.subgoal_macro.tolist() == [GOAL] and state.subgoal.tolist() == [-1]
+    desired, _ = policy.encoder.encode(learner, GOAL, np.array([1.0, 1.0]), 0, probe=goal)
+    scale = learner.config.goal_scale
+    assert desired.tolist() == pytest.approx([0.4 * scale, 0.0], abs=1e-6)  # the offset to the point, not to x = 1
+    far = {"observation": 8 * 1 + 1, "agent_position": np.array([0.8, 1.0])}  # 0.6 away: more than delta / 2
+    _, state = policy.predict(far, state, goal=goal)
+    assert state.subgoal_macro.tolist() == [GOAL] and state.steps.tolist() == [2]  # the same option goes on
+    near = {"observation": 8 * 1 + 1, "agent_position": np.array([1.3, 1.0])}  # within delta / 2: reached
+    _, state = policy.predict(near, state, goal=goal)
+    assert state.subgoal_macro.tolist() == [GOAL] and state.steps.tolist() == [1]  # ended; a new one from step 0
+    policy.goal_approach = False  # stop at the macro-state, as before
+    _, state = policy.predict(at_start, goal=goal)
+    assert state.subgoal_macro.tolist() == [0]
+
+
+def test_with_a_goal_a_long_greedy_option_samples_the_executor_instead():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    learner = corridor_learner()
+    venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
+    model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
+    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    assert policy.unstick_steps == learner.config.option_steps // 4
+    # a stand-in executor: action 0 when greedy, 1 when sampled
+    policy.executor.predict = lambda obs, deterministic=True: (np.array([0 if deterministic else 1]), None)
+    at_start = {"observation": 8 * 1 + 1, "agent_position": np.array([1.0, 1.0])}
+    goal = np.array([7.0, 1.0])
+    policy.unstick_steps = 2
+    actions, state = [], None
+    for _ in range(5):  # the agent does not move: the option's steps grow
+        action, state = policy.predict(at_start, state, goal=goal)
+        actions.append(int(action))
+    assert actions == [0, 0, 1, 1, 1]  # sampled once the option has run more than 2 steps
+    action, _ = policy.predict(at_start, state)  # no goal: the task's policy stays greedy
+    assert int(action) == 0
+    policy.unstick_steps = None
+    action, _ = policy.predict(at_start, state, goal=goal)
+    assert int(action) == 0
