@@ -92,7 +92,8 @@ class HACLConfig:
         it: the curriculum grows as in the paper, then the executor keeps practising every branch
         of the map, which is what :meth:`HierarchicalPolicy.predict` with ``goal=`` needs)
     :param explore_bonus: our extension, ``beta`` of a count bonus ``beta / sqrt(n(cell))`` added
-        to the executor's reward on the steps of HC-explore envs (their options and probes), where
+        to the executor's reward on the steps of the explorers (HC-explore envs, and the planner's
+        HC-exploit envs while they explore before any reward: their options and probes), where
         ``n`` counts every env's visits to the cell (:class:`~sb3_hacl.exploration.VecCountBonus`);
         it pays the explorers for going where nobody has been, e.g. through a door that no subgoal
         is behind yet. 0: off (the paper)

@@ -83,3 +83,24 @@ def test_without_it_the_envs_are_not_wrapped_and_bad_values_are_refused_by_name(
         HACLConfig(explore_bonus=-0.1)
     with pytest.raises(ValueError, match="explore_bonus_cell"):
         HACLConfig(explore_bonus_cell=0.0)
+
+
+def test_the_planners_wanderers_are_paid_too_before_any_reward():
+    agent = _agent(planning=True, probe_steps=5)
+    try:
+        agent.seed_graph()
+        agent.env.reset()
+        paid = np.zeros(3)
+        for _ in range(40):
+            agent.env.step(np.array([agent.env.action_space.sample() for _ in range(3)]))
+            paid += agent.env.last_bonus > 0
+        learners = agent.env.get_attr("learner")  # each env's (no callback runs here to share one)
+        assert all(learner.best_reward_position is None for learner in learners)  # no reward: HC-exploit explores
+        assert np.all(paid > 0)  # every env was paid at some step
+        for learner in learners:  # a reward was found
+            learner.best_reward, learner.best_reward_position = 1.0, (13.0, 13.0)
+        for _ in range(10):
+            agent.env.step(np.array([agent.env.action_space.sample() for _ in range(3)]))
+            assert np.all(agent.env.last_bonus[1:] == 0.0)  # HC-exploit exploits now: no bonus
+    finally:
+        agent.close()

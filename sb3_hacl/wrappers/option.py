@@ -140,7 +140,9 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         # internal plumbing: SB3's DummyVecEnv deep-copies every info, so the position stops here
         self._position = np.asarray(info.pop(POSITION_KEY), dtype=float)
         if self.config.explore_bonus > 0:  # the explorers' count bonus (a VecCountBonus above) needs them
-            info[POSITION_KEY], info[EXPLORE_STEP_KEY] = self._position, self.role == EXPLORE
+            # an explorer: HC-explore, or a planning HC-exploit env before any reward (it wanders the frontier)
+            explorer = self.role == EXPLORE or (self.config.planning and self.learner.best_reward_position is None)
+            info[POSITION_KEY], info[EXPLORE_STEP_KEY] = self._position, explorer
         if self.owns_learner and TRAJECTORY_KEY in info:
             self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
         self._nearest = self._nearest_macro(self._position)
