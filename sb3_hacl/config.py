@@ -334,6 +334,11 @@ PLANNING: dict[str, Any] = {
 PRESETS["minigrid"] = PRESETS["maze15"].replace(max_macros=512, max_targets=192)
 for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
     PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
+#: The planner with the explorers' count bonus (``explore_bonus``, paid to HC-explore and to the
+#: wanderers before any reward): for curricula that stall behind doors (MiniGrid's MultiRoom; chosen
+#: on MiniGrid tuning seeds 100-102, docs/results/tuning/minigrid-budget.jsonl)
+for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
+    PRESETS[f"{_maze}-explore"] = PRESETS[f"{_maze}-plan"].replace(explore_bonus=0.1)
 #: For an agent that is to go anywhere afterwards (``HierarchicalPolicy.predict(..., goal=)``): the
 #: planner, and HC-explore practising every target once the reward is found (docs/reuse.md; chosen
 #: on Maze15's tuning seeds 100-102)

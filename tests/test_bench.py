@@ -12,6 +12,7 @@ import pytest
 
 from sb3_hacl.bench import Cell, make_cells, pending_cells, run_grid, write_report
 from sb3_hacl.bench import grid as grid_module
+from sb3_hacl.bench.tasks import task_supports
 from sb3_hacl.cli import main
 
 TINY = {"hacl_budget": 9000, "flat_budget": 4000, "check_freq": 3000}
@@ -289,6 +290,14 @@ def test_the_robustness_layouts_are_fixed_generated_mazes_no_preset_saw(tmp_path
             assert task.robustness and task.env_kwargs["layout"] == generate_maze(size, seed).to_ascii()
     result = run_cell(Cell("maze15-g1000", "hacl-plan", 0, 3000, check_freq=1500), str(tmp_path))
     assert result["config"]["planning"] and result["frames"] >= 3000
+
+
+def test_hacl_explore_is_the_planner_with_the_explorers_count_bonus(tmp_path):
+    from sb3_hacl.bench.cells import run_cell
+
+    result = run_cell(Cell("maze15", "hacl-explore", 0, 3000, check_freq=1500), str(tmp_path))
+    assert result["config"]["planning"] and result["config"]["explore_bonus"] == 0.1
+    assert task_supports("chain", "hacl-explore") is not None  # the planner needs a reward that depends on where
 
 
 def test_report_puts_stays_solved_cells_in_the_comparison_and_first_optimal_ones_in_the_reproduction(tmp_path):

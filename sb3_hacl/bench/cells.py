@@ -35,6 +35,7 @@ HACL_METHODS = (
     "hacl-nocl",
     "hacl-random",
     "hacl-plan",
+    "hacl-explore",
     "hacl-warm",
     "hacl-warm-map",
     "hacl-warm-graph",
@@ -52,7 +53,7 @@ CELL_FORMAT = "sb3-hacl/bench-cell"
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
 REPRODUCTION_METHODS = (
-    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-sac", "hacl-sac-her")),
+    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-explore", "hacl-sac", "hacl-sac-her")),
     "ppo",
     "a2c",
     "dqn",
@@ -158,6 +159,8 @@ def _hacl_config(cell: Cell, out: str):
         return get_preset(task.paper_preset)  # type: ignore[arg-type]
     if cell.method in PLANNER_METHODS:
         return get_preset(f"{task.preset}-plan")
+    if cell.method == "hacl-explore":
+        return get_preset(f"{task.preset}-explore")
     if cell.method == "hacl-sac-her":
         return get_preset(f"{task.preset}-her")
     config = get_preset(task.preset)

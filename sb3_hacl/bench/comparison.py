@@ -21,6 +21,7 @@ COMPARED = (
     "hacl-warm",
     "hacl-warm-map",
     "hacl-warm-graph",
+    "hacl-explore",
     "hacl-plan",
     "hacl",
     "ppo-count",
@@ -35,6 +36,7 @@ _COLOURS = {
     "hacl-warm-map": "tab:olive",
     "hacl-warm-graph": "tab:pink",
     "hacl-plan": "tab:blue",
+    "hacl-explore": "tab:purple",
     "hacl": "tab:cyan",
     "ppo-count": "tab:orange",
     "ppo-rnd": "tab:green",
@@ -360,8 +362,9 @@ def comparison_section(
     return lines, headline + robust + transfer + minigrid + pointmaze + scale_rows
 
 
-#: the methods of the MiniGrid cells: HACL (planner preset), PPO with the count bonus, plain PPO
-MINIGRID_METHODS = ("hacl-plan", "hacl", "ppo-count", "ppo")
+#: the methods of the MiniGrid cells: HACL (planner preset, with and without the explorers' count
+#: bonus), PPO with the count bonus, plain PPO
+MINIGRID_METHODS = ("hacl-explore", "hacl-plan", "hacl", "ppo-count", "ppo")
 
 
 def minigrid_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:

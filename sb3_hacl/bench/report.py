@@ -42,6 +42,7 @@ METHOD_LABELS = {
     "a2c": "A2C",
     "dqn": "DQN",
     "hacl-plan": "HACL with the graph planner",
+    "hacl-explore": "HACL with the graph planner and the explorers' count bonus",
     "hacl-warm": "HACL with the planner, warm-started from the trained agent of the same maze (its goal elsewhere)",
     "hacl-warm-map": "HACL with the planner, given that agent's graph and executor only (a new curriculum)",
     "hacl-warm-graph": "HACL with the planner, given that agent's graph only (a new curriculum, a new executor)",

@@ -105,6 +105,7 @@ SCALE_TASKS = ("maze15", "maze20", "maze30", "maze40")
 METHOD_FAMILIES: dict[str, tuple[str, ...]] = {
     "dqn-her": ("maze",),
     "hacl-plan": ("maze", "minigrid"),
+    "hacl-explore": ("maze", "minigrid"),
     "hacl-warm": ("maze",),
     "hacl-warm-map": ("maze",),
     "hacl-warm-graph": ("maze",),
