@@ -6,6 +6,7 @@ got there (its cell, and its macro-state) and in how many steps against the maze
 shortest path from the start.
 
     python scripts/go_anywhere.py runs/maze15/agent.zip --out docs/results/go-anywhere/maze15.json
+    python scripts/go_anywhere.py --table docs/results/go-anywhere/maze15.json   # the docs' table
 """
 
 from __future__ import annotations
@@ -98,9 +99,32 @@ def go_anywhere(
     }
 
 
+def markdown_table(paths: list[str]) -> str:
+    """The docs' table of result files written by ``--out``: one row per agent and setting."""
+    lines = [
+        "| agent | hops | approach | unstick | macro-states | reached (exact cell) | reached its macro-state "
+        "| by a shortest path (of those reached) | median steps / shortest |",
+        "|---|---|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for path in paths:
+        with open(path) as stream:
+            report = json.load(stream)
+        for r in report["results"]:
+            agent = os.path.basename(os.path.dirname(r["agent"]))
+            reached = sum(x["reached"] for x in r["records"])
+            lines.append(
+                f"| {agent} | {r['goal_hops']} | {'on' if r.get('goal_approach', False) else 'off'} "
+                f"| {'off' if r.get('unstick_steps') is None else r['unstick_steps']} | {r['macro_states']} "
+                f"| {r['success_rate']:.3f} | {r['macro_success_rate']:.3f} | {r['optimal_paths']}/{reached} "
+                f"| {r['median_steps_over_shortest']:.2f} |"
+            )
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("agents", nargs="+", help="agent files (agent.zip) of maze runs")
+    parser.add_argument("agents", nargs="*", help="agent files (agent.zip) of maze runs")
+    parser.add_argument("--table", nargs="+", default=None, help="print the markdown table of these --out files instead")
     parser.add_argument("--env", default=None, help="the maze (default: the agent's)")
     parser.add_argument(
         "--hops", nargs="+", default=["target"], choices=["target", "macro"], help="HierarchicalPolicy.goal_hops"
@@ -121,6 +145,11 @@ def main() -> int:
     )
     parser.add_argument("--out", default=None, help="JSON to write (default: print the summary only)")
     args = parser.parse_args()
+    if args.table:
+        print(markdown_table(args.table))
+        return 0
+    if not args.agents:
+        parser.error("give agent files, or --table")
     results = []
     settings = [(h, a, u) for u in args.unstick for a in args.approach for h in args.hops]
     for hops, approach, unstick in settings:
