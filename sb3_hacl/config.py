@@ -335,15 +335,11 @@ PRESETS["minigrid"] = PRESETS["maze15"].replace(max_macros=512, max_targets=192)
 for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
     PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
 #: The planner with the explorers' count bonus (``explore_bonus``, paid to HC-explore and to the
-#: wanderers before any reward): for curricula that stall behind doors (MiniGrid's MultiRoom; chosen
-#: on MiniGrid tuning seeds 100-102, docs/results/tuning/minigrid-budget.jsonl)
+#: wanderers before any reward): for curricula that stall behind doors. beta = 0.1 was chosen on
+#: MultiRoom-N4-S5's tuning seeds 100 and 101 (docs/results/tuning/minigrid-budget.jsonl); on the
+#: mazes it is untuned
 for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
     PRESETS[f"{_maze}-explore"] = PRESETS[f"{_maze}-plan"].replace(explore_bonus=0.1)
-#: For an agent that is to go anywhere afterwards (``HierarchicalPolicy.predict(..., goal=)``): the
-#: planner, and HC-explore practising every target once the reward is found (docs/reuse.md; chosen
-#: on Maze15's tuning seeds 100-102)
-for _maze in ("maze15", "maze20"):
-    PRESETS[f"{_maze}-map"] = PRESETS[f"{_maze}-plan"].replace(target_sampling="count-after-reward")
 
 # PointMaze (not in the paper; untuned): the planner on one-cell macro-states, with options long
 # enough for a ball that needs about 40 steps per cell (sb3_hacl.envs.pointmaze)
