@@ -80,6 +80,68 @@ def evaluate_agent(
     }
 
 
+def evaluate_goal(
+    policy: HierarchicalPolicy,
+    env_id: Union[str, Callable[[], gym.Env]],
+    goal: Any,
+    episodes: int,
+    deterministic: bool = True,
+    seed: int = 0,
+    env_kwargs: Optional[dict[str, Any]] = None,
+) -> dict[str, Any]:
+    """
+    Go anywhere: ``episodes`` episodes from the task's start, the policy heading for ``goal``
+    (:meth:`HierarchicalPolicy.predict` with ``goal=``). An episode succeeds when the agent gets
+    within ``delta / 2`` of ``goal`` (on a grid with ``delta = sqrt 2``: its very cell), and stops
+    there; otherwise it runs to the task's own end.
+
+    :param goal: a position of the graph's dimension
+    :param seed: seed of the first reset, and of torch's generator (an unstuck option samples)
+    :return: ``episodes``, ``success_rate``, ``mean_steps`` (of the successes; NaN without one),
+        ``goal``, and the nearest macro-state's ``macro_position`` and ``macro_distance``
+    """
+    import torch
+
+    graph = policy.learner.graph
+    dim = int(graph.position_dim or 0)
+    point = np.asarray(goal, dtype=float).reshape(-1)
+    if point.shape != (dim,) or not np.all(np.isfinite(point)):
+        raise ValueError(f"goal must be a finite position of dimension {dim} (the agent's graph), got {goal!r}")
+    check_int("episodes", episodes, minimum=1)
+    task = make_task_env(env_id, **(env_kwargs or {})) if isinstance(env_id, str) else env_id()
+    env = make_eval_env(task, monitor=False)
+    radius = policy.config.delta / 2
+    torch.manual_seed(seed)
+    steps_to_goal: list[int] = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        state, steps, done = None, 0, False
+        while not done:
+            offset = np.asarray(obs["agent_position"], dtype=float) - point
+            if float(offset @ offset) <= radius**2:
+                steps_to_goal.append(steps)
+                break
+            action, state = policy.predict(obs, state, deterministic=deterministic, goal=point)
+            obs, _, terminated, truncated, _ = env.step(action)
+            steps += 1
+            done = terminated or truncated
+        else:
+            offset = np.asarray(obs["agent_position"], dtype=float) - point
+            if float(offset @ offset) <= radius**2:
+                steps_to_goal.append(steps)
+    env.close()
+    macro = int(graph.nearest(point[None])[0][0])
+    macro_position = graph.position_of(macro)
+    return {
+        "episodes": episodes,
+        "goal": point.tolist(),
+        "success_rate": len(steps_to_goal) / episodes,
+        "mean_steps": float(np.mean(steps_to_goal)) if steps_to_goal else float("nan"),
+        "macro_position": macro_position.tolist(),
+        "macro_distance": float(np.linalg.norm(macro_position - point)),
+    }
+
+
 class SolveChecks(BaseCallback):
     """
     Every ``check_freq`` timesteps (``model.num_timesteps``, over all envs): is the greedy policy

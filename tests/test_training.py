@@ -250,3 +250,22 @@ def test_solved_callback_checks_the_policy_in_either_layout(layout):
     assert len(solved.checks) == 3  # at 400, 800 and 1200 executor steps (2 envs)
     assert all(isinstance(optimal, bool) for _, optimal in solved.checks)
     agent.close()
+
+
+@pytest.mark.skipif(not SOLVED_MAZE15.exists(), reason="the committed Maze15 agent is not present")
+def test_evaluate_goal_reports_reaching_a_position_and_refuses_a_wrong_one(capsys):
+    from sb3_hacl.evaluation import evaluate_goal
+
+    policy = HierarchicalPolicy.load(SOLVED_MAZE15)
+    at_start = evaluate_goal(policy, "HACL/Maze15-v0", [1.0, 1.0], episodes=2)
+    assert at_start["success_rate"] == 1.0 and at_start["mean_steps"] == 0.0  # the start: there at once
+    nowhere = evaluate_goal(policy, "HACL/Maze15-v0", [0.0, 0.0], episodes=1)  # a wall cell: never reached
+    assert nowhere["success_rate"] == 0.0 and nowhere["macro_distance"] > 0
+    with pytest.raises(ValueError, match="goal must be a finite position of dimension 2"):
+        evaluate_goal(policy, "HACL/Maze15-v0", [1.0, 1.0, 1.0], episodes=1)
+    capsys.readouterr()
+    assert main(["evaluate", str(SOLVED_MAZE15), "--goal", "1,1", "--episodes", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "goal (1.0, 1.0)" in printed and "reached in 1.00 of them, in 0.0 steps" in printed
+    with pytest.raises(SystemExit):
+        main(["evaluate", str(SOLVED_MAZE15), "--goal", "1,x"])

@@ -68,6 +68,17 @@ def _seed(text: str) -> int:
 _non_negative_int = _int_at_least(0)
 
 
+def _position(text: str) -> list[float]:
+    """``X,Y[,...]``: a position, finite numbers separated by commas."""
+    try:
+        values = [float(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a position X,Y (numbers separated by commas), got {text!r}") from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"a position must be finite, got {text!r}")
+    return values
+
+
 def _param(text: str) -> tuple[str, Any]:
     """``NAME=VALUE``: the value as JSON where it parses (numbers, true/false), else the string."""
     name, sep, raw = text.partition("=")
@@ -255,6 +266,14 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of acting greedily")
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default: 0)")
     evaluate.add_argument("--trust", action="store_true", help=TRUST_HELP)
+    evaluate.add_argument(
+        "--goal",
+        type=_position,
+        default=None,
+        metavar="X,Y",
+        help="go anywhere: head for this position over the agent's state graph instead of the task's goal, "
+        "and report how often the agent gets there (within delta / 2)",
+    )
 
     plot = commands.add_parser(
         "plot",

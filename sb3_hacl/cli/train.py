@@ -18,7 +18,7 @@ from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_ru
 from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
 from sb3_hacl.envs.user_wrappers import WrappedTask, parse_wrapper, resolve_wrappers
-from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, is_solved
+from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, evaluate_goal, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write, atomic_write_text
 from sb3_hacl.plotting import plot_state_graph
@@ -266,6 +266,17 @@ def evaluate_command(args: argparse.Namespace) -> int:
     env_kwargs = policy.metadata.get("env_kwargs") if args.env is None else None
     wrappers = resolve_wrappers(policy.metadata.get("env_wrappers") or [], trust=args.trust, path=args.path)
     make_task = WrappedTask(env_id, env_kwargs or {}, wrappers)
+    if args.goal is not None:
+        try:
+            reached = evaluate_goal(policy, make_task, args.goal, args.episodes, not args.stochastic, args.seed)
+        except ValueError as error:
+            raise SystemExit(f"sb3-hacl evaluate --goal: {error}") from None
+        print(
+            f"{env_id}: goal {tuple(reached['goal'])} (nearest macro-state {tuple(reached['macro_position'])}, "
+            f"{reached['macro_distance']:.2f} away), {args.episodes} episodes, reached in {reached['success_rate']:.2f} "
+            f"of them, in {reached['mean_steps']:.1f} steps on average"
+        )
+        return 0
     result = evaluate_agent(policy, make_task, args.episodes, deterministic=not args.stochastic, seed=args.seed)
     optimal = is_solved(policy, make_task())
     print(
