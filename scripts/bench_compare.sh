@@ -22,7 +22,7 @@ ROBUSTNESS=$("$VENV/bin/python" -c "from sb3_hacl.bench.tasks import TASKS; prin
 "$VENV/bin/sb3-hacl" bench run --out docs/results/bench-resolution --max-parallel "${MAX_PARALLEL:-2}" \
     --tasks maze15 --methods hacl-plan ppo-count --seeds "${SEEDS[@]}" --budget 2000000 --check-freq 3000
 # MiniGrid on fixed layouts, 3 seeds, 2M frames
-"${BENCH[@]}" --tasks fourrooms multiroom4 --methods hacl-plan ppo-count ppo --seeds 0 1 2 --budget 2000000
+"${BENCH[@]}" --tasks fourrooms multiroom4 --methods hacl-explore hacl-plan ppo-count ppo --seeds 0 1 2 --budget 2000000
 # continuous actions: PointMaze Medium (3 seeds) and PointMaze15, 500k frames, checks every 25,000 steps
 "${BENCH[@]}" --tasks pointmaze-medium --methods hacl-sac sac-her sac sac-count --seeds 0 1 2 --budget 500000 --check-freq 25000
 "${BENCH[@]}" --tasks pointmaze15 --methods hacl-sac sac-her sac sac-count --seeds 0 1 2 --budget 500000 --check-freq 25000
