@@ -116,19 +116,17 @@ def evaluate_goal(
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
         state, steps, done = None, 0, False
-        while not done:
+        while True:
             offset = np.asarray(obs["agent_position"], dtype=float) - point
             if float(offset @ offset) <= radius**2:
                 steps_to_goal.append(steps)
+                break
+            if done:
                 break
             action, state = policy.predict(obs, state, deterministic=deterministic, goal=point)
             obs, _, terminated, truncated, _ = env.step(action)
             steps += 1
             done = terminated or truncated
-        else:
-            offset = np.asarray(obs["agent_position"], dtype=float) - point
-            if float(offset @ offset) <= radius**2:
-                steps_to_goal.append(steps)
     env.close()
     macro = int(graph.nearest(point[None])[0][0])
     macro_position = graph.position_of(macro)

@@ -259,7 +259,7 @@ class HACL:
         ]
         envs: VecEnv = SubprocVecEnv(factories) if self.vec_env == "subproc" else DummyVecEnv(factories)
         envs.seed(seed)
-        if config.explore_bonus > 0:  # the explorers' count bonus: counts of every env, paid to HC-explore's
+        if config.explore_bonus > 0:  # the explorers' count bonus: every env's visits counted, the explorers' steps paid
             envs = VecCountBonus(envs, config.explore_bonus, config.explore_bonus_cell, paid_key=EXPLORE_STEP_KEY)
         return envs
 

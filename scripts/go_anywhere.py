@@ -129,20 +129,11 @@ def main() -> int:
     parser.add_argument(
         "--hops", nargs="+", default=["target"], choices=["target", "macro"], help="HierarchicalPolicy.goal_hops"
     )
-    parser.add_argument(
-        "--approach",
-        nargs="+",
-        default=["on"],
-        choices=["on", "off"],
-        help="HierarchicalPolicy.goal_approach: aim the last option at the goal point (on) or stop at its macro-state",
-    )
-    parser.add_argument(
-        "--unstick",
-        nargs="+",
-        default=["on"],
-        choices=["on", "off"],
-        help="HierarchicalPolicy.unstick_steps: sample the executor in a long greedy option (on) or never (off)",
-    )
+    for flag, what in (
+        ("--approach", "HierarchicalPolicy.goal_approach: aim the last option at the goal point (on), or not (off)"),
+        ("--unstick", "HierarchicalPolicy.unstick_steps: sample the executor in a long greedy option (on) or never (off)"),
+    ):
+        parser.add_argument(flag, nargs="+", default=["on"], choices=["on", "off"], help=what)
     parser.add_argument("--out", default=None, help="JSON to write (default: print the summary only)")
     args = parser.parse_args()
     if args.table:

@@ -50,8 +50,8 @@ class VecCountBonus(VecEnvWrapper):
     :param beta: bonus scale (``beta``), > 0
     :param cell_size: side of a cell in position units, > 0 (1 on the grid mazes: one cell each)
     :param paid_key: pay the bonus only on the steps whose ``info[paid_key]`` is true (every step
-        is still counted); ``None``: every step is paid. HACL's ``explore_bonus`` pays its
-        HC-explore envs only this way.
+        is still counted); ``None``: every step is paid. HACL's ``explore_bonus`` pays only its
+        explorers' steps this way.
     """
 
     def __init__(self, venv: VecEnv, beta: float = 0.1, cell_size: float = 1.0, paid_key: Optional[str] = None) -> None:

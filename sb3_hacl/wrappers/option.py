@@ -22,7 +22,7 @@ from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
 
 REPORT_KEY = "hacl"
-#: ``info`` key of "this step is an HC-explore env's" (with ``config.explore_bonus``: its count bonus is paid)
+#: ``info`` key of "this step is an explorer's" (with ``config.explore_bonus``: its count bonus is paid)
 EXPLORE_STEP_KEY = "hacl_explore"
 ROLES = (EXPLORE, EXPLOIT)
 
