@@ -125,6 +125,27 @@ def test_the_bench_sac_her_waits_for_every_env_to_finish_an_episode():
         run.close()
 
 
+def test_the_bench_tqc_methods_build_tqc_with_her_as_sac_her_and_as_hacl_executor(tmp_path):
+    from sb3_contrib import TQC
+
+    from sb3_hacl.bench.cells import Cell, make_run
+    from sb3_hacl.bench.methods import make_baseline_run
+
+    run = make_baseline_run("tqc-her", "HACL/PointMazeMedium-v0", n_envs=2, seed=0, params={})
+    try:
+        assert isinstance(run.model, TQC) and type(run.model.replay_buffer).__name__ == "HerReplayBuffer"
+        assert run.model.learning_starts == 2 * 600 + 2  # every env ends an episode first, as sac-her's
+    finally:
+        run.close()
+    env = gym.make("HACL/PointMazeMedium-v0")
+    hacl = make_run(Cell("pointmaze-medium", "hacl-tqc", 0, 1000), str(tmp_path), env)
+    try:
+        assert isinstance(hacl.agent.model, TQC)
+    finally:
+        hacl.close()
+        env.close()
+
+
 def test_a_flat_continuous_policy_acts_with_arrays_and_its_check_records_success():
     from sb3_hacl.bench.methods import as_env_action, check_point, make_flat_run
     from sb3_hacl.envs.pointmaze import SuccessResult

@@ -26,7 +26,7 @@ from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
 
-#: method -> what it runs; HACL methods use PPO as the executor, but ``hacl-sac`` (SAC, continuous tasks)
+#: method -> what it runs; HACL methods use PPO as the executor, but those of :data:`CONTINUOUS_EXECUTORS`
 HACL_METHODS = (
     "hacl",
     "hacl-paper",
@@ -41,6 +41,7 @@ HACL_METHODS = (
     "hacl-warm-graph",
     "hacl-sac",
     "hacl-sac-her",
+    "hacl-tqc",
 )
 #: the methods on the graph-planner preset (the warm starts' variants of hacl-plan)
 PLANNER_METHODS = ("hacl-plan", "hacl-warm", "hacl-warm-map", "hacl-warm-graph")
@@ -53,13 +54,14 @@ CELL_FORMAT = "sb3-hacl/bench-cell"
 RULES = ("first-optimal", "stays-solved")
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
 REPRODUCTION_METHODS = (
-    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-explore", "hacl-sac", "hacl-sac-her")),
+    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-explore", "hacl-sac", "hacl-sac-her", "hacl-tqc")),
     "ppo",
     "a2c",
     "dqn",
 )
-#: HACL with SAC as the executor, and with SAC relabelling its subgoals through HER
-SAC_HACL_METHODS = ("hacl-sac", "hacl-sac-her")
+#: HACL's methods for continuous actions -> their executor: SAC, SAC relabelling its subgoals
+#: through HER, and sb3-contrib's TQC (every one with ``EXECUTOR_DEFAULTS``' continuous settings)
+CONTINUOUS_EXECUTORS = {"hacl-sac": "sac", "hacl-sac-her": "sac", "hacl-tqc": "tqc"}
 
 
 def native_rule(method: str) -> str:
@@ -278,7 +280,7 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
     if cell.method in HACL_METHODS:
         config = _hacl_config(cell, out)
         source = warm_source(cell, config) if cell.method.startswith("hacl-warm") else None
-        algo = "sac" if cell.method in SAC_HACL_METHODS else "ppo"
+        algo = CONTINUOUS_EXECUTORS.get(cell.method, "ppo")
         algo_kwargs = _her_executor() if cell.method == "hacl-sac-her" else None
         agent = HACL(
             env_id,

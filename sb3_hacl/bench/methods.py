@@ -21,6 +21,8 @@ On the continuous PointMaze tasks (all with ``EXECUTOR_DEFAULTS["sac"]``, HACL's
 settings, and SB3's ``MultiInputPolicy`` on the task's goal-env observation):
 
 - ``sac-her``: SAC with ``HerReplayBuffer`` on the task's own ``achieved_goal``/``desired_goal``;
+- ``tqc-her``: the same with sb3-contrib's TQC in SAC's place (``EXECUTOR_DEFAULTS["tqc"]``, the
+  same settings), the strongest off-the-shelf goal-conditioned agent for these mazes;
 - ``sac-count``: SAC with the count bonus over cells of the ball's ``(x, y)``.
 """
 
@@ -48,6 +50,7 @@ BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
     "dqn-her": {"n_sampled_goal": 4},
     "rppo-count": {"beta": 0.1, "cell_size": 1.0, "lstm_hidden_size": 32},
     "sac-her": {"n_sampled_goal": 4},
+    "tqc-her": {"n_sampled_goal": 4},
     "sac-count": {"beta": 0.1, "cell_size": 1.0},
 }
 BASELINE_METHODS = tuple(BASELINE_DEFAULTS)
@@ -259,14 +262,29 @@ def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], e
     return RecurrentRun(RecurrentPPO("MlpLstmPolicy", venv, seed=seed, verbose=0, **kwargs))
 
 
-def _sac_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+def _off_policy_her(
+    algo: str, env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]
+) -> MethodRun:
+    """``algo`` (``sac`` or ``tqc``) with ``HerReplayBuffer`` on the task's own goals."""
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
-    kwargs = dict(EXECUTOR_DEFAULTS["sac"])
+    kwargs = dict(EXECUTOR_DEFAULTS[algo])
     # HER samples only from finished episodes: the random start lasts until every env has ended one
     limit = venv.get_attr("spec")[0].max_episode_steps
     kwargs["learning_starts"] = max(kwargs["learning_starts"], n_envs * (limit or 0) + n_envs)
     her = her_replay_kwargs(settings["n_sampled_goal"])
+    if algo == "tqc":
+        from sb3_contrib import TQC
+
+        return MethodRun(TQC("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **kwargs))
     return MethodRun(SAC("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **kwargs))
+
+
+def _sac_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+    return _off_policy_her("sac", env_id, n_envs, seed, settings, env_kwargs)
+
+
+def _tqc_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
+    return _off_policy_her("tqc", env_id, n_envs, seed, settings, env_kwargs)
 
 
 def _sac_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
@@ -282,6 +300,7 @@ _BUILDERS: dict[str, Callable[[str, int, int, dict[str, Any], dict[str, Any]], M
     "dqn-her": _dqn_her,
     "rppo-count": _rppo_count,
     "sac-her": _sac_her,
+    "tqc-her": _tqc_her,
     "sac-count": _sac_count,
 }
 

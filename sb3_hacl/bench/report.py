@@ -52,8 +52,10 @@ METHOD_LABELS = {
     "rppo-count": "RecurrentPPO + count bonus",
     "hacl-sac": "HACL + SAC",
     "hacl-sac-her": "HACL + SAC, HER over its subgoals",
+    "hacl-tqc": "HACL + TQC",
     "sac": "SAC",
     "sac-her": "SAC + HER",
+    "tqc-her": "TQC + HER",
     "sac-count": "SAC + count bonus",
 }
 

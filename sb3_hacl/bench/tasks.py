@@ -112,12 +112,14 @@ METHOD_FAMILIES: dict[str, tuple[str, ...]] = {
     "rppo-count": ("chain",),
     "hacl-sac": ("pointmaze",),
     "hacl-sac-her": ("pointmaze",),
+    "hacl-tqc": ("pointmaze",),
     "sac": ("pointmaze",),
     "sac-her": ("pointmaze",),
+    "tqc-her": ("pointmaze",),
     "sac-count": ("pointmaze",),
 }
 #: the methods a continuous-action task runs (the others are built for discrete actions)
-CONTINUOUS_METHODS = ("hacl-sac", "hacl-sac-her", "sac", "sac-her", "sac-count")
+CONTINUOUS_METHODS = ("hacl-sac", "hacl-sac-her", "hacl-tqc", "sac", "sac-her", "tqc-her", "sac-count")
 #: methods that need the paper's preset of the task
 PAPER_METHODS = ("hacl-paper",)
 
