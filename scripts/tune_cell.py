@@ -16,6 +16,7 @@ import os
 
 from sb3_hacl.bench.cells import Cell, run_cell
 from sb3_hacl.config import PRESETS
+from sb3_hacl.hacl import EXECUTOR_DEFAULTS
 
 
 def main() -> None:
@@ -25,6 +26,12 @@ def main() -> None:
     parser.add_argument("--task", default="pointmaze15")
     parser.add_argument("--override", action="append", default=[], help="preset field=JSON value")
     parser.add_argument("--preset", default="pointmaze", help="the preset the overrides change (the one the method uses)")
+    parser.add_argument(
+        "--executor",
+        action="append",
+        default=[],
+        help="ALGO:field=JSON over EXECUTOR_DEFAULTS[ALGO], e.g. sac:gradient_steps=8 (HACL and the baselines alike)",
+    )
     parser.add_argument("--seed", type=int, default=100)
     parser.add_argument("--budget", type=int, default=500_000)
     parser.add_argument("--check-freq", type=int, default=25_000)
@@ -38,6 +45,14 @@ def main() -> None:
         overrides[name] = json.loads(value)
     if overrides:
         PRESETS[args.preset] = PRESETS[args.preset].replace(**overrides)
+    executor: dict[str, dict[str, object]] = {}
+    for item in args.executor:
+        algo, _, setting = item.partition(":")
+        name, _, value = setting.partition("=")
+        if algo not in EXECUTOR_DEFAULTS or not name or not value:
+            raise SystemExit(f"--executor {item!r}: expected ALGO:field=value with ALGO in {sorted(EXECUTOR_DEFAULTS)}")
+        executor.setdefault(algo, {})[name] = json.loads(value)
+        EXECUTOR_DEFAULTS[algo][name] = json.loads(value)
     out = os.path.join(args.out, args.variant)
     result = run_cell(Cell(args.task, args.method, args.seed, args.budget, check_freq=args.check_freq), out)
     summary = {
@@ -47,6 +62,7 @@ def main() -> None:
         "seed": args.seed,
         "preset": args.preset,
         "overrides": overrides,
+        **({"executor": executor} if executor else {}),
         "budget": args.budget,
         "frames_to_solve": result["frames_to_solve"],
         "first_optimal": result["first_optimal"],
