@@ -51,8 +51,11 @@ def main() -> None:
         name, _, value = setting.partition("=")
         if algo not in EXECUTOR_DEFAULTS or not name or not value:
             raise SystemExit(f"--executor {item!r}: expected ALGO:field=value with ALGO in {sorted(EXECUTOR_DEFAULTS)}")
-        executor.setdefault(algo, {})[name] = json.loads(value)
-        EXECUTOR_DEFAULTS[algo][name] = json.loads(value)
+        try:
+            parsed = json.loads(value)
+        except json.JSONDecodeError as error:
+            raise SystemExit(f"--executor {item!r}: the value {value!r} is not JSON ({error})") from None
+        executor.setdefault(algo, {})[name] = EXECUTOR_DEFAULTS[algo][name] = parsed
     out = os.path.join(args.out, args.variant)
     result = run_cell(Cell(args.task, args.method, args.seed, args.budget, check_freq=args.check_freq), out)
     summary = {
