@@ -52,16 +52,16 @@ METHODS = HACL_METHODS + FLAT_METHODS + BASELINE_METHODS
 CELL_FORMAT = "sb3-hacl/bench-cell"
 #: how a run counts as solved (see :class:`SolveChecks`); the committed reproduction grid used the first
 RULES = ("first-optimal", "stays-solved")
+#: HACL's methods for continuous actions -> their executor: SAC, SAC relabelling its subgoals
+#: through HER, and sb3-contrib's TQC (every one with ``EXECUTOR_DEFAULTS``' continuous settings)
+CONTINUOUS_EXECUTORS = {"hacl-sac": "sac", "hacl-sac-her": "sac", "hacl-tqc": "tqc"}
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
 REPRODUCTION_METHODS = (
-    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-explore", "hacl-sac", "hacl-sac-her", "hacl-tqc")),
+    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-explore", *CONTINUOUS_EXECUTORS)),
     "ppo",
     "a2c",
     "dqn",
 )
-#: HACL's methods for continuous actions -> their executor: SAC, SAC relabelling its subgoals
-#: through HER, and sb3-contrib's TQC (every one with ``EXECUTOR_DEFAULTS``' continuous settings)
-CONTINUOUS_EXECUTORS = {"hacl-sac": "sac", "hacl-sac-her": "sac", "hacl-tqc": "tqc"}
 
 
 def native_rule(method: str) -> str:

@@ -263,28 +263,26 @@ def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], e
 
 
 def _off_policy_her(
-    algo: str, env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]
+    algo_class: Any, env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]
 ) -> MethodRun:
-    """``algo`` (``sac`` or ``tqc``) with ``HerReplayBuffer`` on the task's own goals."""
+    """SAC or TQC (``algo_class``) with ``HerReplayBuffer`` on the task's own goals."""
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
-    kwargs = dict(EXECUTOR_DEFAULTS[algo])
+    kwargs = dict(EXECUTOR_DEFAULTS[algo_class.__name__.lower()])
     # HER samples only from finished episodes: the random start lasts until every env has ended one
     limit = venv.get_attr("spec")[0].max_episode_steps
     kwargs["learning_starts"] = max(kwargs["learning_starts"], n_envs * (limit or 0) + n_envs)
     her = her_replay_kwargs(settings["n_sampled_goal"])
-    if algo == "tqc":
-        from sb3_contrib import TQC
-
-        return MethodRun(TQC("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **kwargs))
-    return MethodRun(SAC("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **kwargs))
+    return MethodRun(algo_class("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **kwargs))
 
 
 def _sac_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
-    return _off_policy_her("sac", env_id, n_envs, seed, settings, env_kwargs)
+    return _off_policy_her(SAC, env_id, n_envs, seed, settings, env_kwargs)
 
 
 def _tqc_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
-    return _off_policy_her("tqc", env_id, n_envs, seed, settings, env_kwargs)
+    from sb3_contrib import TQC
+
+    return _off_policy_her(TQC, env_id, n_envs, seed, settings, env_kwargs)
 
 
 def _sac_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
