@@ -4,16 +4,25 @@ The benchmark grid: (task x method x seed) cells, resumable, run as Ray tasks or
 Ray is the engine when it is installed: a local Ray started in this process by default, or an
 existing cluster with ``address``. ``max_parallel`` caps how many cells run at once. Without
 Ray (or with ``use_ray=False``) the cells run one after another in this process.
+
+A local Ray started here runs its workers at the normal priority (niceness 0), like the cells run
+in-process. Ray's own default is niceness 15: beside any other job on the machine its workers then
+starve (importing torch took 42 s instead of 2 s beside two benchmark runs on 2 cores). Set
+``RAY_worker_niceness`` yourself to choose another value; a cluster you started keeps its own.
 """
 
 from __future__ import annotations
 
 import itertools
+import os
 from collections.abc import Callable, Sequence
 from typing import Any, Optional
 
 from sb3_hacl.bench.cells import FLAT_METHODS, Cell, load_cell_result, nocl_source, run_cell
 from sb3_hacl.bench.tasks import task_supports
+
+# Ray's own spelling: the raylet that ray.init starts reads its workers' niceness from it
+RAY_NICENESS = "RAY_worker_niceness"
 
 
 def make_cells(
@@ -117,8 +126,7 @@ def _run_ray(
         raise ValueError("use_ray=True needs Ray: install the bench extra (pip install 'sb3-hacl[bench]')") from None
     started_here = not ray.is_initialized()
     if started_here:
-        # "local": a new Ray in this process, even if an earlier `ray start` left its address behind
-        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+        start_ray(address)
     try:
         limit = max_parallel or max(1, int(ray.cluster_resources().get("CPU", 1)))
         remote_run = ray.remote(num_cpus=1, max_retries=0)(run_cell)
@@ -144,6 +152,28 @@ def _run_ray(
     finally:
         if started_here:
             ray.shutdown()
+
+
+def start_ray(address: Optional[str] = None) -> None:
+    """
+    Start a local Ray in this process, or connect to a cluster.
+
+    :param address: an existing cluster's address; ``None``: a new local Ray, even if an earlier
+        ``ray start`` left its address behind, whose workers run at niceness 0 unless
+        ``RAY_worker_niceness`` is set
+    """
+    import ray
+
+    if address:
+        ray.init(address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+        return
+    before = os.environ.get(RAY_NICENESS)
+    os.environ.setdefault(RAY_NICENESS, "0")
+    try:
+        ray.init(address="local", include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+    finally:
+        if before is None:
+            del os.environ[RAY_NICENESS]
 
 
 def _failure(cell: Cell, error: BaseException) -> dict[str, Any]:
