@@ -72,16 +72,16 @@ def test_grid_runs_as_ray_tasks_on_a_local_ray(tmp_path):
 def test_a_local_ray_runs_its_workers_at_normal_priority(monkeypatch):
     # Ray's default niceness (15) starves the cells beside any other job on the machine
     ray = pytest.importorskip("ray")
-    from sb3_hacl.bench.grid import start_ray
+    from sb3_hacl.bench.grid import RAY_NICENESS, start_ray
 
     def niceness():  # local, so that Ray ships it by value (workers cannot import this file)
         return os.nice(0)
 
-    monkeypatch.delenv("RAY_worker_niceness", raising=False)
+    monkeypatch.delenv(RAY_NICENESS, raising=False)
     start_ray()
     try:
         assert ray.get(ray.remote(num_cpus=1)(niceness).remote()) == 0
-        assert "RAY_worker_niceness" not in os.environ  # not left behind for later Rays
+        assert RAY_NICENESS not in os.environ  # not left behind for later Rays
     finally:
         ray.shutdown()
 

@@ -164,16 +164,14 @@ def start_ray(address: Optional[str] = None) -> None:
     """
     import ray
 
-    if address:
-        ray.init(address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
-        return
     before = os.environ.get(RAY_NICENESS)
-    os.environ.setdefault(RAY_NICENESS, "0")
+    if not address:
+        os.environ.setdefault(RAY_NICENESS, "0")
     try:
-        ray.init(address="local", include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
+        ray.init(address=address or "local", include_dashboard=False, log_to_driver=False, ignore_reinit_error=True)
     finally:
         if before is None:
-            del os.environ[RAY_NICENESS]
+            os.environ.pop(RAY_NICENESS, None)
 
 
 def _failure(cell: Cell, error: BaseException) -> dict[str, Any]:
