@@ -9,7 +9,7 @@ pytest.importorskip("ale_py")
 pytest.importorskip("cv2")
 
 from sb3_hacl.bench import montezuma as bench
-from sb3_hacl.envs.montezuma import KEYPOINTS
+from sb3_hacl.envs.montezuma import KEYPOINTS, MONTEZUMA_ROOMS
 
 
 def test_runs_write_their_curves_and_the_report_reads_them(tmp_path):
@@ -48,6 +48,11 @@ def test_hacl_run_counts_its_graph_seeding(tmp_path):
     assert result["n_macros"] > 1 and result["curve"][-1]["n_macros"] == result["n_macros"]
     last = result["curve"][-1]
     assert last["stage"] == result["stage"] and isinstance(last["tallies"], dict)  # per-target attempts, reached
+    # what the study names targets by: every macro-state's (room, x, y), and the stages
+    assert len(result["macro_positions"]) == result["n_macros"]
+    assert all(len(place) == 3 and place[0] in MONTEZUMA_ROOMS for place in result["macro_positions"])
+    assert len(result["targets"]) == result["n_targets"] and result["history"][0]["reason"] == "initial"
+    assert set(result["history"][0]["added"]) <= set(result["targets"])
 
 
 def test_bad_arguments_name_the_parameter(tmp_path):

@@ -5,6 +5,7 @@ the paper's Fig. 5 over training, as one JSON per run.
 
     python -m sb3_hacl.bench.montezuma run --method hacl --seed 0 --frames 1000000 --out DIR
     python -m sb3_hacl.bench.montezuma report DIR --img docs/img
+    python -m sb3_hacl.bench.montezuma study DIR/hacl/seed0.json --img study.png
 
 Frames are agent steps (one ``env.step`` of ``ALE/MontezumaRevenge-v5``, i.e. 4 emulator frames);
 every one is counted, HACL's graph seeding and RND's warm-up included, and no method takes hidden
@@ -55,6 +56,7 @@ from sb3_hacl.envs.montezuma import (
     LifeLossEndsEpisode,
     MontezumaKeyPoints,
     executor_view,
+    global_to_room,
     montezuma_position_with_key,
 )
 from sb3_hacl.exploration import RNDCallback, VecCountBonus
@@ -342,6 +344,13 @@ class MontezumaRun:
             "n_macros": learner.graph.n_macros,
             "n_targets": len(learner.targets),
             "stage": learner.targets.stage,
+            # what the study (``study``) names the targets by, (room, x, y), and when each joined the set
+            "macro_positions": [_room_xy(position) for position in learner.graph.positions],
+            "targets": list(learner.targets.targets),
+            "history": [
+                {"stage": r.stage, "frames": r.frames, "reason": r.reason, "added": list(r.added)}
+                for r in learner.targets.history
+            ],
         }
 
     def close(self) -> None:
@@ -349,6 +358,12 @@ class MontezumaRun:
             self.agent.close()
         else:
             self.model.get_env().close()
+
+
+def _room_xy(position: np.ndarray) -> list[float]:
+    """A macro-state's ``(room, x, y)`` (its global position where it maps to no room)."""
+    place = global_to_room(position)
+    return [round(float(v), 2) for v in (position if place is None else place)]
 
 
 def save_checkpoint(
@@ -646,6 +661,24 @@ def report_markdown(runs: Sequence[dict[str, Any]], image: str) -> str:
     return "\n".join(text) + "\n"
 
 
+def _study(path: str, image: Optional[str], min_attempts: int) -> int:
+    from sb3_hacl.bench.study import plot_study, study_markdown
+
+    if min_attempts < 1:
+        raise SystemExit(f"--min-attempts must be at least 1, got {min_attempts}")
+    try:
+        with open(path) as stream:
+            run = json.load(stream)
+        text = study_markdown(run, min_attempts)
+    except (OSError, json.JSONDecodeError, KeyError, ValueError) as error:
+        raise SystemExit(f"study: cannot read {path}: {error}") from None
+    print(text, end="")
+    if image:
+        plot_study(run, image, min_attempts)
+        print(f"wrote {image}")
+    return 0
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     from sb3_hacl.cli import _param
 
@@ -676,7 +709,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     report = commands.add_parser("report", help="plot and markdown table of the finished runs")
     report.add_argument("dir")
     report.add_argument("--img", default="docs/img")
+    study = commands.add_parser("study", help="HACL's success per target over a finished run (markdown; --img: a heat map)")
+    study.add_argument("run", help="a HACL run's JSON")
+    study.add_argument("--img", default=None, help="where to write the heat map (PNG)")
+    study.add_argument("--min-attempts", type=int, default=5, help="the fewest attempts for a window's rate")
     args = parser.parse_args(argv)
+    if args.command == "study":
+        return _study(args.run, args.img, args.min_attempts)
     if args.command == "run":
         if os.path.exists(run_path(args.out, args.method, args.seed)):
             print(f"{run_path(args.out, args.method, args.seed)} exists: skipped")
