@@ -3,6 +3,7 @@
 import json
 import os
 
+import numpy as np
 import pytest
 
 pytest.importorskip("ale_py")
@@ -48,7 +49,7 @@ def test_hacl_run_counts_its_graph_seeding(tmp_path):
     assert result["n_macros"] > 1 and result["curve"][-1]["n_macros"] == result["n_macros"]
     last = result["curve"][-1]
     assert last["stage"] == result["stage"] and isinstance(last["tallies"], dict)  # per-target attempts, reached
-    # what the study names targets by: every macro-state's (room, x, y), and the stages
+    # what the study names targets by: every macro-state's (room, x, y) (no key bit by default), and the stages
     assert len(result["macro_positions"]) == result["n_macros"]
     assert all(len(place) == 3 and place[0] in MONTEZUMA_ROOMS for place in result["macro_positions"])
     assert len(result["targets"]) == result["n_targets"] and result["history"][0]["reason"] == "initial"
@@ -148,3 +149,39 @@ def test_the_spread_over_seeds_is_taken_on_a_common_grid():
     assert list(grid) == [0.0, 50.0, 100.0]  # up to the shortest run's end
     assert list(low) == [0.0, 0.0, 0.0] and list(high) == [0.5, 0.5, 1.0] and list(median) == [0.0, 0.5, 0.5]
     assert bench.method_spread(runs, "door") is None
+
+
+def test_hacl_can_hold_the_key_in_its_macro_states(tmp_path):
+    """``key_macro_states``: 3-d positions (the key at 2 x delta), kept by a checkpoint's resume."""
+    from sb3_hacl.envs import make_task_env
+    from sb3_hacl.envs.montezuma import KEY_MACRO_COORDINATE, montezuma_global_position, montezuma_macro_position_with_key
+    from sb3_hacl.hacl import HACL
+
+    assert bench.method_params("hacl") == {"key_macro_states": False}
+    env = make_task_env(bench.ENV_ID)
+    env.reset(seed=0)
+    ale = env.unwrapped.ale
+    assert montezuma_macro_position_with_key(env)[2] == 0.0
+    ale.setRAM(65, int(ale.getRAM()[65]) | 2)  # the key in the inventory
+    assert montezuma_macro_position_with_key(env)[2] == KEY_MACRO_COORDINATE == 2 * bench.get_preset("montezuma").delta
+    env.close()
+    place = montezuma_global_position(1, 76, 148)
+    assert bench._room_xy(np.append(place, KEY_MACRO_COORDINATE)) == [1.0, 76.0, 148.0, 1.0]
+    assert bench._room_xy(np.append(place, 0.0)) == [1.0, 76.0, 148.0, 0.0] and bench._room_xy(place) == [1.0, 76.0, 148.0]
+    run = bench.MontezumaRun("hacl", 0, 2, bench.method_params("hacl", {"key_macro_states": True}))
+    assert run.agent.env.get_attr("position_dim") == [3, 3]
+    assert run.agent.env.observation_space["desired_goal"].shape == (3,)
+    assert run.agent.init_args["position_fn"] == bench.KEYED_POSITION  # a name: what a checkpoint keeps
+    run.close()
+    # the same position function through a checkpoint (two seeding lives, so that there is a graph)
+    config = bench.get_preset("montezuma").replace(seed_episodes=2)
+    agent = HACL(bench.ENV_ID, config=config, n_envs=2, vec_env="dummy", position_fn=bench.KEYED_POSITION)
+    agent.seed_graph()
+    assert agent.learner.graph.positions.shape[1] == 3
+    agent.save_checkpoint(str(tmp_path / "hacl.zip"))
+    agent.close()
+    with pytest.raises(ValueError, match="names a module to import"):  # a file's module path needs trust
+        HACL.resume(str(tmp_path / "hacl.zip"))
+    resumed = bench.MontezumaRun.restore(str(tmp_path), "hacl", 0, 2, bench.method_params("hacl", {"key_macro_states": True}))
+    assert resumed.agent.env.get_attr("position_dim") == [3, 3] and resumed.learner.graph.positions.shape[1] == 3
+    resumed.close()

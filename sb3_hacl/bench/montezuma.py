@@ -75,13 +75,18 @@ LABELS = {
     "ppo-rnd": "PPO + RND",
     "random": "random play",
 }
-#: the baselines' settings (``--param name=value`` overrides them; the sweep does):
+#: the methods' settings (``--param name=value`` overrides them; the sweep does): HACL's
+#: key-aware macro-states (:func:`~sb3_hacl.envs.montezuma.montezuma_macro_position_with_key`),
 #: ``beta`` of the bonus on clipped rewards, the cell side (the ``montezuma`` preset's delta), and
 #: RND's coefficients and warm-up (vector steps; their frames count)
 BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
+    # HACL's one setting here: macro-states that hold the key bit (issue 17's first candidate fix)
+    "hacl": {"key_macro_states": False},
     "ppo-count": {"beta": 0.01, "cell_size": get_preset("montezuma").delta},
     "ppo-rnd": {"int_coef": 1.0, "ext_coef": 2.0, "warmup_steps": 128},
 }
+#: HACL's position function with ``--param key_macro_states=true`` (a name: checkpoints resume with it)
+KEYED_POSITION = "sb3_hacl.envs.montezuma:montezuma_macro_position_with_key"
 #: games over which the key-point success rates are taken (as ``hacl/keypoint/*``)
 WINDOW = 100
 
@@ -260,10 +265,12 @@ class MontezumaRun:
         self.agent: Optional[HACL] = None
         if method == "hacl":
             # one process: two runs at a time already fill this machine's two cores
+            position = KEYED_POSITION if params.get("key_macro_states") else None
             if folder is None:
-                self.agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed)
-            else:
-                self.agent = HACL.resume(os.path.join(folder, "hacl.zip"))
+                self.agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed, position_fn=position)
+            else:  # our own module's function, named again: the checkpoint needs no trust to resume it
+                overrides: dict[str, Any] = {} if position is None else {"position_fn": position}
+                self.agent = HACL.resume(os.path.join(folder, "hacl.zip"), **overrides)
             self.model: Any = self.agent.model
             return
         env = self._env()
@@ -361,9 +368,15 @@ class MontezumaRun:
 
 
 def _room_xy(position: np.ndarray) -> list[float]:
-    """A macro-state's ``(room, x, y)`` (its global position where it maps to no room)."""
+    """
+    A macro-state's ``(room, x, y)``, and 1 or 0 for the key where its position holds the key
+    (``key_macro_states``); its global position where it maps to no room.
+    """
     place = global_to_room(position)
-    return [round(float(v), 2) for v in (position if place is None else place)]
+    if place is None:
+        return [round(float(v), 2) for v in position]
+    key = [float(position[2] > 0)] if len(position) > 2 else []
+    return [round(float(v), 2) for v in place] + key
 
 
 def save_checkpoint(

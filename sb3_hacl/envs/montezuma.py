@@ -80,14 +80,34 @@ _RESPAWN_WAIT_STEPS = 60
 KEY_COORDINATE = 100_000.0
 
 
-def montezuma_position_with_key(env: gym.Env) -> np.ndarray:
+def montezuma_position_with_key(env: gym.Env, key_coordinate: float = KEY_COORDINATE) -> np.ndarray:
     """
-    :func:`montezuma_position` and a third coordinate, :data:`KEY_COORDINATE` while the inventory
+    :func:`montezuma_position` and a third coordinate, ``key_coordinate`` while the inventory
     (``RAM[65]``) holds a key, else 0: the cells of the count-bonus baseline (room, x, y and the key).
+
+    :param key_coordinate: the third coordinate with the key (default :data:`KEY_COORDINATE`)
     """
     ram = env.unwrapped.ale.getRAM()  # type: ignore[attr-defined]
     has_key = bool(int(ram[65]) & KEY_BIT)
-    return np.append(montezuma_global_position(*montezuma_room_and_xy(ram)), KEY_COORDINATE if has_key else 0.0)
+    return np.append(montezuma_global_position(*montezuma_room_and_xy(ram)), key_coordinate if has_key else 0.0)
+
+
+#: the third coordinate of :func:`montezuma_macro_position_with_key` while Joe holds a key: twice
+#: the ``montezuma`` preset's delta (20), so that a macro-state with the key is never one without
+#: it, and small enough for the executor's relative subgoal encoding (0.4 at ``goal_scale`` 0.01,
+#: where :data:`KEY_COORDINATE` would give 1,000)
+KEY_MACRO_COORDINATE = 40.0
+
+
+def montezuma_macro_position_with_key(env: gym.Env) -> np.ndarray:
+    """
+    HACL's key-aware position on Montezuma: :func:`montezuma_position_with_key` with
+    :data:`KEY_MACRO_COORDINATE`. Its macro-states tell "at the door, key in hand" from "at the
+    door", which :func:`montezuma_position` cannot; pass it as
+    ``position_fn="sb3_hacl.envs.montezuma:montezuma_macro_position_with_key"`` (a name, so that a
+    checkpoint resumes with it).
+    """
+    return montezuma_position_with_key(env, KEY_MACRO_COORDINATE)
 
 
 def is_montezuma(env: gym.Env) -> bool:
@@ -371,6 +391,7 @@ __all__ = [
     "KEYPOINTS_KEY",
     "KEY_BIT",
     "KEY_COORDINATE",
+    "KEY_MACRO_COORDINATE",
     "MONTEZUMA",
     "MONTEZUMA_ROOMS",
     "MONTEZUMA_ROOM_PITCH",
@@ -385,6 +406,7 @@ __all__ = [
     "global_to_room",
     "is_montezuma",
     "montezuma_global_position",
+    "montezuma_macro_position_with_key",
     "montezuma_position",
     "montezuma_position_with_key",
     "montezuma_room_and_xy",
