@@ -84,18 +84,23 @@ def plot_state_graph(
                 color="red" if is_target else "dimgrey",
                 zorder=5,
             )
-    if background is None:
-        axes.autoscale()
-        axes.margins(0.05)
-        if graph.position_dim != 1:
-            axes.set_aspect("equal")
-            axes.invert_yaxis()
+    _fit_view(axes, graph, background)
     if graph.position_dim == 1:
         axes.set_yticks([])
     if title:
         axes.set_title(title, fontsize=10)
     figure.tight_layout()
     _save(figure, path)
+
+
+def _fit_view(axes: Any, graph: StateGraph, background: Optional[Background]) -> None:
+    """Without a background, frame the graph: a margin, and a maze's orientation for 2-d positions."""
+    if background is None:
+        axes.autoscale()
+        axes.margins(0.05)
+        if graph.position_dim != 1:
+            axes.set_aspect("equal")
+            axes.invert_yaxis()
 
 
 def _save(figure: Figure, path: Any) -> None:
@@ -155,12 +160,7 @@ def plot_target_success(
         figure.colorbar(scatter, ax=axes, fraction=0.046, pad=0.04, label="executor success rate at the target")
     if unrated:
         axes.scatter(points[unrated, 0], points[unrated, 1], s=80, facecolors="none", edgecolors="black", zorder=4)
-    if background is None:
-        axes.autoscale()
-        axes.margins(0.05)
-        if graph.position_dim != 1:
-            axes.set_aspect("equal")
-            axes.invert_yaxis()
+    _fit_view(axes, graph, background)
     if title:
         axes.set_title(title, fontsize=10)
     figure.tight_layout()

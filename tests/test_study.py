@@ -63,6 +63,8 @@ def test_the_markdown_and_the_heat_map(tmp_path):
     path = tmp_path / "study.png"
     plot_study(_run(), str(path))
     assert path.stat().st_size > 5_000
+    with pytest.raises(ValueError, match="no target"):
+        plot_study({"curve": [{"frames": 1, "tallies": {}}]}, str(tmp_path / "none.png"))
 
 
 def test_curves_without_cumulative_tallies_are_refused():

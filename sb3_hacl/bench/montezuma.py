@@ -683,12 +683,12 @@ def _study(path: str, image: Optional[str], min_attempts: int) -> int:
         with open(path) as stream:
             run = json.load(stream)
         text = study_markdown(run, min_attempts)
+        print(text, end="")
+        if image:
+            plot_study(run, image, min_attempts)
+            print(f"wrote {image}")
     except (OSError, json.JSONDecodeError, KeyError, ValueError) as error:
         raise SystemExit(f"study: cannot read {path}: {error}") from None
-    print(text, end="")
-    if image:
-        plot_study(run, image, min_attempts)
-        print(f"wrote {image}")
     return 0
 
 

@@ -143,14 +143,14 @@ def study_markdown(run: dict[str, Any], min_attempts: int = 5) -> str:
 
 def plot_study(run: dict[str, Any], path: str, min_attempts: int = 5) -> None:
     """A heat map of the window success rates: a row per target, a column per curve point."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from sb3_hacl.plotting import _figure, _save
 
     windows = target_windows(run["curve"])
+    if not windows.targets:
+        raise ValueError("the run's tallies hold no target: nothing to plot")
     rates = windows.rates(min_attempts)
-    figure, axes = plt.subplots(figsize=(9, 1.5 + 0.25 * max(1, len(windows.targets))))
+    figure, grid = _figure(1, 1, (9, 1.5 + 0.25 * max(1, len(windows.targets))))
+    axes = grid[0, 0]
     image = axes.imshow(
         np.ma.masked_invalid(rates),
         aspect="auto",
@@ -169,5 +169,4 @@ def plot_study(run: dict[str, Any], path: str, min_attempts: int = 5) -> None:
     figure.colorbar(image, ax=axes, label="reached / attempts")
     figure.tight_layout()
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
-    figure.savefig(path, dpi=90)
-    plt.close(figure)
+    _save(figure, path)
