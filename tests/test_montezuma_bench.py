@@ -127,14 +127,15 @@ def test_a_killed_run_continues_from_its_last_checkpoint(tmp_path):
 
 def test_a_hacl_run_resumes_its_whole_run(tmp_path):
     out = str(tmp_path)
-    run = bench.MontezumaRun("hacl", 0, 2, {})
+    run = bench.MontezumaRun("hacl", 0, 2, bench.method_params("hacl"))
     run.learn(1500, bench.KeyPointCurve(lambda: run.frames, 500, run.learner))
     curve = bench.KeyPointCurve(lambda: run.frames, 500)
     bench.save_checkpoint(out, "hacl", 0, run, curve, {"wall_seconds": 1.0, "pieces": []})
     n_macros, frames = run.learner.graph.n_macros, run.frames
     run.close()
     saved = bench.load_checkpoint(out, "hacl", 0)
-    restored = bench.MontezumaRun.restore(os.path.join(bench.checkpoint_dir(out, "hacl", 0), saved["piece"]), "hacl", 0, 2, {})
+    folder = os.path.join(bench.checkpoint_dir(out, "hacl", 0), saved["piece"])
+    restored = bench.MontezumaRun.restore(folder, "hacl", 0, 2, bench.method_params("hacl"))
     assert restored.frames == frames == saved["frames"] and restored.learner.graph.n_macros == n_macros
     restored.close()
 
@@ -157,7 +158,7 @@ def test_hacl_can_hold_the_key_in_its_macro_states(tmp_path):
     from sb3_hacl.envs.montezuma import KEY_MACRO_COORDINATE, montezuma_global_position, montezuma_macro_position_with_key
     from sb3_hacl.hacl import HACL
 
-    assert bench.method_params("hacl") == {"key_macro_states": False}
+    assert bench.method_params("hacl") == {"key_macro_states": False, "n_explore": 1, "decision_budget": 2500}
     env = make_task_env(bench.ENV_ID)
     env.reset(seed=0)
     ale = env.unwrapped.ale
@@ -185,3 +186,15 @@ def test_hacl_can_hold_the_key_in_its_macro_states(tmp_path):
     resumed = bench.MontezumaRun.restore(str(tmp_path), "hacl", 0, 2, bench.method_params("hacl", {"key_macro_states": True}))
     assert resumed.agent.env.get_attr("position_dim") == [3, 3] and resumed.learner.graph.positions.shape[1] == 3
     resumed.close()
+
+
+def test_hacl_takes_its_curriculum_pace_from_params_and_refuses_bad_values():
+    """``n_explore`` and ``decision_budget`` replace the preset's, and a bad value is refused by name."""
+    run = bench.MontezumaRun("hacl", 0, 4, bench.method_params("hacl", {"n_explore": 3, "decision_budget": None}))
+    assert run.agent.config.n_explore == 3 and run.agent.config.decision_budget is None
+    assert run.agent.config.replace(n_explore=1, decision_budget=2500) == bench.get_preset("montezuma")
+    run.close()
+    with pytest.raises(ValueError, match="n_explore"):
+        bench.MontezumaRun("hacl", 0, 4, bench.method_params("hacl", {"n_explore": 5}))
+    with pytest.raises(ValueError, match="decision_budget"):
+        bench.MontezumaRun("hacl", 0, 2, bench.method_params("hacl", {"decision_budget": 0}))

@@ -80,8 +80,14 @@ LABELS = {
 #: ``beta`` of the bonus on clipped rewards, the cell side (the ``montezuma`` preset's delta), and
 #: RND's coefficients and warm-up (vector steps; their frames count)
 BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
-    # HACL's one setting here: macro-states that hold the key bit (issue 17's first candidate fix)
-    "hacl": {"key_macro_states": False},
+    # HACL: macro-states that hold the key bit (issue 17's first candidate fix), and the two
+    # settings that pace its curriculum, HC-explore's workers and the decision budget D (the
+    # ``montezuma`` preset's values; other values replace them in the preset)
+    "hacl": {
+        "key_macro_states": False,
+        "n_explore": get_preset("montezuma").n_explore,
+        "decision_budget": get_preset("montezuma").decision_budget,
+    },
     "ppo-count": {"beta": 0.01, "cell_size": get_preset("montezuma").delta},
     "ppo-rnd": {"int_coef": 1.0, "ext_coef": 2.0, "warmup_steps": 128},
 }
@@ -267,7 +273,12 @@ class MontezumaRun:
             # one process: two runs at a time already fill this machine's two cores
             position = KEYED_POSITION if params.get("key_macro_states") else None
             if folder is None:
-                self.agent = HACL(ENV_ID, algo="ppo", n_envs=n_envs, vec_env="dummy", seed=seed, position_fn=position)
+                config = get_preset("montezuma").replace(
+                    n_explore=params["n_explore"], decision_budget=params["decision_budget"]
+                )
+                self.agent = HACL(
+                    ENV_ID, algo="ppo", config=config, n_envs=n_envs, vec_env="dummy", seed=seed, position_fn=position
+                )
             else:  # our own module's function, named again: the checkpoint needs no trust to resume it
                 overrides: dict[str, Any] = {} if position is None else {"position_fn": position}
                 self.agent = HACL.resume(os.path.join(folder, "hacl.zip"), **overrides)
