@@ -387,3 +387,10 @@ def test_a_running_cell_logs_each_check_and_drops_the_log_with_its_result(tmp_pa
     monkeypatch.setattr(cells_module, "atomic_write_text", real_write)
     result = cells_module.run_cell(cell, str(tmp_path))
     assert not os.path.exists(progress) and [p["frames"] for p in result["curve"]] == [line["frames"] for line in lines]
+
+
+def test_frame_cells_tell_no_interval_from_never_solved():
+    """A cell of one run has no IQM interval ("-"); an unsolved bound is "never"."""
+    from sb3_hacl.bench.comparison import _k
+
+    assert _k(float("nan")) == "-" and _k(float("inf")) == "never" and _k(84_000.0) == "84k"

@@ -122,7 +122,9 @@ def _frame_cells(row: dict[str, Any]) -> str:
 
 
 def _k(value: float) -> str:
-    if not np.isfinite(value):
+    if np.isnan(value):  # no interval from fewer than two runs
+        return "-"
+    if np.isinf(value):
         return "never"
     return f"{value / 1e6:.2f}M" if value >= 1e6 else f"{value / 1e3:.0f}k"
 
