@@ -31,10 +31,11 @@ def one_run(steps: int, seed: int, env: dict[str, str]) -> dict[str, float]:
     with tempfile.TemporaryDirectory() as out:
         command = [sys.executable, "-m", "sb3_hacl.bench.montezuma", "run", "--method", "ppo", "--seed", str(seed)]
         command += ["--frames", str(steps), "--threads", "1", "--out", out]
-        process = subprocess.Popen(command, env={**os.environ, "OMP_NUM_THREADS": "1", **env}, stdout=subprocess.PIPE)
+        # no pipe: wait4 (for the child's own rusage) would deadlock on a full one; errors go to stderr
+        process = subprocess.Popen(command, env={**os.environ, "OMP_NUM_THREADS": "1", **env}, stdout=subprocess.DEVNULL)
         _, status, usage = os.wait4(process.pid, 0)
         if os.waitstatus_to_exitcode(status) != 0:
-            raise RuntimeError(f"{' '.join(command)} failed: {process.stdout.read().decode() if process.stdout else ''}")
+            raise RuntimeError(f"{' '.join(command)} failed (its stderr is above)")
         with open(os.path.join(out, "ppo", f"seed{seed}.json")) as f:
             result = json.load(f)
     return {

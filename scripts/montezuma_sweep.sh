@@ -7,11 +7,7 @@
 set -euo pipefail
 EXTRAS="${EXTRAS:-extra}"
 source "$(dirname "$0")/_venv.sh"
-# glibc hands every large buffer torch frees back to the kernel and faults the next one in page by
-# page; keeping freed memory in the heap made the CNN executor 1.24x faster here, same peak memory
-# (scripts/malloc_check.py, docs/results/malloc.json). Set either variable to override.
-export MALLOC_MMAP_THRESHOLD_="${MALLOC_MMAP_THRESHOLD_:-1073741824}"
-export MALLOC_TRIM_THRESHOLD_="${MALLOC_TRIM_THRESHOLD_:-1073741824}"
+source scripts/_malloc.sh  # glibc's allocator: keep freed memory (1.24x faster)
 OUT="${OUT:-docs/results/montezuma-sweep}"
 FRAMES="${FRAMES:-250000}"
 SETTINGS="${SETTINGS:-ppo-count:beta=0.003 ppo-count:beta=0.01 ppo-count:beta=0.03 ppo-rnd:int_coef=0.5 ppo-rnd:int_coef=1.0 ppo-rnd:int_coef=2.0}"
