@@ -152,6 +152,57 @@ def test_the_spread_over_seeds_is_taken_on_a_common_grid():
     assert bench.method_spread(runs, "door") is None
 
 
+def _finished_run(method, seed, params, key_rate):
+    """A finished run's JSON with the fields the report reads (two curve points)."""
+    point = dict.fromkeys(KEYPOINTS, 0.0) | {"score": 0.0, "n_macros": 3}
+    curve = [point | {"frames": 0}, point | {"frames": 100, "key": key_rate}]
+    return {
+        "format": bench.RUN_FORMAT,
+        "method": method,
+        "seed": seed,
+        "params": params,
+        "curve": curve,
+        "first_reached": dict.fromkeys(KEYPOINTS),
+        "frames": 100,
+        "emulator_frames": 400,
+        "games": 1,
+        "best_score": 0.0,
+        "most_rooms_in_a_game": 1,
+        "agent_steps_per_second": 1.0,
+        "command": f"run --method {method} --seed {seed}",
+        "machine": "test",
+        "date": "2026-12-19",
+    }
+
+
+def test_the_report_gives_a_methods_other_settings_rows_and_lines_of_their_own(tmp_path):
+    """Runs with settings off a method's defaults are a variant of their own, across folders."""
+    runs = {
+        tmp_path / "main" / "hacl" / "seed0.json": _finished_run("hacl", 0, None, 0.1),
+        tmp_path / "main" / "hacl" / "seed1.json": _finished_run("hacl", 1, {"key_macro_states": False}, 0.2),
+        tmp_path / "key" / "hacl" / "seed0.json": _finished_run("hacl", 0, {"key_macro_states": True}, 0.9),
+        tmp_path / "key" / "ppo-count" / "seed0.json": _finished_run("ppo-count", 0, {"beta": 0.03}, 0.5),
+    }
+    for path, run in runs.items():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(run))
+    loaded = bench.load_runs(str(tmp_path / "main"), str(tmp_path / "key"))
+    assert [bench.variant_label(bench.run_variant(run)) for run in loaded] == [
+        "HACL+PPO",  # no params recorded, and the defaults written out: one variant
+        "HACL+PPO",
+        "HACL+PPO, key_macro_states=true",
+        "PPO + count bonus (HACL's cells), beta=0.03",
+    ]
+    md = tmp_path / "sweep.md"
+    arguments = [str(tmp_path / "main"), str(tmp_path / "key"), "--img", str(tmp_path / "img"), "--png", "sweep.png"]
+    assert bench.main(["report", *arguments, "--md", str(md)]) == 0
+    table = md.read_text()
+    assert "| HACL+PPO, key_macro_states=true, seed 0 | 100 (400) |" in table and "](img/sweep.png)" in table
+    assert "| HACL+PPO, seed 1 |" in table and (tmp_path / "img" / "sweep.png").stat().st_size > 10_000
+    with pytest.raises(SystemExit, match="--png"):
+        bench.main(["report", *arguments[:-1], "sub/sweep.png"])
+
+
 def test_hacl_can_hold_the_key_in_its_macro_states(tmp_path):
     """``key_macro_states``: 3-d positions (the key at 2 x delta), kept by a checkpoint's resume."""
     from sb3_hacl.envs import make_task_env

@@ -4,7 +4,7 @@ HACL's cells, PPO with RND and random play over a fixed budget, recording the fo
 the paper's Fig. 5 over training, as one JSON per run.
 
     python -m sb3_hacl.bench.montezuma run --method hacl --seed 0 --frames 1000000 --out DIR
-    python -m sb3_hacl.bench.montezuma report DIR --img docs/img
+    python -m sb3_hacl.bench.montezuma report DIR [DIR ...] --img docs/img
     python -m sb3_hacl.bench.montezuma study DIR/hacl/seed0.json --img study.png
 
 Frames are agent steps (one ``env.step`` of ``ALE/MontezumaRevenge-v5``, i.e. 4 emulator frames);
@@ -555,24 +555,56 @@ def run_montezuma(
     return result
 
 
-def load_runs(out: str) -> list[dict[str, Any]]:
-    """Every finished run under ``out``, HACL first, by seed."""
+def load_runs(*outs: str) -> list[dict[str, Any]]:
+    """
+    Every finished run under the folders ``outs``, by method (HACL first), then variant
+    (:func:`run_variant`: the defaults first), then seed.
+    """
     runs = []
-    for method in METHODS:
-        folder = os.path.join(out, method)
-        if not os.path.isdir(folder):
-            continue
-        for name in sorted(os.listdir(folder)):
-            if name.endswith(".json"):
-                with open(os.path.join(folder, name)) as stream:
-                    run = json.load(stream)
-                if run.get("format") == RUN_FORMAT:
-                    runs.append(run)
-    return sorted(runs, key=lambda run: (METHODS.index(run["method"]), run["seed"]))
+    for out in outs:
+        for method in METHODS:
+            folder = os.path.join(out, method)
+            if not os.path.isdir(folder):
+                continue
+            for name in sorted(os.listdir(folder)):
+                if name.endswith(".json"):
+                    with open(os.path.join(folder, name)) as stream:
+                        run = json.load(stream)
+                    if run.get("format") == RUN_FORMAT:
+                        runs.append(run)
+    return sorted(runs, key=lambda run: (METHODS.index(run["method"]), run_variant(run)[1], run["seed"]))
 
 
-#: colour of each method's lines
+#: colour of each method's lines (its default settings; other settings take :data:`VARIANT_COLOURS`)
 COLOURS = {"hacl": "tab:blue", "ppo": "tab:orange", "ppo-count": "tab:green", "ppo-rnd": "tab:red", "random": "tab:grey"}
+#: colours of the settings other than a method's defaults, in the order they first appear
+VARIANT_COLOURS = ("tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "black")
+
+
+def run_variant(run: dict[str, Any]) -> tuple[str, tuple[tuple[str, str], ...]]:
+    """
+    A run's method and the settings in which it departs from the method's defaults
+    (:data:`BASELINE_DEFAULTS`; a setting the run did not record had its default), as sorted
+    ``(name, JSON value)`` pairs: the runs of one variant are the seeds of one line and one row group.
+    """
+    defaults = BASELINE_DEFAULTS.get(run["method"], {})
+    params = run.get("params") or {}
+    changed = {name: value for name, value in params.items() if name not in defaults or defaults[name] != value}
+    return run["method"], tuple(sorted((name, json.dumps(value)) for name, value in changed.items()))
+
+
+def variant_label(variant: tuple[str, tuple[tuple[str, str], ...]]) -> str:
+    """A variant's name in the table and legend: the method's label, then its changed settings."""
+    method, changed = variant
+    return LABELS[method] + "".join(f", {name}={value}" for name, value in changed)
+
+
+def _variant_colours(variants: Sequence[tuple[str, tuple[tuple[str, str], ...]]]) -> dict[Any, str]:
+    colours: dict[Any, str] = {}
+    extra = iter(VARIANT_COLOURS)
+    for variant in variants:
+        colours[variant] = COLOURS[variant[0]] if not variant[1] else next(extra, "black")
+    return colours
 
 
 def method_spread(runs: Sequence[dict[str, Any]], panel: str, points: int = 60) -> Optional[tuple[np.ndarray, ...]]:
@@ -615,18 +647,20 @@ def plot_runs(runs: Sequence[dict[str, Any]], path: str) -> None:
         "n_macros": "HACL macro-states",
     }
     figure, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
-    methods = [method for method in METHODS if any(run["method"] == method for run in runs)]
+    variants = list(dict.fromkeys(run_variant(run) for run in runs))
+    colours = _variant_colours(variants)
     for axis, panel in zip(axes.flat, panels, strict=True):
-        for method in methods:
-            mine = [run for run in runs if run["method"] == method]
+        for variant in variants:
+            mine = [run for run in runs if run_variant(run) == variant]
             spread = method_spread(mine, panel)
             if spread is None:
                 continue
             grid, median, low, high = spread
             seeds = ",".join(str(run["seed"]) for run in mine)
-            axis.plot(grid / 1e6, median, color=COLOURS[method], label=f"{LABELS[method]} (seeds {seeds})")
+            colour = colours[variant]
+            axis.plot(grid / 1e6, median, color=colour, label=f"{variant_label(variant)} (seeds {seeds})")
             if len(mine) > 1:
-                axis.fill_between(grid / 1e6, low, high, color=COLOURS[method], alpha=0.2)
+                axis.fill_between(grid / 1e6, low, high, color=colour, alpha=0.2)
         axis.set_title(titles[panel])
         axis.grid(alpha=0.3)
         if panel in KEYPOINTS:
@@ -656,7 +690,7 @@ def report_markdown(runs: Sequence[dict[str, Any]], image: str) -> str:
     for run in runs:
         last = run["curve"][-1]
         peaks = {k: max(point[k] for point in run["curve"]) for k in KEYPOINTS}
-        name = f"{LABELS[run['method']]}, seed {run['seed']}"
+        name = f"{variant_label(run_variant(run))}, seed {run['seed']}"
         rates = " | ".join(f"{last[k]:.2f} / {peaks[k]:.2f} / {steps(run['first_reached'][k])}" for k in KEYPOINTS)
         lines.append(
             f"| {name} | {run['frames']:,} ({run['emulator_frames']:,}) | {run['games']:,} | {rates} | "
@@ -731,8 +765,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     )
     run.add_argument("--out", default="docs/results/montezuma")
     report = commands.add_parser("report", help="plot and markdown table of the finished runs")
-    report.add_argument("dir")
+    report.add_argument("dir", nargs="+", help="folders of runs (one table; a method's other settings are rows of their own)")
     report.add_argument("--img", default="docs/img")
+    report.add_argument("--png", default="montezuma_keypoints.png", help="the plot's file name in --img")
+    report.add_argument("--md", default=None, help="where to write the table (default: the first folder's report.md)")
     study = commands.add_parser("study", help="HACL's success per target over a finished run (markdown; --img: a heat map)")
     study.add_argument("run", help="a HACL run's JSON")
     study.add_argument("--img", default=None, help="where to write the heat map (PNG)")
@@ -757,13 +793,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         )
         print(json.dumps({k: result[k] for k in ("method", "seed", "frames", "wall_seconds", "first_reached")}))
         return 0
-    runs = load_runs(args.dir)
+    return _report(args.dir, args.img, args.png, args.md)
+
+
+def _report(folders: Sequence[str], img: str, png: str, md: Optional[str]) -> int:
+    if os.path.basename(png) != png or not png.endswith(".png"):
+        raise SystemExit(f"--png must be a file name ending in .png (it goes into --img), got {png!r}")
+    runs = load_runs(*folders)
     if not runs:
-        raise SystemExit(f"no Montezuma runs under {args.dir}")
-    image = os.path.join(args.img, "montezuma_keypoints.png")
+        raise SystemExit(f"no Montezuma runs under {' '.join(folders)}")
+    image = os.path.join(img, png)
     plot_runs(runs, image)
-    atomic_write_text(os.path.join(args.dir, "report.md"), report_markdown(runs, "img/montezuma_keypoints.png"))
-    print(f"wrote {image} and {os.path.join(args.dir, 'report.md')}")
+    md = md or os.path.join(folders[0], "report.md")
+    atomic_write_text(md, report_markdown(runs, f"img/{png}"))
+    print(f"wrote {image} and {md}")
     return 0
 
 
