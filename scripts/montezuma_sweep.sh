@@ -16,3 +16,5 @@ for setting in $SETTINGS; do echo "$setting"; done | xargs -P "${MAX_PARALLEL:-2
      "$0" -m sb3_hacl.bench.montezuma run --method "$m" --seed 100 --frames "$1" --threads 1 \
          --out "$2/$m@$p" --param "$p" --checkpoint-every 50000' \
     "$PY" "$FRAMES" "$OUT"
+# one table and plot of every setting (HACL's key-aware study on seed 100 included)
+"$PY" -m sb3_hacl.bench.montezuma report "$OUT"/*@* --md "$OUT/report.md" --img docs/img --png montezuma_sweep.png

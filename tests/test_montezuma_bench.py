@@ -197,7 +197,9 @@ def test_the_report_gives_a_methods_other_settings_rows_and_lines_of_their_own(t
     arguments = [str(tmp_path / "main"), str(tmp_path / "key"), "--img", str(tmp_path / "img"), "--png", "sweep.png"]
     assert bench.main(["report", *arguments, "--md", str(md)]) == 0
     table = md.read_text()
-    assert "| HACL+PPO, key_macro_states=true, seed 0 | 100 (400) |" in table and "](img/sweep.png)" in table
+    assert (
+        "| HACL+PPO, key_macro_states=true, seed 0 | 100 (400) |" in table and "](img/sweep.png)" in table
+    )  # md and img side by side
     assert "| HACL+PPO, seed 1 |" in table and (tmp_path / "img" / "sweep.png").stat().st_size > 10_000
     with pytest.raises(SystemExit, match="--png"):
         bench.main(["report", *arguments[:-1], "sub/sweep.png"])

@@ -768,7 +768,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     report.add_argument("dir", nargs="+", help="folders of runs (one table; a method's other settings are rows of their own)")
     report.add_argument("--img", default="docs/img")
     report.add_argument("--png", default="montezuma_keypoints.png", help="the plot's file name in --img")
-    report.add_argument("--md", default=None, help="where to write the table (default: the first folder's report.md)")
+    report.add_argument(
+        "--md", default=None, help="where to write the table (default: the first folder's report.md, for docs/benchmarks.md)"
+    )
     study = commands.add_parser("study", help="HACL's success per target over a finished run (markdown; --img: a heat map)")
     study.add_argument("run", help="a HACL run's JSON")
     study.add_argument("--img", default=None, help="where to write the heat map (PNG)")
@@ -804,8 +806,11 @@ def _report(folders: Sequence[str], img: str, png: str, md: Optional[str]) -> in
         raise SystemExit(f"no Montezuma runs under {' '.join(folders)}")
     image = os.path.join(img, png)
     plot_runs(runs, image)
+    # the first folder's report.md goes into docs/benchmarks.md, whose images are under img/; a
+    # table written elsewhere links the plot from where it lies
+    link = f"img/{png}" if md is None else os.path.relpath(image, os.path.dirname(os.path.abspath(md)))
     md = md or os.path.join(folders[0], "report.md")
-    atomic_write_text(md, report_markdown(runs, f"img/{png}"))
+    atomic_write_text(md, report_markdown(runs, link))
     print(f"wrote {image} and {md}")
     return 0
 
