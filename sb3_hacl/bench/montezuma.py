@@ -647,11 +647,12 @@ def plot_runs(runs: Sequence[dict[str, Any]], path: str) -> None:
         "n_macros": "HACL macro-states",
     }
     figure, axes = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
-    variants = list(dict.fromkeys(run_variant(run) for run in runs))
-    colours = _variant_colours(variants)
+    groups: dict[Any, list[dict[str, Any]]] = {}
+    for run in runs:
+        groups.setdefault(run_variant(run), []).append(run)
+    colours = _variant_colours(list(groups))
     for axis, panel in zip(axes.flat, panels, strict=True):
-        for variant in variants:
-            mine = [run for run in runs if run_variant(run) == variant]
+        for variant, mine in groups.items():
             spread = method_spread(mine, panel)
             if spread is None:
                 continue
