@@ -110,8 +110,15 @@ def test_a_killed_run_continues_from_its_last_checkpoint(tmp_path):
     saved = bench.load_checkpoint(out, "ppo-rnd", 0)
     assert saved is not None and 0 < saved["frames"] < 1536
     assert os.path.isfile(os.path.join(bench.checkpoint_dir(out, "ppo-rnd", 0), saved["piece"], "rnd.pt"))
+    # other settings than the checkpoint's are refused by name, and the checkpoint is kept
+    other = [*command[:-1], "warmup_steps=32", "--n-envs", "3"]
+    refused = subprocess.run(other, env=env, capture_output=True, text=True, timeout=300)
+    assert refused.returncode != 0 and "written with other settings" in refused.stderr
+    assert "n_envs: 2 there, 3 here" in refused.stderr and "param warmup_steps: 16 there, 32 here" in refused.stderr
+    assert bench.load_checkpoint(out, "ppo-rnd", 0) == saved
     finished = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
     assert finished.returncode == 0, finished.stderr[-2000:]
+    assert f"at {saved['frames']} agent steps" in finished.stderr  # the continue says where it starts
     with open(bench.run_path(out, "ppo-rnd", 0)) as stream:
         result = json.load(stream)
     assert result["format"] == bench.RUN_FORMAT and result["frames"] >= 1536

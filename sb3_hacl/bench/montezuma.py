@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -422,6 +423,36 @@ def load_checkpoint(out: str, method: str, seed: int) -> Optional[dict[str, Any]
         return json.load(stream)  # type: ignore[no-any-return]
 
 
+def check_checkpoint_settings(folder: str, saved: dict[str, Any], settings: dict[str, Any]) -> None:
+    """
+    Refuse to continue a checkpoint written with other settings (a run must not mix two).
+
+    :param folder: the checkpoint's folder (named in the error)
+    :param saved: its record (:func:`load_checkpoint`); one written before settings were recorded
+        is not checked
+    :param settings: this run's ``n_envs``, ``record_every`` and resolved ``params``
+    """
+    if "settings" not in saved:
+        return
+    old, new = saved["settings"], settings
+    differ = [
+        f"{name}: {old.get(name)!r} there, {new[name]!r} here"
+        for name in new
+        if name != "params" and old.get(name) != new[name]
+    ]
+    old_params, new_params = old.get("params", {}), new["params"]
+    differ += [
+        f"param {name}: {old_params.get(name)!r} there, {new_params.get(name)!r} here"
+        for name in sorted(set(old_params) | set(new_params))
+        if old_params.get(name) != new_params.get(name)
+    ]
+    if differ:
+        raise ValueError(
+            f"the checkpoint {folder} was written with other settings ({'; '.join(differ)}): "
+            "run with its settings to continue it, or remove the folder to start again"
+        )
+
+
 def _train(
     method: str,
     seed: int,
@@ -434,13 +465,17 @@ def _train(
 ) -> tuple[KeyPointCurve, int, dict[str, Any], dict[str, Any]]:
     """Train (continuing a checkpoint if there is one); the curve, frames, end state and resume record."""
     saved = load_checkpoint(out, method, seed) if checkpoint_every else None
-    progress: dict[str, Any] = {"wall_seconds": 0.0, "pieces": []}
+    # what a continued run must share with its checkpoint (the budget may grow: longer runs in pieces)
+    settings = json.loads(json.dumps({"n_envs": n_envs, "record_every": record_every, "params": params}))
+    progress: dict[str, Any] = {"wall_seconds": 0.0, "pieces": [], "settings": settings}
     if saved is None:
         run = MontezumaRun(method, seed, n_envs, params)
     else:
+        check_checkpoint_settings(checkpoint_dir(out, method, seed), saved, settings)
         folder = os.path.join(checkpoint_dir(out, method, seed), saved["piece"])
+        print(f"continuing {folder} at {saved['frames']} agent steps", file=sys.stderr)
         run = MontezumaRun.restore(folder, method, seed, n_envs, params)
-        progress = {"wall_seconds": saved["wall_seconds"], "pieces": saved["pieces"]}
+        progress = {"wall_seconds": saved["wall_seconds"], "pieces": saved["pieces"], "settings": settings}
     if run.agent is not None:
         run.agent.seed_graph()
     curve = KeyPointCurve(lambda: run.frames, record_every, run.learner)
@@ -453,7 +488,7 @@ def _train(
         if checkpoint_every and run.frames < frames:
             wall = progress["wall_seconds"] + time.time() - piece_start
             pieces = [*progress["pieces"], {"from": started_at, "to": run.frames}]
-            save_checkpoint(out, method, seed, run, curve, {"wall_seconds": wall, "pieces": pieces})
+            save_checkpoint(out, method, seed, run, curve, {"wall_seconds": wall, "pieces": pieces, "settings": settings})
     progress["wall_seconds"] += time.time() - piece_start
     progress["pieces"] = [*progress["pieces"], {"from": started_at, "to": run.frames}]
     done_frames, state = run.frames, run.describe()
