@@ -8,12 +8,21 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 VENV="${VENV:-.venv}"
 PYTHON="${PYTHON:-python3}"
-if [ ! -x "$VENV/bin/python" ]; then
-    echo "Creating the virtual environment $VENV" >&2
-    "$PYTHON" -m venv "$VENV"
-fi
 PY="$VENV/bin/python"
-"$PY" -m pip install --quiet --upgrade pip
-# torch first: a plain 'torch' requirement would otherwise pull a multi-GB CUDA build.
-"$PY" -c "import torch" 2>/dev/null || "$PY" -m pip install --quiet "${TORCH_SPEC:-torch==2.13.0}"
-"$PY" -m pip install --quiet -e ".${EXTRAS:+[$EXTRAS]}"
+_install() {
+    if [ ! -x "$VENV/bin/python" ]; then
+        echo "Creating the virtual environment $VENV" >&2
+        "$PYTHON" -m venv "$VENV"
+    fi
+    "$PY" -m pip install --quiet --upgrade pip
+    # torch first: a plain 'torch' requirement would otherwise pull a multi-GB CUDA build.
+    "$PY" -c "import torch" 2>/dev/null || "$PY" -m pip install --quiet "${TORCH_SPEC:-torch==2.13.0}"
+    "$PY" -m pip install --quiet -e ".${EXTRAS:+[$EXTRAS]}"
+}
+# two scripts started side by side install one after the other (two pips on one environment
+# break each other's files); flock is util-linux's, absent on e.g. macOS
+if command -v flock >/dev/null 2>&1; then
+    (flock 9; _install) 9>"$VENV.lock"
+else
+    _install
+fi
