@@ -24,7 +24,8 @@ Runs are resumable (all but ``random``, which is cheap): with ``--checkpoint-eve
 saves itself every ``N`` agent steps under ``DIR/<method>/seed<k>.ckpt/``, and the same command
 run again after a kill continues from the last checkpoint. The model, HACL's whole run, the
 count table, RND's networks and statistics and the curve so far are restored; the games that were
-under way at the kill are lost, and the new piece starts new games.
+under way at the kill are lost, and the new piece starts new games. A checkpoint written with
+other ``n_envs``, ``record_every`` or settings is refused (:func:`check_checkpoint_settings`).
 """
 
 from __future__ import annotations
