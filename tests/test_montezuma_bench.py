@@ -18,8 +18,12 @@ def test_runs_write_their_curves_and_the_report_reads_them(tmp_path):
     random_run = bench.run_montezuma("random", 0, 3000, out, record_every=1000)
     assert [point["frames"] for point in random_run["curve"]] == [1000, 2000, 3000, 3000]
     assert random_run["games"] > 0  # random games are short: Joe falls to his death within a few hundred steps
-    ppo_run = bench.run_montezuma("ppo", 1, 256, out, n_envs=2, record_every=128, threads=1)
-    assert ppo_run["frames"] == 256 and ppo_run["emulator_frames"] == 1024
+    ppo_run = bench.run_montezuma("ppo", 1, 768, out, n_envs=2, record_every=128, threads=1)
+    assert ppo_run["frames"] == 768 and ppo_run["emulator_frames"] == 3072
+    # the policy's entropy from its first update on (one per 2 x 128 steps), below uniform's ln 18
+    assert ["entropy" in point for point in ppo_run["curve"]] == [False, False, True, True, True, True, True]
+    assert all(0.0 < point["entropy"] <= np.log(18) + 1e-6 for point in ppo_run["curve"][2:])
+    assert "entropy" not in random_run["curve"][-1]
     assert ppo_run["executor_kwargs"]["learning_rate"] == 2.5e-4
     for run in (random_run, ppo_run):
         assert set(run["first_reached"]) == set(KEYPOINTS)
@@ -27,13 +31,13 @@ def test_runs_write_their_curves_and_the_report_reads_them(tmp_path):
             assert all(0.0 <= point[name] <= 1.0 for name in KEYPOINTS)
     stored = json.loads((tmp_path / "runs" / "ppo" / "seed1.json").read_text())
     assert stored["format"] == bench.RUN_FORMAT and stored["seed"] == 1
-    assert "--method ppo --seed 1 --frames 256 --n-envs 2" in stored["command"]
+    assert "--method ppo --seed 1 --frames 768 --n-envs 2" in stored["command"]
     runs = bench.load_runs(out)
     assert [(run["method"], run["seed"]) for run in runs] == [("ppo", 1), ("random", 0)]
     assert bench.main(["report", out, "--img", str(tmp_path / "img")]) == 0
     assert (tmp_path / "img" / "montezuma_keypoints.png").stat().st_size > 10_000
     report = (tmp_path / "runs" / "report.md").read_text()
-    assert "| PPO, seed 1 | 256 (1,024) |" in report and "random play, seed 0" in report
+    assert "| PPO, seed 1 | 768 (3,072) |" in report and "random play, seed 0" in report
     # docs/benchmarks.md takes the table and any hand-written findings beside it
     from sb3_hacl.bench.report import montezuma_section
 

@@ -117,8 +117,9 @@ class KeyPointCurve(BaseCallback):
     """
     Every ``record_every`` agent steps, the key-point success rates over the last
     :data:`WINDOW` games, the games so far, rooms visited and (for HACL) the graph's size, the
-    curriculum's stage and its per-target tallies (attempts, reached); and the frames at the end of
-    the first game that reached each key point.
+    curriculum's stage and its per-target tallies (attempts, reached), and the policy's entropy
+    after its last update (SB3's ``train/entropy_loss``, negated; absent before the first); and
+    the frames at the end of the first game that reached each key point.
 
     :param frames_of: the run's frames so far (HACL adds its graph seeding)
     :param record_every: agent steps between curve points
@@ -187,6 +188,12 @@ class KeyPointCurve(BaseCallback):
         point["rooms"] = float(np.mean([g["rooms"] for g in games])) if games else 0.0
         scores = [g["score"] for g in games if "score" in g]
         point["score"] = float(np.mean(scores)) if scores else 0.0
+        # the (executor's) policy entropy at its last update, in nats (ln 18 = 2.89 is uniform):
+        # whether a rate that falls goes with a policy that has stopped exploring
+        model = getattr(self, "model", None)
+        entropy_loss = None if model is None else model.logger.name_to_value.get("train/entropy_loss")
+        if entropy_loss is not None:
+            point["entropy"] = -float(entropy_loss)
         if self.learner is not None:
             targets = self.learner.targets
             point["n_macros"] = int(self.learner.graph.n_macros)
