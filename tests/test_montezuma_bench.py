@@ -117,7 +117,8 @@ def test_a_killed_run_continues_from_its_last_checkpoint(tmp_path):
     # other settings than the checkpoint's are refused by name, and the checkpoint is kept
     other = [*command[:-1], "warmup_steps=32", "--n-envs", "3"]
     refused = subprocess.run(other, env=env, capture_output=True, text=True, timeout=300)
-    assert refused.returncode != 0 and "written with other settings" in refused.stderr
+    assert refused.returncode == 2 and "error: the checkpoint" in refused.stderr and "Traceback" not in refused.stderr
+    assert "written with other settings" in refused.stderr
     assert "n_envs: 2 there, 3 here" in refused.stderr and "param warmup_steps: 16 there, 32 here" in refused.stderr
     assert bench.load_checkpoint(out, "ppo-rnd", 0) == saved
     finished = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)

@@ -431,6 +431,10 @@ def load_checkpoint(out: str, method: str, seed: int) -> Optional[dict[str, Any]
         return json.load(stream)  # type: ignore[no-any-return]
 
 
+class CheckpointSettingsError(ValueError):
+    """A checkpoint asked to continue under settings other than its own."""
+
+
 def check_checkpoint_settings(folder: str, saved: dict[str, Any], settings: dict[str, Any]) -> None:
     """
     Refuse to continue a checkpoint written with other settings (a run must not mix two).
@@ -455,7 +459,7 @@ def check_checkpoint_settings(folder: str, saved: dict[str, Any], settings: dict
         if old_params.get(name) != new_params.get(name)
     ]
     if differ:
-        raise ValueError(
+        raise CheckpointSettingsError(
             f"the checkpoint {folder} was written with other settings ({'; '.join(differ)}): "
             "run with its settings to continue it, or remove the folder to start again"
         )
@@ -826,17 +830,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if os.path.exists(run_path(args.out, args.method, args.seed)):
             print(f"{run_path(args.out, args.method, args.seed)} exists: skipped")
             return 0
-        result = run_montezuma(
-            args.method,
-            args.seed,
-            args.frames,
-            args.out,
-            args.n_envs,
-            args.record_every,
-            args.threads,
-            dict(args.param),
-            args.checkpoint_every,
-        )
+        try:
+            result = run_montezuma(
+                args.method,
+                args.seed,
+                args.frames,
+                args.out,
+                args.n_envs,
+                args.record_every,
+                args.threads,
+                dict(args.param),
+                args.checkpoint_every,
+            )
+        except CheckpointSettingsError as error:
+            parser.error(str(error))  # exits 2, as for any bad argument
         print(json.dumps({k: result[k] for k in ("method", "seed", "frames", "wall_seconds", "first_reached")}))
         return 0
     return _report(args.dir, args.img, args.png, args.md)
