@@ -446,17 +446,18 @@ def check_checkpoint_settings(folder: str, saved: dict[str, Any], settings: dict
     """
     if "settings" not in saved:
         return
-    old, new = saved["settings"], settings
+
+    def flat(record: dict[str, Any]) -> dict[str, Any]:  # a param is "param <name>", beside n_envs
+        return {
+            **{name: value for name, value in record.items() if name != "params"},
+            **{f"param {name}": value for name, value in record.get("params", {}).items()},
+        }
+
+    old, new = flat(saved["settings"]), flat(settings)
     differ = [
-        f"{name}: {old.get(name)!r} there, {new[name]!r} here"
-        for name in new
-        if name != "params" and old.get(name) != new[name]
-    ]
-    old_params, new_params = old.get("params", {}), new["params"]
-    differ += [
-        f"param {name}: {old_params.get(name)!r} there, {new_params.get(name)!r} here"
-        for name in sorted(set(old_params) | set(new_params))
-        if old_params.get(name) != new_params.get(name)
+        f"{name}: {old.get(name)!r} there, {new.get(name)!r} here"
+        for name in sorted(old.keys() | new.keys())
+        if old.get(name) != new.get(name)
     ]
     if differ:
         raise CheckpointSettingsError(
@@ -479,7 +480,7 @@ def _train(
     saved = load_checkpoint(out, method, seed) if checkpoint_every else None
     # what a continued run must share with its checkpoint (the budget may grow: longer runs in pieces)
     settings = json.loads(json.dumps({"n_envs": n_envs, "record_every": record_every, "params": params}))
-    progress: dict[str, Any] = {"wall_seconds": 0.0, "pieces": [], "settings": settings}
+    progress: dict[str, Any] = {"wall_seconds": 0.0, "pieces": []}
     if saved is None:
         run = MontezumaRun(method, seed, n_envs, params)
     else:
@@ -487,7 +488,7 @@ def _train(
         folder = os.path.join(checkpoint_dir(out, method, seed), saved["piece"])
         print(f"continuing {folder} at {saved['frames']} agent steps", file=sys.stderr)
         run = MontezumaRun.restore(folder, method, seed, n_envs, params)
-        progress = {"wall_seconds": saved["wall_seconds"], "pieces": saved["pieces"], "settings": settings}
+        progress = {"wall_seconds": saved["wall_seconds"], "pieces": saved["pieces"]}
     if run.agent is not None:
         run.agent.seed_graph()
     curve = KeyPointCurve(lambda: run.frames, record_every, run.learner)
