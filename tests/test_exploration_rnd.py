@@ -139,3 +139,21 @@ def test_its_state_is_saved_and_a_restored_callback_continues_without_a_second_w
         mismatched.init_callback(other)
     with pytest.raises(RuntimeError, match="has not been used"):
         RNDCallback().state_dict()
+
+
+@pytest.mark.parametrize("proportion", [0.25, 1.0])
+def test_the_predictor_computes_only_its_update_proportion_of_each_minibatch(proportion):
+    import torch
+
+    model = PPO("MlpPolicy", make_vec_env(FewStates, n_envs=2, seed=0), n_steps=32, batch_size=64, n_epochs=4, seed=0)
+    rnd = RNDCallback(warmup_steps=2, update_proportion=proportion)
+    model.learn(64, callback=rnd)  # builds the networks
+    seen = []
+    novelty = rnd.networks.novelty
+    rnd.networks.novelty = lambda features: seen.append(len(features)) or novelty(features)
+    size = 4000
+    inputs = torch.zeros(size, 40)
+    rnd._train(inputs, inputs, torch.zeros(size))
+    expected = proportion * size * 4  # 4 epochs
+    assert all(n <= 64 for n in seen)
+    assert abs(sum(seen) - expected) <= 0.1 * expected  # about 4000 of 16000 (binomial sd 55), or all

@@ -14,7 +14,8 @@ The recipe, as published:
 - intrinsic and extrinsic returns are kept apart: the algorithm's own critic learns the
   extrinsic, episodic return; a second critic here learns the intrinsic, non-episodic return
   with its own discount; the policy follows ``ext_coef * A_ext + int_coef * A_int``;
-- the predictor trains on a random ``update_proportion`` of each batch.
+- the predictor trains on a random ``update_proportion`` of each batch (only those samples are
+  computed).
 
 For images (Atari) the networks see the last frame of the stack only, as in the paper.
 
@@ -371,9 +372,14 @@ class RNDCallback(BaseCallback):
             order = th.randperm(size, device=obs_input.device)
             for start in range(0, size, batch_size):
                 index = order[start : start + batch_size]
-                errors = self.networks.novelty(next_input[index])
-                mask = (th.rand(len(index), device=errors.device) < self.update_proportion).float()
-                predictor_loss = (errors * mask).sum() / mask.sum().clamp(min=1.0)
+                # the predictor trains on a random update_proportion of the minibatch: only those
+                # samples go through target and predictor (the paper's mask, without the work
+                # on the samples it drops)
+                chosen = index[th.rand(len(index), device=index.device) < self.update_proportion]
+                if len(chosen):
+                    predictor_loss = self.networks.novelty(next_input[chosen]).mean()
+                else:
+                    predictor_loss = th.zeros((), device=obs_input.device)
                 value_loss = 0.5 * (self.networks.value(obs_input[index]) - returns[index]).pow(2).mean()
                 self.optimizer.zero_grad()
                 (predictor_loss + value_loss).backward()
