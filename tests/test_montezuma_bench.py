@@ -263,3 +263,27 @@ def test_hacl_takes_its_curriculum_pace_from_params_and_refuses_bad_values():
         bench.MontezumaRun("hacl", 0, 4, bench.method_params("hacl", {"n_explore": 5}))
     with pytest.raises(ValueError, match="decision_budget"):
         bench.MontezumaRun("hacl", 0, 2, bench.method_params("hacl", {"decision_budget": 0}))
+
+
+def test_hacl_takes_the_explorers_count_bonus_from_params():
+    """``explore_bonus`` turns on the explorers' count bonus over HACL's cells, ``explore_bonus_cell`` wide."""
+    from sb3_hacl.exploration import VecCountBonus
+
+    assert bench.method_params("hacl")["explore_bonus"] == 0.0  # off by default: the preset's
+    run = bench.MontezumaRun("hacl", 0, 2, bench.method_params("hacl", {"explore_bonus": 0.025}))
+    assert run.agent.config.explore_bonus == 0.025 and run.agent.config.explore_bonus_cell == 20.0
+    assert isinstance(run.agent.env, VecCountBonus) and run.agent.env.cell_size == 20.0
+    run.close()
+    with pytest.raises(ValueError, match="explore_bonus_cell"):
+        bench.MontezumaRun("hacl", 0, 2, bench.method_params("hacl", {"explore_bonus_cell": 0}))  # even with it off
+
+
+def test_a_checkpoint_without_a_setting_added_since_had_its_default():
+    saved = {"settings": {"n_envs": 2, "record_every": 8, "params": {"n_explore": 1}}}
+    settings = {"n_envs": 2, "record_every": 8, "params": {"n_explore": 1, "explore_bonus": 0.0}}
+    bench.check_checkpoint_settings("ckpt", saved, settings, {"n_explore": 1, "explore_bonus": 0.0})
+    with pytest.raises(bench.CheckpointSettingsError, match=r"param explore_bonus: 0.0 there, 0.1 here"):
+        changed = {**settings, "params": {"n_explore": 1, "explore_bonus": 0.1}}
+        bench.check_checkpoint_settings("ckpt", saved, changed, {"n_explore": 1, "explore_bonus": 0.0})
+    with pytest.raises(bench.CheckpointSettingsError, match="param explore_bonus: None there"):
+        bench.check_checkpoint_settings("ckpt", saved, settings)  # without the defaults it is a difference

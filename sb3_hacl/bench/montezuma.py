@@ -64,6 +64,7 @@ from sb3_hacl.envs.montezuma import (
 from sb3_hacl.exploration import RNDCallback, VecCountBonus
 from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
 from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.validation import check_float
 from sb3_hacl.wrappers.position import AgentPositionWrapper
 
 ENV_ID = "ALE/MontezumaRevenge-v5"
@@ -82,13 +83,14 @@ LABELS = {
 #: ``beta`` of the bonus on clipped rewards, the cell side (the ``montezuma`` preset's delta), and
 #: RND's coefficients and warm-up (vector steps; their frames count)
 BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
-    # HACL: macro-states that hold the key bit (issue 17's first candidate fix), and the two
-    # settings that pace its curriculum, HC-explore's workers and the decision budget D (the
-    # ``montezuma`` preset's values; other values replace them in the preset)
+    # HACL: macro-states that hold the key bit (issue 17's first candidate fix), the two
+    # settings that pace its curriculum, HC-explore's workers and the decision budget D, and the
+    # explorers' count bonus (``explore_bonus``, 0: off, over cells of ``explore_bonus_cell``
+    # in HACL's positions) (the ``montezuma`` preset's values; other values replace them in it)
     "hacl": {
         "key_macro_states": False,
-        "n_explore": get_preset("montezuma").n_explore,
-        "decision_budget": get_preset("montezuma").decision_budget,
+        **{name: getattr(get_preset("montezuma"), name) for name in ("n_explore", "decision_budget", "explore_bonus")},
+        "explore_bonus_cell": get_preset("montezuma").delta,
     },
     "ppo-count": {"beta": 0.01, "cell_size": get_preset("montezuma").delta},
     "ppo-rnd": {"int_coef": 1.0, "ext_coef": 2.0, "warmup_steps": 128},
@@ -283,8 +285,11 @@ class MontezumaRun:
             position = KEYED_POSITION if params.get("key_macro_states") else None
             if folder is None:
                 config = get_preset("montezuma").replace(
-                    n_explore=params["n_explore"], decision_budget=params["decision_budget"]
+                    **{name: params[name] for name in ("n_explore", "decision_budget", "explore_bonus")}
                 )
+                cell = check_float("explore_bonus_cell", params["explore_bonus_cell"], minimum=0.0, min_inclusive=False)
+                if config.explore_bonus > 0:  # the cell side matters only with the bonus on
+                    config = config.replace(explore_bonus_cell=cell)
                 self.agent = HACL(
                     ENV_ID, algo="ppo", config=config, n_envs=n_envs, vec_env="dummy", seed=seed, position_fn=position
                 )
@@ -435,7 +440,9 @@ class CheckpointSettingsError(ValueError):
     """A checkpoint asked to continue under settings other than its own."""
 
 
-def check_checkpoint_settings(folder: str, saved: dict[str, Any], settings: dict[str, Any]) -> None:
+def check_checkpoint_settings(
+    folder: str, saved: dict[str, Any], settings: dict[str, Any], defaults: Optional[dict[str, Any]] = None
+) -> None:
     """
     Refuse to continue a checkpoint written with other settings (a run must not mix two).
 
@@ -443,9 +450,13 @@ def check_checkpoint_settings(folder: str, saved: dict[str, Any], settings: dict
     :param saved: its record (:func:`load_checkpoint`); one written before settings were recorded
         is not checked
     :param settings: this run's ``n_envs``, ``record_every`` and resolved ``params``
+    :param defaults: the method's defaults: a setting the checkpoint did not record (one added
+        to the method since) had its default
     """
     if "settings" not in saved:
         return
+    recorded = saved["settings"]
+    saved = {**saved, "settings": {**recorded, "params": {**(defaults or {}), **recorded.get("params", {})}}}
 
     def flat(record: dict[str, Any]) -> dict[str, Any]:  # a param is "param <name>", beside n_envs
         return {
@@ -484,7 +495,7 @@ def _train(
     if saved is None:
         run = MontezumaRun(method, seed, n_envs, params)
     else:
-        check_checkpoint_settings(checkpoint_dir(out, method, seed), saved, settings)
+        check_checkpoint_settings(checkpoint_dir(out, method, seed), saved, settings, BASELINE_DEFAULTS.get(method))
         folder = os.path.join(checkpoint_dir(out, method, seed), saved["piece"])
         print(f"continuing {folder} at {saved['frames']} agent steps", file=sys.stderr)
         run = MontezumaRun.restore(folder, method, seed, n_envs, params)
