@@ -223,7 +223,13 @@ def test_hacl_can_hold_the_key_in_its_macro_states(tmp_path):
     from sb3_hacl.envs.montezuma import KEY_MACRO_COORDINATE, montezuma_global_position, montezuma_macro_position_with_key
     from sb3_hacl.hacl import HACL
 
-    assert bench.method_params("hacl") == {"key_macro_states": False, "n_explore": 1, "decision_budget": 2500}
+    assert bench.method_params("hacl") == {
+        "key_macro_states": False,
+        "n_explore": 1,
+        "decision_budget": 2500,
+        "explore_bonus": 0.0,
+        "explore_bonus_cell": 20.0,
+    }
     env = make_task_env(bench.ENV_ID)
     env.reset(seed=0)
     ale = env.unwrapped.ale
