@@ -455,16 +455,14 @@ def check_checkpoint_settings(
     """
     if "settings" not in saved:
         return
-    recorded = saved["settings"]
-    saved = {**saved, "settings": {**recorded, "params": {**(defaults or {}), **recorded.get("params", {})}}}
 
-    def flat(record: dict[str, Any]) -> dict[str, Any]:  # a param is "param <name>", beside n_envs
+    def flat(record: dict[str, Any], under: dict[str, Any]) -> dict[str, Any]:  # "param <name>", beside n_envs
         return {
             **{name: value for name, value in record.items() if name != "params"},
-            **{f"param {name}": value for name, value in record.get("params", {}).items()},
+            **{f"param {name}": value for name, value in {**under, **record.get("params", {})}.items()},
         }
 
-    old, new = flat(saved["settings"]), flat(settings)
+    old, new = flat(saved["settings"], defaults or {}), flat(settings, {})
     differ = [
         f"{name}: {old.get(name)!r} there, {new.get(name)!r} here"
         for name in sorted(old.keys() | new.keys())
