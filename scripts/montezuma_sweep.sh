@@ -9,6 +9,7 @@ EXTRAS="${EXTRAS:-extra}"
 source "$(dirname "$0")/_venv.sh"
 source scripts/_malloc.sh  # glibc's allocator: keep freed memory (1.24x faster)
 OUT="${OUT:-docs/results/montezuma-sweep}"
+PNG="${PNG:-montezuma_sweep.png}"  # the plot's name in docs/img (another OUT: another name)
 FRAMES="${FRAMES:-250000}"
 SETTINGS="${SETTINGS:-ppo-count:beta=0.003 ppo-count:beta=0.01 ppo-count:beta=0.03 ppo-rnd:int_coef=0.5 ppo-rnd:int_coef=1.0 ppo-rnd:int_coef=2.0}"
 for setting in $SETTINGS; do echo "$setting"; done | xargs -P "${MAX_PARALLEL:-2}" -I{} sh -c \
@@ -17,4 +18,4 @@ for setting in $SETTINGS; do echo "$setting"; done | xargs -P "${MAX_PARALLEL:-2
          --out "$2/$m@$p" --param "$p" --checkpoint-every 50000' \
     "$PY" "$FRAMES" "$OUT"
 # one table and plot of every setting (HACL's key-aware study on seed 100 included)
-"$PY" -m sb3_hacl.bench.montezuma report "$OUT"/*@* --md "$OUT/report.md" --img docs/img --png montezuma_sweep.png
+"$PY" -m sb3_hacl.bench.montezuma report "$OUT"/*@* --md "$OUT/report.md" --img docs/img --png "$PNG"
