@@ -17,9 +17,25 @@ from sb3_hacl._version import package_version
 from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, HighLevel
-from sb3_hacl.io_utils import PathLike, atomic_write, check_format_or_trusted, read_archive
+from sb3_hacl.io_utils import (
+    DEFAULT_LIMITS,
+    ArrayCheck,
+    PathLike,
+    ReadLimits,
+    atomic_write,
+    check_format_or_trusted,
+    read_archive,
+    read_npz,
+)
 from sb3_hacl.options import GOAL, OptionState, advance, decide, end_option, subgoal_point
-from sb3_hacl.save_util import algorithm_from_parts, algorithm_to_parts, class_name, describe_space, resolve_class
+from sb3_hacl.save_util import (
+    algorithm_from_parts,
+    algorithm_to_parts,
+    class_name,
+    describe_space,
+    resolve_class,
+    space_from_json,
+)
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 
@@ -374,12 +390,14 @@ class HierarchicalPolicy:
         return step
 
     @classmethod
-    def load_learner(cls, path: Union[PathLike, io.IOBase], *, trust: bool = False) -> tuple[HighLevel, dict[str, Any]]:
+    def load_learner(
+        cls, path: Union[PathLike, io.IOBase], *, trust: bool = False, limits: ReadLimits = DEFAULT_LIMITS
+    ) -> tuple[HighLevel, dict[str, Any]]:
         """
         The high level of a saved policy (graph, target set with its per-target tallies,
-        conductors) and its metadata, without building the executor: what the plots need.
+        conductors) and its metadata, without building (or reading) the executor: what the plots need.
         """
-        return cls.load(path, trust=trust, learner_only=True)  # type: ignore[return-value]
+        return cls.load(path, trust=trust, learner_only=True, limits=limits)  # type: ignore[return-value]
 
     # --- save / load ---------------------------------------------------------------------------------------
     def save(self, path: Union[PathLike, io.IOBase], custom_classes: Iterable[type] = ()) -> None:
@@ -444,6 +462,7 @@ class HierarchicalPolicy:
         custom_classes: Iterable[type] = (),
         env: Any = None,
         learner_only: bool = False,
+        limits: ReadLimits = DEFAULT_LIMITS,
     ) -> HierarchicalPolicy:
         """
         Load a policy written by :meth:`save`. Nothing in the file is unpickled and no module it
@@ -457,11 +476,15 @@ class HierarchicalPolicy:
         :param env: a VecEnv to attach to the executor (an off-policy executor with ``HerReplayBuffer``
             needs it to rebuild its buffer)
         :param learner_only: return ``(learner, metadata)`` instead: the graph, targets and
-            conductors without the executor (:meth:`load_learner`)
+            conductors without the executor (:meth:`load_learner`; the executor's members are not read)
+        :param limits: the most bytes each member may hold (:class:`~sb3_hacl.io_utils.ReadLimits`);
+            raise them only for files you trust
         :raises ValueError: on a truncated, corrupt or foreign file, another format version, or a
             format-1 file without ``trust``; the error names the file and what is wrong
         """
-        meta, members = read_archive(path, "policy", "hacl.json", ("tables.npz",), EXECUTOR_MEMBERS)
+        meta, members = read_archive(
+            path, "policy", "hacl.json", ("tables.npz",), lambda meta: _executor_members(meta, learner_only, trust), limits
+        )
         name = _file_name(path)
         check_format_or_trusted(
             meta,
@@ -475,12 +498,16 @@ class HierarchicalPolicy:
             after="saving it again writes the pickle-free format 2",
         )
         learner = _learner_from_file(meta, members["tables.npz"], name)
+        metadata = meta.get("metadata") or {}
+        if not isinstance(metadata, dict):
+            raise ValueError(f"{name}: hacl.json's metadata must be an object, got {type(metadata).__name__}")
         if learner_only:
-            return learner, dict(meta.get("metadata") or {})  # type: ignore[return-value]
+            return learner, dict(metadata)  # type: ignore[return-value]
         executor = _executor_from_file(meta, members, name, device, env, custom_objects, custom_classes, trust)
         task_space = meta.get("task_observation_space")
+        saved_space = None if task_space is None else space_from_json(task_space, path=name)
         try:
-            return cls(executor, learner, meta.get("metadata"), None if task_space is None else _space_from_json(task_space))
+            return cls(executor, learner, metadata, saved_space)
         except (KeyError, TypeError, ValueError) as error:
             raise ValueError(f"{name}: the executor does not fit the saved learner: {error}") from None
 
@@ -525,23 +552,17 @@ def _space_to_json(space: spaces.Space) -> Optional[dict[str, Any]]:
     return None
 
 
-def _space_from_json(value: dict[str, Any]) -> spaces.Space:
-    kind = value.get("type")
-    if kind == "Discrete":
-        return spaces.Discrete(value["n"], start=value.get("start", 0))
-    if kind == "MultiDiscrete":
-        return spaces.MultiDiscrete(value["nvec"])
-    if kind == "Box":
-        return spaces.Box(np.array(value["low"]), np.array(value["high"]), dtype=np.dtype(value["dtype"]))
-    if kind == "Dict":
-        return spaces.Dict({str(key): _space_from_json(sub) for key, sub in value["spaces"]})
-    if kind == "Tuple":
-        return spaces.Tuple([_space_from_json(sub) for _, sub in value["spaces"]])
-    raise ValueError(f"unknown saved observation space {value!r}")
-
-
 #: the members that may hold the executor: format 2's pickle-free parts, format 1's SB3 zip
 EXECUTOR_MEMBERS = ("executor.json", "executor.npz", "executor.pt", "executor.zip")
+
+
+def _executor_members(meta: Any, learner_only: bool, trust: bool) -> tuple[str, ...]:
+    """The members a load reads besides ``tables.npz``: none for the learner alone, format 1's SB3 zip only with trust."""
+    if learner_only:
+        return ()
+    if trust and isinstance(meta, dict) and meta.get("format_version") == 1:
+        return EXECUTOR_MEMBERS
+    return EXECUTOR_MEMBERS[:3]
 
 
 def _file_name(path: object) -> str:
@@ -550,11 +571,7 @@ def _file_name(path: object) -> str:
 
 def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLevel:
     """The learner of a policy file; every missing or malformed entry is a ``ValueError`` naming the file."""
-    try:
-        with np.load(io.BytesIO(tables), allow_pickle=False) as data:
-            arrays = {key: data[key] for key in data.files}
-    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as error:
-        raise ValueError(f"{name}: tables.npz is not readable: {error}") from None
+    arrays = read_npz(tables, f"{name}: tables.npz", _table_shapes(meta, name))
     try:
         graph_state = dict(meta["graph"], positions=arrays["graph_positions"], edges=arrays["graph_edges"])
         state = {
@@ -587,6 +604,36 @@ def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLe
         raise ValueError(f"{name}: invalid learner state: {error}") from None
 
 
+def _table_shapes(meta: dict[str, Any], name: str) -> ArrayCheck:
+    """
+    The check of ``tables.npz``'s arrays against the sizes ``hacl.json`` gives (``max_macros``,
+    ``max_targets``), made from their headers before their data is read.
+    """
+    if not isinstance(meta, dict) or "config" not in meta:
+        raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks 'config'")
+    config = meta["config"]
+    sizes = {key: config.get(key) if isinstance(config, dict) else None for key in ("max_macros", "max_targets")}
+    for key, value in sizes.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name}: hacl.json's config {key} must be an integer >= 1, got {value!r}")
+    macros, targets = sizes["max_macros"], sizes["max_targets"]
+
+    def check(key: str, shape: tuple[int, ...], dtype: np.dtype) -> Optional[str]:
+        if key == "graph_positions":
+            fits = len(shape) == 2 and shape[0] <= macros
+        elif key == "graph_edges":
+            fits = len(shape) == 2 and shape[1] == 2 and shape[0] <= macros * (macros - 1) // 2
+        elif key.endswith("_logits"):
+            fits = len(shape) == 3 and shape[0] in (1, targets) and shape[1:] == (targets + 1, targets)
+        elif key.endswith("_values"):
+            fits = len(shape) == 2 and shape[0] in (1, targets) and shape[1] == targets + 1
+        else:
+            return "tables.npz holds no such array"
+        return None if fits else f"it does not fit max_macros={macros}, max_targets={targets}"
+
+    return check
+
+
 def _executor_from_file(
     meta: dict[str, Any],
     members: dict[str, bytes],
@@ -603,7 +650,7 @@ def _executor_from_file(
         if missing:
             raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks {sorted(missing)}")
         return algorithm_from_parts(members, name, device, env, custom_objects, custom_classes, trust)
-    if "executor.zip" not in members:
+    if "executor.zip" not in getattr(members, "names", members):
         raise ValueError(f"{name} is not a complete sb3-hacl policy: it holds no executor")
     if not trust:  # SB3's zip unpickles: never without the caller's word
         raise ValueError(f"{name} holds its executor in SB3's own format, which unpickles on load; pass trust=True (--trust)")

@@ -25,10 +25,11 @@ import functools
 import importlib
 import io
 import json
+import math
 import pickle  # only for the error torch.load(weights_only=True) raises on a bad file
 import pkgutil
 import zipfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any, Optional
 
 import numpy as np
@@ -37,6 +38,8 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.utils import ConstantSchedule, FloatSchedule, LinearSchedule
+
+from sb3_hacl.io_utils import loads_json, read_npz
 
 #: modules whose classes a saved file may name (imported here, by this fixed list, never by a file)
 KNOWN_MODULES = (
@@ -158,6 +161,39 @@ def resolve_class(name: str, what: str, custom_classes: Iterable[type] = (), tru
     return value
 
 
+#: the named tuples and enums a file may rebuild without ``trust``: pure values, whose
+#: construction runs no code of consequence (never an algorithm, env or wrapper)
+VALUE_TYPES = (
+    "stable_baselines3.common.type_aliases:TrainFreq",
+    "stable_baselines3.common.type_aliases:TrainFrequencyUnit",
+    "stable_baselines3.her.goal_selection_strategy:GoalSelectionStrategy",
+    "sb3_contrib.common.recurrent.type_aliases:RNNStates",
+)
+
+
+@functools.lru_cache(maxsize=1)
+def _field_bases() -> dict[str, tuple[type, ...]]:
+    """What each attribute that names a class may name (SB3 builds these classes in ``_setup_model``)."""
+    from stable_baselines3.common.buffers import BaseBuffer, RolloutBuffer
+    from stable_baselines3.common.policies import BasePolicy
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+    return {
+        "policy_class": (BasePolicy,),
+        "replay_buffer_class": (ReplayBuffer,),
+        "rollout_buffer_class": (RolloutBuffer,),
+        "features_extractor_class": (BaseFeaturesExtractor,),
+        "activation_fn": (torch.nn.Module,),
+        "optimizer_class": (torch.optim.Optimizer,),
+        # any other place: only the kinds of class SB3's settings hold, never an algorithm or env
+        "": (BasePolicy, BaseFeaturesExtractor, BaseBuffer, torch.nn.Module, torch.optim.Optimizer),
+    }
+
+
+#: numpy scalar kinds a file may hold: booleans, integers, reals, complex numbers
+_NUMBER_KINDS = "biufc"
+
+
 class _Unsaveable(TypeError):
     """A value with no pickle-free form."""
 
@@ -226,7 +262,11 @@ class _Encoder:
 
 
 class _Decoder:
-    """The inverse of :class:`_Encoder`; classes resolve through :func:`resolve_class`."""
+    """
+    The inverse of :class:`_Encoder`, which builds data only: classes resolve through
+    :func:`resolve_class` and must be of the kind their field holds (:func:`_field_bases`);
+    named tuples and enums only of :data:`VALUE_TYPES` (or the caller's ``custom_classes``).
+    """
 
     def __init__(
         self,
@@ -239,13 +279,13 @@ class _Decoder:
         self.arrays, self.tensors = arrays, tensors
         self.custom_classes, self.trust, self.path = tuple(custom_classes), trust, path
 
-    def decode(self, value: Any) -> Any:
+    def decode(self, value: Any, field: str = "") -> Any:  # noqa: C901 - one branch per kind of value
         if isinstance(value, list):
-            return [self.decode(item) for item in value]
+            return [self.decode(item, field) for item in value]
         if not isinstance(value, dict):
             return value
         if "__numpy__" in value:
-            return np.dtype(value["dtype"]).type(value["__numpy__"])
+            return self._dtype(value["dtype"], field).type(value["__numpy__"])
         if "__array__" in value:
             return self._lookup(self.arrays, value["__array__"], "array")
         if "__tensor__" in value:
@@ -253,18 +293,56 @@ class _Decoder:
         if "__space__" in value:
             return self._space(value["__space__"])
         if "__class__" in value:
-            return resolve_class(value["__class__"], "class", self.custom_classes, self.trust, self.path)
+            return self._class(value["__class__"], field)
         if "__enum__" in value:
-            return self.decode(value["__enum__"])(self.decode(value["value"]))
+            enum_class = self._value_type(value["__enum__"], field)
+            if not issubclass(enum_class, enum.Enum):
+                what = field or "attribute"
+                raise ValueError(f"{self.path}: the executor's {what} names {class_name(enum_class)} as an enum")
+            return enum_class(self.decode(value["value"], field))
         if "__schedule__" in value:
-            return self._schedule(value["__schedule__"], self.decode(value["fields"]))
+            return self._schedule(value["__schedule__"], self.decode(value["fields"], field))
         if "__namedtuple__" in value:
-            return self.decode(value["__namedtuple__"])(*self.decode(value["values"]))
+            tuple_class = self._value_type(value["__namedtuple__"], field)
+            items = self.decode(value["values"], field)
+            fields = getattr(tuple_class, "_fields", None)
+            if not (issubclass(tuple_class, tuple) and isinstance(fields, tuple)) or len(items) != len(fields):
+                raise ValueError(f"{self.path}: the executor's {field or 'attribute'} is not a {class_name(tuple_class)}")
+            return tuple_class(*items)
         if "__tuple__" in value:
-            return tuple(self.decode(item) for item in value["__tuple__"])
+            return tuple(self.decode(item, field) for item in value["__tuple__"])
         if "__deque__" in value:
-            return collections.deque(self.decode(value["__deque__"]), maxlen=value["maxlen"])
-        return {key: self.decode(item) for key, item in value.items()}
+            maxlen = value.get("maxlen")
+            if maxlen is not None and (isinstance(maxlen, bool) or not isinstance(maxlen, int) or maxlen < 0):
+                raise ValueError(f"{self.path}: the executor's {field or 'attribute'} has a deque maxlen {maxlen!r}")
+            return collections.deque(self.decode(value["__deque__"], field), maxlen=maxlen)
+        return {key: self.decode(item, key) for key, item in value.items()}
+
+    def _class(self, name: Any, field: str) -> type:
+        """A class the file names, of the kind its field may hold."""
+        cls = resolve_class(str(name), "class", self.custom_classes, self.trust, self.path)
+        bases = _field_bases().get(field, _field_bases()[""])
+        if not issubclass(cls, bases) and not self.trust:
+            kinds = " or ".join(base.__name__ for base in bases)
+            raise ValueError(f"{self.path}: the executor's {field or 'attribute'} names {name!r}, which is not a {kinds}")
+        return cls
+
+    def _value_type(self, value: Any, field: str) -> type:
+        """The class of a named tuple or enum: only pure values, never something with side effects."""
+        name = value.get("__class__") if isinstance(value, dict) else None
+        cls = resolve_class(str(name), "class", self.custom_classes, self.trust, self.path)
+        if not (name in VALUE_TYPES or cls in self.custom_classes or self.trust):
+            raise ValueError(
+                f"{self.path}: the executor's {field or 'attribute'} asks to build a {name!r}; a file may build "
+                "only SB3's value types (TrainFreq, RNNStates, their enums), or classes passed in custom_classes"
+            )
+        return cls
+
+    def _dtype(self, name: Any, field: str) -> np.dtype:
+        dtype = np.dtype(str(name))
+        if dtype.kind not in _NUMBER_KINDS:
+            raise ValueError(f"{self.path}: the executor's {field or 'attribute'} has a numpy scalar of dtype {dtype}")
+        return dtype
 
     def _lookup(self, table: dict[str, Any], key: str, what: str) -> Any:
         if key not in table:
@@ -281,20 +359,51 @@ class _Decoder:
         raise ValueError(f"{self.path}: unknown schedule {kind!r}")
 
     def _space(self, value: dict[str, Any]) -> spaces.Space:
-        kind = value.get("type")
+        return space_from_json(value, self.decode, self.path)
+
+
+def space_from_json(value: Any, decode: Callable[[Any], Any] = lambda item: item, path: object = None) -> spaces.Space:
+    """
+    A space as :class:`_Encoder` (or the policy file) writes it: ``{"type": "Box", ...}``.
+
+    :param decode: turns a saved bound or ``nvec`` into an array (an ``{"__array__": key}`` entry)
+    :param path: the file, for the error
+    :raises ValueError: naming the file, for an unknown kind, bad numbers or a dtype that is not numeric
+    """
+    kind = value.get("type") if isinstance(value, dict) else None
+    try:
         if kind == "Box":
-            return spaces.Box(self.decode(value["low"]), self.decode(value["high"]), dtype=np.dtype(value["dtype"]))
+            dtype = np.dtype(str(value["dtype"]))
+            if dtype.kind not in _NUMBER_KINDS:
+                raise ValueError(f"its dtype {dtype} is not numeric")
+            return spaces.Box(np.asarray(decode(value["low"])), np.asarray(decode(value["high"])), dtype=dtype)
         if kind == "Discrete":
-            return spaces.Discrete(value["n"], start=value.get("start", 0))
+            return spaces.Discrete(_count(value["n"], "n"), start=int(value.get("start", 0)))
         if kind == "MultiDiscrete":
-            return spaces.MultiDiscrete(self.decode(value["nvec"]), start=self.decode(value.get("start")))
+            start = value.get("start")
+            nvec = np.asarray(decode(value["nvec"]))
+            if nvec.size == 0 or nvec.dtype.kind not in "iu" or np.any(nvec < 1):
+                raise ValueError(f"its nvec must be integers >= 1, got {nvec.tolist()!r}")
+            return spaces.MultiDiscrete(nvec, start=None if start is None else np.asarray(decode(start)))
         if kind == "MultiBinary":
-            return spaces.MultiBinary(self.decode(value["n"]))
+            n = decode(value["n"])
+            sizes = _count(n, "n") if np.ndim(n) == 0 else [_count(item, "n") for item in np.asarray(n).tolist()]
+            return spaces.MultiBinary(sizes)
         if kind == "Dict":
-            return spaces.Dict({key: self._space(sub) for key, sub in value["spaces"]})
+            return spaces.Dict({str(key): space_from_json(sub, decode, path) for key, sub in value["spaces"]})
         if kind == "Tuple":
-            return spaces.Tuple([self._space(sub) for sub in value["spaces"]])
-        raise ValueError(f"{self.path}: unknown observation or action space {value!r}")
+            subs = [sub[1] if isinstance(sub, list) else sub for sub in value["spaces"]]  # the policy file's [index, space]
+            return spaces.Tuple([space_from_json(sub, decode, path) for sub in subs])
+    except (KeyError, TypeError, ValueError, AssertionError, OverflowError) as error:
+        raise ValueError(f"{path}: the saved {kind} space is invalid: {error}") from None
+    raise ValueError(f"{path}: unknown observation or action space {value!r}")
+
+
+def _count(value: Any, name: str) -> int:
+    """A space's size: an integer >= 1 (gymnasium asserts it, without naming the file)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"its {name} must be an integer >= 1, got {value!r}")
+    return int(value)
 
 
 #: attributes ``_setup_model`` computes again from others (the schedules from their settings)
@@ -365,9 +474,8 @@ def algorithm_from_parts(
     """
     custom_objects = dict(custom_objects or {})
     try:
-        meta = json.loads(parts["executor.json"])
-        with np.load(io.BytesIO(parts["executor.npz"]), allow_pickle=False) as table:
-            arrays = {key: table[key] for key in table.files}
+        meta = loads_json(parts["executor.json"], "executor.json")
+        arrays = read_npz(parts["executor.npz"], "executor.npz")
         weights = torch.load(io.BytesIO(parts["executor.pt"]), weights_only=True, map_location="cpu")
     except (
         KeyError,
@@ -376,33 +484,56 @@ def algorithm_from_parts(
         EOFError,
         RuntimeError,
         TypeError,
+        MemoryError,
         pickle.UnpicklingError,
         zipfile.BadZipFile,
     ) as error:
-        raise ValueError(f"{path}: the executor is not readable: {type(error).__name__}: {error}") from None
+        kind = "" if isinstance(error, ValueError) else f"{type(error).__name__}: "
+        raise ValueError(f"{path}: the executor is not readable: {kind}{error}") from None
     if not isinstance(meta, dict) or meta.get("format") != EXECUTOR_FORMAT or not isinstance(weights, dict):
         found = meta.get("format") if isinstance(meta, dict) else None
         raise ValueError(f"{path}: the executor is not an sb3-hacl executor (format {found!r})")
     lacking = [key for key in ("class", "data") if key not in meta] + [key for key in ("state_dicts",) if key not in weights]
     if lacking or not isinstance(meta["data"], dict) or "policy_class" not in meta["data"]:
         raise ValueError(f"{path}: the executor's description is incomplete (it lacks {lacking or ['data.policy_class']})")
-    missing = sorted(set(meta.get("unsaved", {})) - set(custom_objects))
+    unsaved = meta.get("unsaved", {})
+    if not isinstance(unsaved, dict):
+        raise ValueError(f"{path}: the executor's unsaved entry must be an object, got {type(unsaved).__name__}")
+    missing = sorted(set(unsaved) - set(custom_objects))
     if missing:
-        details = ", ".join(f"{name} ({meta['unsaved'][name]})" for name in missing)
+        details = ", ".join(f"{name} ({unsaved[name]})" for name in missing)
         raise ValueError(f"{path}: the executor's {details} could not be saved without pickle; pass them in custom_objects")
-    cls = resolve_class(meta["class"], "executor class", custom_classes, trust, path)
+    cls = resolve_class(str(meta["class"]), "executor class", custom_classes, trust, path)
     if not issubclass(cls, BaseAlgorithm):
         raise ValueError(f"{path}: executor class {meta['class']!r} is not an SB3 algorithm")
+    _check_attribute_names(meta["data"], path)
     decoder = _Decoder(arrays, weights.get("tensors", {}), custom_classes, trust, path)
     try:
-        data = {name: decoder.decode(value) for name, value in meta["data"].items()}
-    except (KeyError, TypeError, AttributeError) as error:
-        raise ValueError(f"{path}: the executor's attributes are malformed: {error!r}") from None
+        data = {name: decoder.decode(value, name) for name, value in meta["data"].items()}
+    except (KeyError, TypeError, AttributeError, ValueError, AssertionError, OverflowError) as error:
+        message = str(error) if isinstance(error, ValueError) and str(error).startswith(f"{path}") else None
+        raise ValueError(message or f"{path}: the executor's attributes are malformed: {error!r}") from None
     data.update(custom_objects)
     try:
         return _rebuild(cls, data, weights, device, env)
-    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, AssertionError) as error:
+    except _REBUILD_ERRORS as error:
         raise ValueError(f"{path}: the executor cannot be rebuilt from its file: {type(error).__name__}: {error}") from None
+
+
+#: what rebuilding an algorithm from bad attributes raises (a huge space: MemoryError)
+_REBUILD_ERRORS = (KeyError, TypeError, ValueError, RuntimeError, AttributeError, AssertionError, MemoryError, OverflowError)
+
+#: what SB3's ``load`` never takes from a file: the env, the networks and buffers it builds itself
+_NOT_FROM_FILE = frozenset(
+    {"policy", "device", "env", "replay_buffer", "rollout_buffer", "_vec_normalize_env", "_logger", "_custom_logger"}
+)
+
+
+def _check_attribute_names(data: dict[str, Any], path: object) -> None:
+    """Refuse attributes a file may not set: the env, the networks and buffers, dunder names."""
+    for name in data:
+        if not name.isidentifier() or name.startswith("__") or name in _NOT_FROM_FILE:
+            raise ValueError(f"{path}: the executor's file sets the attribute {name!r}, which a file may not set")
 
 
 def _rebuild(cls: type[BaseAlgorithm], data: dict[str, Any], weights: dict[str, Any], device: str, env: Any) -> BaseAlgorithm:
@@ -414,6 +545,12 @@ def _rebuild(cls: type[BaseAlgorithm], data: dict[str, Any], weights: dict[str, 
     model = cls(policy=data["policy_class"], env=env, device=device, _init_setup_model=False)  # type: ignore[call-arg]
     model.__dict__.update(data)
     _setup_without_buffer_env(model, env)
+    state_dict_names, variable_names = model._get_torch_save_params()  # the weights name only these
+    if set(weights["state_dicts"]) != set(state_dict_names) or not set(weights.get("variables", {})) <= set(variable_names):
+        raise ValueError(
+            f"its weights name {sorted(weights['state_dicts'])} and {sorted(weights.get('variables', {}))}, "
+            f"a {cls.__name__} has {sorted(state_dict_names)} and {sorted(variable_names)}"
+        )
     model.set_parameters(weights["state_dicts"], exact_match=True, device=device)
     for name, value in weights.get("variables", {}).items():
         if value is not None:
@@ -454,15 +591,12 @@ def replay_buffer_to_parts(buffer: ReplayBuffer) -> dict[str, bytes]:
     A replay buffer's contents as ``replay_buffer.npz`` (its arrays; a Dict buffer's as
     ``name/key``) and ``replay_buffer.json`` (its class and its position counters).
     """
-    arrays: dict[str, np.ndarray] = {}
-    scalars: dict[str, Any] = {}
-    for name, value in vars(buffer).items():
-        if isinstance(value, np.ndarray) and value.dtype != object:
-            arrays[name] = value
-        elif isinstance(value, dict) and value and all(isinstance(item, np.ndarray) for item in value.values()):
-            arrays.update({f"{name}/{key}": item for key, item in value.items()})
-        elif isinstance(value, (bool, int, float)) and not isinstance(value, enum.Enum):
-            scalars[name] = value
+    arrays = _buffer_arrays(buffer)
+    scalars = {
+        name: value
+        for name, value in vars(buffer).items()
+        if isinstance(value, (bool, int, float)) and not isinstance(value, enum.Enum)
+    }
     stream = io.BytesIO()
     np.savez(stream, **arrays)  # type: ignore[arg-type]
     meta = {"class": class_name(type(buffer)), "scalars": scalars}
@@ -475,23 +609,51 @@ def load_replay_buffer_parts(buffer: ReplayBuffer, parts: dict[str, bytes], path
     :func:`replay_buffer_to_parts` wrote, checking every array's shape and dtype.
 
     :raises ValueError: on a corrupt part, another buffer class, or an array that does not fit
+        (each array's shape and dtype are checked from its header, before its data is read)
     """
-    try:
-        meta = json.loads(parts["replay_buffer.json"])
-        with np.load(io.BytesIO(parts["replay_buffer.npz"]), allow_pickle=False) as table:
-            arrays = {key: table[key] for key in table.files}
-    except _READ_ERRORS as error:
-        raise ValueError(f"{path}: the replay buffer is not readable: {error}") from None
+    targets = _buffer_arrays(buffer)
+
+    def check(key: str, shape: tuple[int, ...], dtype: np.dtype) -> Optional[str]:
+        target = targets.get(key)
+        if target is None or target.shape != shape or target.dtype != dtype:
+            found = None if target is None else (target.shape, str(target.dtype))
+            return f"the executor's is {found}"
+        return None
+
+    meta = loads_json(parts["replay_buffer.json"], f"{path}: replay_buffer.json")
+    arrays = read_npz(parts["replay_buffer.npz"], f"{path}: replay_buffer.npz", check)
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: replay_buffer.json must be a JSON object")
     if meta.get("class") != class_name(type(buffer)):
         raise ValueError(f"{path}: the replay buffer is a {meta.get('class')}, the executor has a {class_name(type(buffer))}")
     for key, array in arrays.items():
-        name, _, sub = key.partition("/")
+        targets[key][...] = array
+    scalars = meta.get("scalars", {})
+    if not isinstance(scalars, dict):
+        raise ValueError(f"{path}: replay_buffer.json's scalars must be an object")
+    for name, value in scalars.items():
         current = getattr(buffer, name, None)
-        target = current.get(sub) if sub and isinstance(current, dict) else current
-        if not isinstance(target, np.ndarray) or target.shape != array.shape or target.dtype != array.dtype:
-            found = None if not isinstance(target, np.ndarray) else (target.shape, str(target.dtype))
-            raise ValueError(f"{path}: replay buffer array {key!r} is {array.shape} {array.dtype}, the executor's is {found}")
-        target[...] = array
-    for name, value in meta.get("scalars", {}).items():
-        if isinstance(getattr(buffer, name, None), (bool, int, float)):
-            setattr(buffer, name, type(getattr(buffer, name))(value))
+        if not isinstance(current, (bool, int, float)) or isinstance(current, enum.Enum):
+            continue  # a counter this buffer class does not have
+        kind_differs = isinstance(value, bool) != isinstance(current, bool)
+        if kind_differs or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ValueError(f"{path}: replay_buffer.json's {name} must be a {type(current).__name__}, got {value!r}")
+        if name == "pos" and not 0 <= value <= buffer.buffer_size:
+            raise ValueError(f"{path}: replay_buffer.json's pos {value!r} is outside the buffer's 0..{buffer.buffer_size}")
+        setattr(buffer, name, type(current)(value))
+
+
+def _buffer_arrays(buffer: ReplayBuffer) -> dict[str, np.ndarray]:
+    """A buffer's arrays by the names :func:`replay_buffer_to_parts` gives them (a Dict buffer's as ``name/key``)."""
+    arrays: dict[str, np.ndarray] = {}
+    for name, value in vars(buffer).items():
+        if isinstance(value, np.ndarray) and value.dtype != object:
+            arrays[name] = value
+        elif isinstance(value, dict) and value and all(isinstance(item, np.ndarray) for item in value.values()):
+            arrays.update({f"{name}/{key}": item for key, item in value.items()})
+    return arrays
+
+
+def replay_buffer_bytes(buffer: ReplayBuffer) -> int:
+    """The bytes of a buffer's arrays: what its ``replay_buffer.npz`` holds, less the headers."""
+    return sum(array.nbytes for array in _buffer_arrays(buffer).values())

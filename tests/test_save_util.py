@@ -74,7 +74,7 @@ def test_the_replay_buffer_round_trips_and_a_mismatched_one_is_refused():
     assert other.replay_buffer.pos == model.replay_buffer.pos > 100
     assert np.array_equal(other.replay_buffer.observations, model.replay_buffer.observations)
     smaller = DQN("MlpPolicy", "CartPole-v1", buffer_size=400)
-    with pytest.raises(ValueError, match=r"ck\.zip: replay buffer array 'observations' is"):
+    with pytest.raises(ValueError, match=r"ck\.zip: replay_buffer\.npz: array 'observations' is .* the executor's is"):
         load_replay_buffer_parts(smaller.replay_buffer, parts, "ck.zip")
 
 
