@@ -25,8 +25,10 @@ interrupted high-level episodes are dropped. Everything the learner knows is res
 from __future__ import annotations
 
 import base64
+import binascii
 import io
 import json
+import os
 import random
 import zipfile
 from collections.abc import Iterable
@@ -38,9 +40,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_hacl._version import package_version
-from sb3_hacl.io_utils import PathLike, atomic_write, check_format_or_trusted, moved_names, read_archive
+from sb3_hacl.io_utils import (
+    DEFAULT_LIMITS,
+    PathLike,
+    ReadLimits,
+    atomic_write,
+    check_format_or_trusted,
+    moved_names,
+    read_archive,
+)
 from sb3_hacl.policy import HierarchicalPolicy
-from sb3_hacl.save_util import load_replay_buffer_parts
+from sb3_hacl.save_util import load_replay_buffer_parts, replay_buffer_bytes
 from sb3_hacl.validation import check_int
 
 FORMAT = "sb3-hacl/checkpoint"
@@ -77,14 +87,19 @@ BUFFER_MEMBERS = ("replay_buffer.json", "replay_buffer.npz", "replay_buffer.pkl"
 REQUIRED_KEYS = ("frames", "num_timesteps", "init_args", "config", "rng")
 
 
-def open_checkpoint(path: PathLike, trust: bool = False) -> tuple[dict[str, Any], dict[str, bytes]]:
+def open_checkpoint(
+    path: PathLike, trust: bool = False, limits: ReadLimits = DEFAULT_LIMITS
+) -> tuple[dict[str, Any], dict[str, bytes]]:
     """
-    A checkpoint's header and members, checked: its format and version, its header's keys;
-    format 1 (whose agent and replay buffer are pickled) only with ``trust``.
+    A checkpoint's header and its ``agent.zip``, checked: its format and version, its header's
+    keys; format 1 (whose agent and replay buffer are pickled) only with ``trust``. The replay
+    buffer is read by :func:`load_replay_buffer`, once the executor says how big it may be.
 
+    :param limits: the most bytes each member may hold
     :raises ValueError: naming the file and what is wrong
     """
-    meta, members = read_archive(path, "checkpoint", "checkpoint.json", ("agent.zip",), BUFFER_MEMBERS)
+    _refuse_link(path)
+    meta, members = read_archive(path, "checkpoint", "checkpoint.json", ("agent.zip",), (), limits)
     check_format_or_trusted(
         meta,
         path,
@@ -99,6 +114,8 @@ def open_checkpoint(path: PathLike, trust: bool = False) -> tuple[dict[str, Any]
     missing = [key for key in REQUIRED_KEYS if key not in meta]
     if missing:
         raise ValueError(f"{path} is not a complete sb3-hacl checkpoint: checkpoint.json lacks {missing}")
+    if not isinstance(meta.get("init_args"), dict) or not isinstance(meta.get("config"), dict):
+        raise ValueError(f"{path}: checkpoint.json's init_args and config must be JSON objects")
     init_args = meta["init_args"]
     names_env = isinstance(init_args, dict) and ("env" in init_args or "env" in init_args.get("unsaved", ()))
     if not names_env or "algo" not in init_args:
@@ -113,10 +130,13 @@ def checkpoint_policy(
     env: Optional[VecEnv] = None,
     trust: bool = False,
     custom_classes: Iterable[type] = (),
+    limits: ReadLimits = DEFAULT_LIMITS,
 ) -> HierarchicalPolicy:
     """The agent of a checkpoint :func:`open_checkpoint` opened (its executor on ``env`` if given)."""
     try:
-        policy = HierarchicalPolicy.load(io.BytesIO(members["agent.zip"]), trust=trust, custom_classes=custom_classes, env=env)
+        policy = HierarchicalPolicy.load(
+            io.BytesIO(members["agent.zip"]), trust=trust, custom_classes=custom_classes, env=env, limits=limits
+        )
     except ValueError as error:
         raise ValueError(f"{path}: agent.zip: {error}") from None
     if "option_stats" in meta:  # checkpoints written before the policy file held the learner's statistics
@@ -126,22 +146,37 @@ def checkpoint_policy(
     return policy
 
 
-def load_replay_buffer(model: Any, members: dict[str, bytes], path: PathLike, trust: bool = False) -> bool:
+def load_replay_buffer(model: Any, path: PathLike, trust: bool = False) -> bool:
     """
     Put a checkpoint's replay buffer into ``model`` (an off-policy executor on the run's envs);
     format 1's pickled buffer only with ``trust``. Returns whether the checkpoint had one.
+    ``replay_buffer.npz`` may hold no more than the executor's own buffer (plus the arrays'
+    headers), which the run has allocated already; each array must have its shape and dtype.
+
+    :raises ValueError: naming the file and what is wrong
     """
-    if "replay_buffer.json" in members:
+    limit = replay_buffer_bytes(model.replay_buffer) + 64 * 1024  # the arrays' .npy and zip headers: far less
+    wanted = BUFFER_MEMBERS if trust else BUFFER_MEMBERS[:2]  # format 1's pickle: only with trust
+    _, members = read_archive(path, "checkpoint", "checkpoint.json", (), wanted, ReadLimits(member_bytes=limit))
+    if "replay_buffer.json" in members.names:
+        if "replay_buffer.npz" not in members:
+            raise ValueError(f"{path} is not a complete sb3-hacl checkpoint: replay_buffer.json without replay_buffer.npz")
         load_replay_buffer_parts(model.replay_buffer, members, path)
         if hasattr(model.replay_buffer, "truncate_last_trajectory"):  # HER: the envs start new episodes
             model.replay_buffer.truncate_last_trajectory()
         return True
-    if "replay_buffer.pkl" in members:
+    if "replay_buffer.pkl" in members.names:
         if not trust:
             raise ValueError(f"{path}: its replay buffer is pickled (format 1); pass trust=True (--trust) to load it")
         model.load_replay_buffer(io.BytesIO(members["replay_buffer.pkl"]))
         return True
     return False
+
+
+def _refuse_link(path: Any) -> None:
+    """A run's checkpoint is never read through a symbolic link (it could point anywhere)."""
+    if isinstance(path, (str, os.PathLike)) and os.path.islink(path):
+        raise ValueError(f"{os.fspath(path)} is a symbolic link; sb3-hacl does not follow links to a checkpoint")
 
 
 def read_checkpoint(
@@ -168,11 +203,31 @@ def capture_rng(env: VecEnv) -> dict[str, Any]:
 
 
 def restore_rng(state: dict[str, Any], env: VecEnv) -> None:
-    """Put back the generator states :func:`capture_rng` took (the first ``env.num_envs`` envs')."""
-    random.setstate(_decode(state["python"]))
-    np.random.set_state(_decode(state["numpy"]))
-    torch.set_rng_state(torch.from_numpy(np.frombuffer(base64.b64decode(state["torch"]), dtype=np.uint8).copy()))
-    for index, env_state in enumerate(state["envs"][: env.num_envs]):
+    """
+    Put back the generator states :func:`capture_rng` took (the first ``env.num_envs`` envs').
+    Every state is decoded and checked before any generator is set.
+
+    :raises ValueError: saying which generator's state is invalid
+    """
+    decoded: dict[str, Any] = {}
+    for name in ("python", "numpy", "torch"):
+        try:
+            if name == "torch":
+                raw = base64.b64decode(str(state["torch"]), validate=True)
+                decoded[name] = torch.from_numpy(np.frombuffer(raw, dtype=np.uint8).copy())
+                torch.Generator().set_state(decoded[name])  # a spare generator: checks the state
+            else:
+                decoded[name] = _decode(state[name])
+                (random.Random().setstate if name == "python" else np.random.RandomState().set_state)(decoded[name])
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError, binascii.Error) as error:
+            raise ValueError(f"the {name} generator's state is invalid: {type(error).__name__}: {error}") from None
+    envs = state.get("envs")
+    if not isinstance(envs, list) or len(envs) < env.num_envs:
+        raise ValueError(f"the envs' generator states must be a list of at least {env.num_envs}")
+    random.setstate(decoded["python"])
+    np.random.set_state(decoded["numpy"])
+    torch.set_rng_state(decoded["torch"])
+    for index, env_state in enumerate(envs[: env.num_envs]):
         env.env_method("hacl_set_rng_state", env_state, indices=[index])
 
 
@@ -269,7 +324,10 @@ def _decode(value: Any) -> Any:
     if isinstance(value, dict) and "tuple" in value:
         return tuple(_decode(item) for item in value["tuple"])
     if isinstance(value, dict) and "array" in value:
-        return np.array(value["array"], dtype=value["dtype"])
+        dtype = np.dtype(str(value["dtype"]))
+        if dtype.kind not in "biu":
+            raise ValueError(f"a generator state holds integers, not {dtype}")
+        return np.array(value["array"], dtype=dtype)
     if isinstance(value, list):
         return [_decode(item) for item in value]
     return value

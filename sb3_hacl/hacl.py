@@ -456,7 +456,7 @@ class HACL:
         executor.tensorboard_log = self.model.tensorboard_log
         self.model = executor
         if isinstance(executor, OffPolicyAlgorithm):
-            load_replay_buffer(executor, members, path, trust)
+            load_replay_buffer(executor, path, trust)
         self.learner = policy.learner
         self.callback = HACLCallback(learner=self.learner, seed=self.seed, verbose=self.verbose)
         try:
@@ -464,8 +464,8 @@ class HACL:
             restore_rng(meta["rng"], self.env)
             if isinstance(self.env, VecCountBonus):
                 self.env.load_state_dict(meta["explore_bonus"])
-        except (KeyError, TypeError, ValueError, IndexError) as error:
-            raise ValueError(f"{path}: checkpoint.json's callback or rng state is invalid: {error!r}") from None
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError) as error:
+            raise ValueError(f"{path}: checkpoint.json's callback or rng state is invalid: {error}") from None
         if self.frames != meta["frames"]:
             raise ValueError(f"{path}: restored {self.frames} frames, the checkpoint says {meta['frames']}")
 
@@ -575,6 +575,7 @@ def _checkpoint_args(
             )
     if not isinstance(args.get("env"), str) and "env" not in overrides:
         raise ValueError(f"{path}: checkpoint.json's init_args env must be a gymnasium id, got {args.get('env')!r}")
+    _check_tensorboard_log(args.get("tensorboard_log"), path, "tensorboard_log" in overrides or trust)
     if "env_wrappers" not in overrides and args.get("env_wrappers"):
         specs = args["env_wrappers"]
         resolved = resolve_wrappers(specs, trust, custom_classes, path)
@@ -585,6 +586,25 @@ def _checkpoint_args(
     if isinstance(args["algo"], str) and ":" in args["algo"]:
         args["algo"] = resolve_class(args["algo"], "algo", custom_classes, trust, path)
     return args
+
+
+def _check_tensorboard_log(folder: Any, path: PathLike, given: bool) -> None:
+    """
+    A checkpoint may name a TensorBoard folder only inside its own folder (the run's ``--out``):
+    a file does not choose where a resume writes. Give ``tensorboard_log=`` again (or ``trust``)
+    to write elsewhere.
+    """
+    if folder is None or given:
+        return
+    if not isinstance(folder, str):
+        raise ValueError(f"{path}: checkpoint.json's tensorboard_log must be a folder name, got {folder!r}")
+    run_folder = os.path.realpath(os.path.dirname(os.path.abspath(os.fspath(path))))
+    target = os.path.realpath(folder)
+    if os.path.commonpath([run_folder, target]) != run_folder:
+        raise ValueError(
+            f"{path}: its tensorboard_log {folder!r} is outside the checkpoint's folder {run_folder}; "
+            "a file does not choose where a resume writes: pass tensorboard_log= (--tensorboard-log) again to write there"
+        )
 
 
 def _has_image(space: gym.Space) -> bool:

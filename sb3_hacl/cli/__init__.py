@@ -9,7 +9,7 @@ import os
 import re
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any, Optional
+from typing import Any, NoReturn, Optional
 
 import sb3_hacl
 from sb3_hacl.delta import choose_delta
@@ -91,8 +91,15 @@ def _param(text: str) -> tuple[str, Any]:
     return name, value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error on one line (naming the option) rather than the whole usage text."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: {message} ({self.prog} --help lists the options)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sb3-hacl", description="Hierarchical Automatic Curriculum Learning for SB3")
+    parser = _Parser(prog="sb3-hacl", description="Hierarchical Automatic Curriculum Learning for SB3")
     parser.add_argument("--version", action="version", version=f"sb3-hacl {sb3_hacl.__version__}")
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error (default: one line)")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -112,7 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="thresholds; sqrt(X) accepted (default: 0 1 sqrt(2) 2 3)",
     )
     delta.add_argument("--episodes", type=_positive_int, default=200, help="random-walk episodes (default: 200)")
-    delta.add_argument("--seed", type=int, default=0, help="random-walk seed (default: 0)")
+    delta.add_argument("--seed", type=_seed, default=0, help="random-walk seed, 0 to 2**32-1 (default: 0)")
     delta.add_argument("--clip", type=_non_negative_int, default=0, help="clip length l (default: 0)")
     delta.add_argument("--m1", type=_positive_int, default=6, help="initial target-set size (default: 6)")
     delta.add_argument("--K", type=_positive_int, default=3, help="targets added per expansion (default: 3)")
@@ -264,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--episodes", type=_positive_int, default=20, help="episodes (default: 20)")
     evaluate.add_argument("--env", default=None, help="gymnasium id (default: the one the agent was trained on)")
     evaluate.add_argument("--stochastic", action="store_true", help="sample actions instead of acting greedily")
-    evaluate.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default: 0)")
+    evaluate.add_argument("--seed", type=_seed, default=0, help="seed of the evaluation env, 0 to 2**32-1 (default: 0)")
     evaluate.add_argument("--trust", action="store_true", help=TRUST_HELP)
     evaluate.add_argument(
         "--goal",
@@ -314,12 +321,39 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         args.given = given_flags(parser, "train", argv)
     try:
         return _run(args)
-    except (ValueError, TypeError, OSError, RuntimeError, KeyError) as error:
+    except (ValueError, TypeError, OSError, RuntimeError, KeyError, MemoryError, RecursionError, gym_error()) as error:
         if args.debug or os.environ.get("SB3_HACL_DEBUG"):
             raise
-        kind = "" if isinstance(error, (ValueError, FileNotFoundError)) else f"{type(error).__name__}: "
-        print(f"sb3-hacl: {kind}{error} (--debug shows the traceback)", file=sys.stderr)
+        print(f"sb3-hacl: {one_line(error)} (--debug shows the traceback)", file=sys.stderr)
         return 1
+
+
+def gym_error() -> type[Exception]:
+    """gymnasium's own error class (an unknown env id raises its ``NameNotFound``)."""
+    from gymnasium import error
+
+    return error.Error
+
+
+#: how an error that is not a ValueError reads, by its kind
+_WHAT_WENT_WRONG = {
+    "MemoryError": "out of memory",
+    "RecursionError": "nested too deeply",
+}
+
+
+def one_line(error: BaseException) -> str:
+    """The error as one line: what it says, its kind where that helps, a hint for an unknown env id."""
+    text = " ".join(str(error).split()) or type(error).__name__
+    if isinstance(error, gym_error()) and type(error).__name__ in ("NameNotFound", "NamespaceNotFound", "VersionNotFound"):
+        return (
+            f"{text} An env of your own package is named in gymnasium's module:id form, "
+            "e.g. --env my_package.envs:MyEnv-v0, which imports my_package.envs first"
+        )
+    if isinstance(error, (ValueError, FileNotFoundError)):
+        return text
+    kind = _WHAT_WENT_WRONG.get(type(error).__name__, type(error).__name__)
+    return f"{kind}: {text}"
 
 
 def given_flags(parser: argparse.ArgumentParser, command: str, argv: Sequence[str]) -> set[str]:

@@ -263,7 +263,16 @@ def evaluate_command(args: argparse.Namespace) -> int:
     env_id = args.env or policy.metadata.get("env_id")
     if not env_id:
         raise SystemExit("sb3-hacl: the agent does not say which env it was trained on; pass --env")
+    if not isinstance(env_id, str):
+        raise SystemExit(f"sb3-hacl: {args.path}: its env_id must be a gymnasium id, got {env_id!r}; pass --env")
+    if args.env is None and ":" in env_id and not args.trust:  # gymnasium would import the module it names
+        raise SystemExit(
+            f"sb3-hacl: {args.path}: its env_id {env_id!r} names a module to import, which runs its code; "
+            "pass --env ID again, or --trust to import it"
+        )
     env_kwargs = policy.metadata.get("env_kwargs") if args.env is None else None
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise SystemExit(f"sb3-hacl: {args.path}: its env_kwargs must be a JSON object, got {type(env_kwargs).__name__}")
     wrappers = resolve_wrappers(policy.metadata.get("env_wrappers") or [], trust=args.trust, path=args.path)
     make_task = WrappedTask(env_id, env_kwargs or {}, wrappers)
     if args.goal is not None:

@@ -23,7 +23,14 @@ import gymnasium as gym
 from gymnasium.envs.registration import register, registry
 
 from sb3_hacl.envs import minigrid, montezuma, native, pointmaze  # noqa: F401  (registers the adapters; the last is asked first)
-from sb3_hacl.envs.adapter import METRICS_KEY, TaskAdapter, adapter_for, get_adapter, register_adapter
+from sb3_hacl.envs.adapter import (
+    METRICS_KEY,
+    TaskAdapter,
+    adapter_for,
+    get_adapter,
+    register_adapter,
+    register_family_ids,
+)
 from sb3_hacl.envs.chain import StochasticChainEnv
 from sb3_hacl.envs.maze import GridMazeEnv
 from sb3_hacl.envs.maze_layout import MazeLayout, generate_maze, load_shipped_layout, parse_layout
@@ -48,11 +55,17 @@ REGISTRATIONS: dict[str, tuple[str, dict[str, Any]]] = {
 
 
 def make_task_env(env_id: str, **kwargs: Any) -> gym.Env:
-    """``gym.make`` that also knows the ALE ids (registering ``ale_py`` on demand)."""
-    if env_id.startswith("ALE/"):
-        import ale_py
+    """
+    ``gym.make`` that also knows the task families' own ids (MiniGrid's, ALE's: their packages
+    are imported on demand, :func:`~sb3_hacl.envs.adapter.register_family_ids`), and checks the
+    step limit it is given.
 
-        gym.register_envs(ale_py)
+    :raises ValueError: for a ``max_episode_steps`` that is not an integer >= 1 (or ``None``)
+    """
+    limit = kwargs.get("max_episode_steps")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise ValueError(f"max_episode_steps must be an integer >= 1 (or null for none), got {limit!r}")
+    register_family_ids(env_id)
     return gym.make(env_id, **kwargs)
 
 

@@ -65,6 +65,10 @@ class TaskAdapter:
         trained agent (the benchmark's solved check) on a task of the family that has one, where
         ``step_fn`` is the policy's :meth:`~sb3_hacl.policy.HierarchicalPolicy.step_fn` and the
         result has ``.optimal`` (:class:`~sb3_hacl.envs.OptimalityResult`)
+    :param id_prefixes: the gymnasium ids of the family's own package start with one of these
+        (``"MiniGrid-"``): :func:`register_family_ids` calls ``register_ids`` for such an id
+    :param register_ids: registers the family package's ids with gymnasium (imports the package,
+        a fixed one the family names, never a name read from a file)
     """
 
     name: str
@@ -77,6 +81,8 @@ class TaskAdapter:
     saved_view: Optional[SavedView] = None
     background: Optional[Callable[[gym.Env], Any]] = None
     optimality: Optional[Callable[[StepFnFactory, gym.Env], Any]] = None
+    id_prefixes: tuple[str, ...] = ()
+    register_ids: Optional[Callable[[], None]] = None
 
     def wrap_task(self, env: gym.Env) -> gym.Env:
         """``env`` with the family's task wrappers (itself if it has none)."""
@@ -134,6 +140,19 @@ def get_adapter(name: str) -> TaskAdapter:
         raise ValueError(f"no task adapter named {name!r}; registered: {', '.join(registered_adapters())}") from None
 
 
+def register_family_ids(env_id: str) -> None:
+    """
+    Before ``gym.make(env_id)``: let the family whose ids start as ``env_id`` does register them
+    (MiniGrid registers its ids only when ``minigrid`` is imported, ALE's only through ``ale_py``).
+    An id of no family is left to gymnasium.
+    """
+    for name in registered_adapters():
+        adapter = _ADAPTERS[name]
+        if adapter.register_ids is not None and env_id.startswith(adapter.id_prefixes):
+            adapter.register_ids()
+            return
+
+
 def adapter_for(env: gym.Env) -> Optional[TaskAdapter]:
     """The family ``env`` belongs to (the latest registered adapter that detects it), or ``None``."""
     for name in registered_adapters():
@@ -153,6 +172,7 @@ __all__ = [
     "adapter_for",
     "get_adapter",
     "register_adapter",
+    "register_family_ids",
     "registered_adapters",
     "unregister_adapter",
 ]

@@ -253,8 +253,19 @@ def minigrid_optimality(step_fn: StepFnFactory, env: gym.Env) -> Optional[Optima
     return is_optimal_minigrid_policy(step_fn(to_observation), env)
 
 
+def _register_minigrid_ids() -> None:
+    import minigrid  # noqa: F401  (registers MiniGrid's ids)
+
+
 MINIGRID = register_adapter(
-    TaskAdapter("minigrid", detects=_is_minigrid, position=minigrid_position, optimality=minigrid_optimality)
+    TaskAdapter(
+        "minigrid",
+        detects=_is_minigrid,
+        position=minigrid_position,
+        optimality=minigrid_optimality,
+        id_prefixes=("MiniGrid-", "BabyAI-"),
+        register_ids=_register_minigrid_ids,
+    )
 )
 
 

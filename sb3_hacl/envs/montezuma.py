@@ -368,6 +368,12 @@ def saved_executor_view(frame: np.ndarray, goal: Optional[np.ndarray], position:
     return executor_view(frame, goal, -1 if place is None else place[0])
 
 
+def _register_ale_ids() -> None:
+    import ale_py
+
+    gym.register_envs(ale_py)
+
+
 def _executor_view(env: gym.Env) -> gym.Env:
     return MontezumaExecutorObservation(env)
 
@@ -382,6 +388,8 @@ MONTEZUMA = register_adapter(
         executor_view=_executor_view,
         saved_view=saved_executor_view,
         background=room_background,
+        id_prefixes=("ALE/",),
+        register_ids=_register_ale_ids,
     )
 )
 

@@ -97,6 +97,15 @@ def register_pointmaze_tasks() -> None:
             )
 
 
+def _register_robotics_ids() -> None:
+    """Gymnasium-Robotics' own maze ids (``PointMaze_Large-v3``), where it is installed."""
+    try:
+        import gymnasium_robotics
+    except ImportError:
+        return  # gymnasium then says the id does not exist
+    gym.register_envs(gymnasium_robotics)
+
+
 def _is_pointmaze(env: gym.Env) -> bool:
     unwrapped = env.unwrapped
     return type(unwrapped).__name__ == "PointMazeEnv" and hasattr(unwrapped, "maze")
@@ -236,6 +245,8 @@ POINTMAZE = register_adapter(
         position=pointmaze_position,
         background=pointmaze_background,
         optimality=pointmaze_check,
+        id_prefixes=("PointMaze_", "AntMaze_"),
+        register_ids=_register_robotics_ids,
     )
 )
 register_pointmaze_tasks()

@@ -108,10 +108,22 @@ def resolve_wrappers(
                 raise ValueError(f"env wrapper {name!r} cannot be imported: {error}") from None
         else:
             cls = resolve_class(name, "env wrapper", custom_classes, False, path)
+            if cls in _side_effect_wrappers() and cls not in tuple(custom_classes):
+                raise ValueError(
+                    f"{path}: env wrapper {name!r} writes files or opens windows where its arguments say; a file may "
+                    "not ask for it: pass it in custom_classes, or trust=True (--trust)"
+                )
         if not (isinstance(cls, type) and issubclass(cls, gym.Wrapper)):
             raise ValueError(f"env wrapper {name!r} is not a gymnasium.Wrapper subclass")
         resolved.append((cls, dict(spec.get("kwargs", {}))))
     return resolved
+
+
+def _side_effect_wrappers() -> tuple[type, ...]:
+    """gymnasium's wrappers that act outside the env (video files, a window): named by a file, refused."""
+    from gymnasium.wrappers import HumanRendering, RecordVideo
+
+    return (RecordVideo, HumanRendering)
 
 
 def apply_wrappers(env: gym.Env, wrappers: Sequence[tuple[type, dict[str, Any]]]) -> gym.Env:
