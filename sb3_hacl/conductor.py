@@ -159,10 +159,13 @@ class TabularConductor:
                 f"conductor tables have shape {state['logits'].shape}, expected {self.logits.shape}; "
                 "max_targets differs from the saved one"
             )
-        self.logits = np.array(state["logits"], dtype=float)
-        self.values = np.array(state["values"], dtype=float)
-        self.updates = int(state.get("updates", 0))
-        self.advantage_rms = float(state.get("advantage_rms", 1.0))
+        logits, values = np.array(state["logits"], dtype=float), np.array(state["values"], dtype=float)
+        if not (np.all(np.isfinite(logits)) and np.all(np.isfinite(values))):
+            raise ValueError("conductor tables hold NaN or infinite values")
+        self.logits, self.values = logits, values
+        self.updates = check_int("conductor updates", state.get("updates", 0), minimum=0)
+        rms = state.get("advantage_rms", 1.0)
+        self.advantage_rms = check_float("conductor advantage_rms", rms, minimum=0.0)
 
 
 class RandomConductor(TabularConductor):

@@ -142,7 +142,7 @@ class HACLConfig:
     def __post_init__(self) -> None:
         check_float("delta", self.delta, minimum=0.0)
         check_int("clip_length", self.clip_length, minimum=0)
-        check_int("max_macros", self.max_macros, minimum=2)
+        check_int("max_macros", self.max_macros, minimum=2, maximum=MAX_MACROS)
         check_int("initial_targets", self.initial_targets, minimum=1)
         check_int("expand_count", self.expand_count, minimum=1)
         check_int("sample_window", self.sample_window, minimum=1)
@@ -157,6 +157,13 @@ class HACLConfig:
         elif self.decision_budget is not None:
             check_int("decision_budget", self.decision_budget, minimum=1)
         check_int("max_targets", self.max_targets, minimum=1)
+        table_bytes = 8 * self.max_targets**2 * (self.max_targets + 1)
+        if table_bytes > CONDUCTOR_TABLE_BYTES:
+            raise ValueError(
+                f"max_targets={self.max_targets} needs HC-explore tables of {table_bytes / 2**30:.3g} GiB "
+                f"(8 * max_targets**2 * (max_targets + 1) bytes); at most {CONDUCTOR_TABLE_BYTES // 2**30} GiB, "
+                f"i.e. max_targets <= {max_targets_within(CONDUCTOR_TABLE_BYTES)}"
+            )
         if self.initial_targets > self.max_targets:
             raise ValueError(f"initial_targets ({self.initial_targets}) must be <= max_targets ({self.max_targets})")
         if self.max_targets > self.max_macros:
@@ -233,6 +240,22 @@ class HACLConfig:
         if values.get("fixed_targets") is not None:
             values["fixed_targets"] = tuple(int(t) for t in values["fixed_targets"])
         return cls(**values)
+
+
+#: the most memory HC-explore's tables (``max_targets x (max_targets + 1) x max_targets`` floats) may take
+CONDUCTOR_TABLE_BYTES = 4 * 2**30
+#: the largest graph capacity (the one-hot goal is this wide)
+MAX_MACROS = 2**20
+
+
+def max_targets_within(limit: int) -> int:
+    """The largest ``max_targets`` whose HC-explore tables fit in ``limit`` bytes."""
+    size = int((limit / 8) ** (1 / 3))
+    while 8 * (size + 1) ** 2 * (size + 2) <= limit:
+        size += 1
+    while 8 * size**2 * (size + 1) > limit:
+        size -= 1
+    return size
 
 
 _PAPER_COMMON: dict[str, Any] = {

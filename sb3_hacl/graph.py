@@ -9,7 +9,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from sb3_hacl.io_utils import PathLike, atomic_write
+from sb3_hacl.io_utils import DEFAULT_LIMITS, PathLike, atomic_write, read_npz
 from sb3_hacl.validation import check_float, check_int
 
 #: Upper bound on ``points x macros`` distances held in memory at once by :meth:`StateGraph.nearest`.
@@ -331,9 +331,13 @@ class StateGraph:
 
         :raises ValueError: if the file is truncated, corrupt, or not a state graph of this version
         """
+        limit = DEFAULT_LIMITS.member_bytes
         try:
-            with np.load(path, allow_pickle=False) as data:
-                state = {key: data[key] for key in data.files}
+            with open(path, "rb") as stream:
+                data = stream.read(limit + 1)
+            if len(data) > limit:
+                raise ValueError(f"it is over the {limit}-byte limit")
+            state: dict[str, Any] = read_npz(data, os.fspath(path))  # every array's header checked before its data
         except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as error:
             if isinstance(error, FileNotFoundError):
                 raise

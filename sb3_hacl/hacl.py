@@ -45,7 +45,7 @@ from sb3_hacl.envs.user_wrappers import (
 from sb3_hacl.exploration.count import VecCountBonus
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
-from sb3_hacl.io_utils import PathLike
+from sb3_hacl.io_utils import DEFAULT_LIMITS, PathLike, ReadLimits
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
 from sb3_hacl.save_util import replay_buffer_to_parts, resolve_class, space_mismatch
@@ -400,7 +400,13 @@ class HACL:
 
     @classmethod
     def load_checkpoint(
-        cls, path: PathLike, *, trust: bool = False, custom_classes: Iterable[type] = (), **overrides: Any
+        cls,
+        path: PathLike,
+        *,
+        trust: bool = False,
+        custom_classes: Iterable[type] = (),
+        limits: ReadLimits = DEFAULT_LIMITS,
+        **overrides: Any,
     ) -> tuple[HACL, dict[str, Any]]:
         """
         Rebuild the run saved at ``path``: executor, learner, frame count and random generators
@@ -411,12 +417,14 @@ class HACL:
         :param trust: load format-1 checkpoints (pickled) and import the modules the file names
             (an ``algo``, ``position_fn`` or env id given as ``"module:name"``)
         :param custom_classes: classes the file may name besides SB3's and sb3-contrib's
+        :param limits: the most bytes each member may hold (:class:`~sb3_hacl.io_utils.ReadLimits`;
+            the replay buffer is held to the executor's own buffer size)
         :param overrides: ``HACL`` arguments to give again (those a checkpoint cannot store, such as
             ``algo_kwargs`` holding classes) or to change (``vec_env``, ``verbose``)
         :return: ``(agent, extra)``: the run, ready for ``learn``, and the ``extra`` values saved with it
         :raises ValueError: naming the file and what is wrong with it
         """
-        meta, members = open_checkpoint(path, trust)
+        meta, members = open_checkpoint(path, trust, limits)
         args = _checkpoint_args(meta, path, overrides, trust, custom_classes)
         try:
             config = HACLConfig.from_dict(meta["config"])
@@ -426,7 +434,7 @@ class HACL:
         agent: Optional[HACL] = None
         try:
             agent = cls(args.pop("env"), config=config, **args)
-            agent._restore(meta, members, path, trust, custom_classes)
+            agent._restore(meta, members, path, trust, custom_classes, limits)
         except BaseException:
             if agent is not None:
                 agent.close()
@@ -435,10 +443,16 @@ class HACL:
         return agent, dict(meta.get("extra") or {})
 
     def _restore(
-        self, meta: dict[str, Any], members: dict[str, bytes], path: PathLike, trust: bool, custom_classes: Iterable[type]
+        self,
+        meta: dict[str, Any],
+        members: dict[str, bytes],
+        path: PathLike,
+        trust: bool,
+        custom_classes: Iterable[type],
+        limits: ReadLimits = DEFAULT_LIMITS,
     ) -> None:
         """Put a checkpoint's executor, replay buffer, learner, callback and generators into this freshly built run."""
-        policy = checkpoint_policy(meta, members, path, None, trust, custom_classes)
+        policy = checkpoint_policy(meta, members, path, None, trust, custom_classes, limits)
         executor: BaseAlgorithm = policy.executor
         if type(executor) is not type(self.model):
             raise ValueError(f"{path} holds a {type(executor).__name__} executor, the run builds {type(self.model).__name__}")
@@ -450,7 +464,7 @@ class HACL:
                 f"but the run on {self.env_id} gives {built}: it is a checkpoint of another task"
             )
         if isinstance(executor, OffPolicyAlgorithm) and executor.replay_buffer is None:  # HER: its buffer needs the envs
-            executor = checkpoint_policy(meta, members, path, self.env, trust, custom_classes).executor
+            executor = checkpoint_policy(meta, members, path, self.env, trust, custom_classes, limits).executor
         self.env.reset()  # consumes the construction seeds, so that the restored generator states stay
         executor.set_env(self.env)
         executor.tensorboard_log = self.model.tensorboard_log

@@ -612,10 +612,12 @@ def _table_shapes(meta: dict[str, Any], name: str) -> ArrayCheck:
     if not isinstance(meta, dict) or "config" not in meta:
         raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks 'config'")
     config = meta["config"]
-    sizes = {key: config.get(key) if isinstance(config, dict) else None for key in ("max_macros", "max_targets")}
-    for key, value in sizes.items():
+    sizes: dict[str, int] = {}
+    for key in ("max_macros", "max_targets"):
+        value = config.get(key) if isinstance(config, dict) else None
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name}: hacl.json's config {key} must be an integer >= 1, got {value!r}")
+        sizes[key] = value
     macros, targets = sizes["max_macros"], sizes["max_targets"]
 
     def check(key: str, shape: tuple[int, ...], dtype: np.dtype) -> Optional[str]:

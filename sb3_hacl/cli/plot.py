@@ -21,7 +21,11 @@ from typing import Any, Optional
 
 import numpy as np
 
+from sb3_hacl.cli.run_folder import refuse_links
 from sb3_hacl.plotting import plot_curriculum, plot_curves, plot_target_success
+
+#: the pictures a run's plots are
+PICTURES = ("curves.png", "targets.png", "curriculum.png")
 
 
 def read_metrics(path: str) -> dict[str, np.ndarray]:
@@ -88,8 +92,12 @@ def plot_run(run_dir: str, out: Optional[str] = None, trust: bool = False) -> li
     """
     if not os.path.isdir(run_dir):
         raise ValueError(f"{run_dir}: no such run folder")
+    refuse_links(run_dir)  # the plots folder, metrics.csv, agent.zip: never read or written through a link
     out = out or os.path.join(run_dir, "plots")
     os.makedirs(out, exist_ok=True)
+    for picture in PICTURES:
+        if os.path.islink(os.path.join(out, picture)):
+            raise ValueError(f"{os.path.join(out, picture)} is a symbolic link; sb3-hacl does not write through links")
     name = os.path.basename(os.path.normpath(run_dir))
     written = []
     metrics = os.path.join(run_dir, "metrics.csv")

@@ -39,7 +39,12 @@ class RunFolder:
 
     def __enter__(self) -> RunFolder:
         os.makedirs(self.path, exist_ok=True)
-        stream = open(os.path.join(self.path, LOCK_FILE), "a+")
+        refuse_links(self.path)
+        try:  # O_NOFOLLOW: a lock file that is a link is never opened (it would truncate what it points to)
+            handle = os.open(os.path.join(self.path, LOCK_FILE), os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0), 0o666)
+        except OSError as error:
+            raise OSError(f"{self.path}: cannot open its lock file {LOCK_FILE}: {error.strerror}") from None
+        stream = os.fdopen(handle, "a+")
         try:
             _lock(stream)
         except OSError:
@@ -72,6 +77,20 @@ class RunFolder:
                 os.unlink(os.path.join(self.path, name))
 
 
+def refuse_links(folder: str) -> None:
+    """
+    Refuse a run folder in which a run file (or the lock, a metrics part, the plots folder) is a
+    symbolic link: sb3-hacl writes only inside its folder, and never through a link.
+
+    :raises ValueError: naming the link
+    """
+    for name in os.listdir(folder):
+        is_run_file = name in (*RUN_FILES, LOCK_FILE, "plots") or name.startswith(("metrics-part", ".tmp-"))
+        if is_run_file and os.path.islink(os.path.join(folder, name)):
+            link = os.path.join(folder, name)
+            raise ValueError(f"{link} is a symbolic link; sb3-hacl does not write through links in a run folder")
+
+
 def _lock(stream: IO[str]) -> None:
     try:
         import fcntl
@@ -100,7 +119,12 @@ def cut_metrics(out: str, num_timesteps: int, step_column: str = "time/total_tim
     with open(current, newline="") as stream:
         rows = list(csv.reader(stream))
     kept = rows[:1]
-    if rows and step_column in rows[0]:
+    if rows and step_column not in rows[0]:
+        raise ValueError(
+            f"{current} has no {step_column!r} column, so its rows cannot be cut at the checkpoint; "
+            "put the column back, or move the file away to resume without it"
+        )
+    if rows:
         column = rows[0].index(step_column)
         for row in rows[1:]:
             if len(row) != len(rows[0]):

@@ -45,7 +45,7 @@ CHECKPOINT_FILE = "checkpoint.zip"
 
 #: the flags a resumed run may change; the others are the run's own
 RUNTIME_FLAGS = frozenset(
-    {"timesteps", "threads", "vec_env", "checkpoint_freq", "no_progress_bar", "trust", "resume", "device"}
+    {"timesteps", "threads", "vec_env", "checkpoint_freq", "no_progress_bar", "trust", "resume", "device", "tensorboard_log"}
 )
 #: what train_args.json does not keep
 NOT_SAVED = ("given", "overwrite", "debug")
@@ -70,6 +70,11 @@ def train_command(args: argparse.Namespace) -> int:
             else:
                 existing = folder.holds_a_run()
                 if existing and not getattr(args, "overwrite", False):
+                    if CHECKPOINT_FILE not in existing:
+                        raise SystemExit(
+                            f"sb3-hacl: --out {out} holds another run ({', '.join(existing)}) that has no "
+                            f"{CHECKPOINT_FILE}, so it cannot be resumed; pass --overwrite to replace it"
+                        )
                     raise SystemExit(
                         f"sb3-hacl: --out {out} holds another run ({', '.join(existing)}); "
                         f"pass --resume {out} to continue it, or --overwrite to replace it"
@@ -86,10 +91,7 @@ def _train(args: argparse.Namespace, out: str) -> int:
 
         torch.set_num_threads(args.threads)
     preset = args.preset or TASK_PRESETS.get(args.env)
-    config = get_preset(preset) if preset else None
-    if config is None:
-        raise SystemExit(f"sb3-hacl: no preset for {args.env}; pass --preset (one of sb3_hacl.config.PRESETS)")
-    config = apply_ablation(config.replace(**parse_overrides(args.set)), args.ablation)
+    config = _config_of(args)
     checkpoint = os.path.join(out, CHECKPOINT_FILE)
     solved_state: dict[str, Any] = {}
     if args.resume:
@@ -163,7 +165,7 @@ def _train(args: argparse.Namespace, out: str) -> int:
         "seed": args.seed,
         "preset": preset,
         "ablation": args.ablation,
-        "config": config.to_dict(),
+        "config": agent.config.to_dict(),
         "frames": agent.frames,
         "seed_frames": agent.learner.seed_frames,
         "wall_seconds": round(wall, 1),
@@ -189,8 +191,9 @@ def _train(args: argparse.Namespace, out: str) -> int:
 def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, Any]]:
     """The checkpointed run, checked against ``train_args.json``: same run id, same task, a budget left."""
     overrides: dict[str, Any] = {"vec_env": args.vec_env}
-    if "device" in getattr(args, "given", set()):
-        overrides["device"] = args.device
+    for flag in ("device", "tensorboard_log"):  # given again now: the user's word, not the file's
+        if flag in getattr(args, "given", set()):
+            overrides[flag] = getattr(args, flag)
     agent, extra = HACL.load_checkpoint(checkpoint, trust=args.trust, **overrides)
     try:
         expected, found = getattr(args, "run_id", None), extra.get("run_id")
@@ -198,6 +201,13 @@ def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, 
             raise SystemExit(
                 f"sb3-hacl: --resume {args.out}: {TRAIN_ARGS_FILE} belongs to run {expected}, "
                 f"{CHECKPOINT_FILE} to run {found}: they come from different runs; resume neither, start anew"
+            )
+        differing = _config_differences(agent.config, args)
+        if differing:
+            raise SystemExit(
+                f"sb3-hacl: --resume {args.out}: {TRAIN_ARGS_FILE}'s preset and --set give {differing}, "
+                f"but {CHECKPOINT_FILE}'s run has {_config_values(agent.config, differing)}; "
+                f"{TRAIN_ARGS_FILE} was edited: put it back, or start a new run"
             )
         saved = agent.init_args
         for name in ("env", "algo", "seed", "n_envs"):
@@ -225,6 +235,27 @@ def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, 
     return agent, extra
 
 
+def _config_differences(config: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """The fields where the config ``train_args.json`` describes (preset, --set, ablation) differs from ``config``."""
+    described = _config_of(args).to_dict()
+    actual = config.to_dict()
+    return {key: value for key, value in described.items() if actual.get(key) != value}
+
+
+def _config_values(config: Any, fields: dict[str, Any]) -> dict[str, Any]:
+    actual = config.to_dict()
+    return {key: actual.get(key) for key in fields}
+
+
+def _config_of(args: argparse.Namespace) -> Any:
+    """The HACL config the arguments describe: the preset (the task's by default), ``--set``, ``--ablation``."""
+    preset = args.preset or TASK_PRESETS.get(args.env)
+    config = get_preset(preset) if preset else None
+    if config is None:
+        raise SystemExit(f"sb3-hacl: no preset for {args.env}; pass --preset (one of sb3_hacl.config.PRESETS)")
+    return apply_ablation(config.replace(**parse_overrides(args.set)), args.ablation)
+
+
 def _seed_within_budget(agent: HACL, timesteps: int) -> None:
     """Seed the graph now; refuse a budget the seeding uses up (it would save an untrained agent)."""
     agent.seed_graph()
@@ -248,14 +279,60 @@ def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:
     path = os.path.join(folder, TRAIN_ARGS_FILE)
     if not os.path.exists(path) or not os.path.exists(os.path.join(folder, CHECKPOINT_FILE)):
         raise SystemExit(f"sb3-hacl: --resume {folder}: no {TRAIN_ARGS_FILE} and {CHECKPOINT_FILE} there")
-    with open(path) as stream:
-        saved = json.load(stream)
+    saved = _read_train_args(path)
     for runtime in ("timesteps", "threads", "vec_env", "checkpoint_freq"):
         if getattr(args, runtime) is not None:
             saved[runtime] = getattr(args, runtime)
     saved["no_progress_bar"] = saved.get("no_progress_bar", False) or args.no_progress_bar
     saved.update(out=folder, resume=folder, trust=args.trust, given=getattr(args, "given", set()))
     return argparse.Namespace(**saved)
+
+
+#: what train_args.json must hold, and of which type (the other keys are optional)
+_TRAIN_ARGS_TYPES: dict[str, tuple[type, ...]] = {
+    "env": (str,),
+    "algo": (str,),
+    "seed": (int,),
+    "n_envs": (int,),
+    "timesteps": (int,),
+    "set": (list,),
+    "ablation": (str,),
+    "preset": (str, type(None)),
+    "check_freq": (int,),
+    "eval_episodes": (int,),
+    "stop_on_solve": (bool,),
+}
+
+
+def _read_train_args(path: str) -> dict[str, Any]:
+    """``train_args.json``, checked: a JSON object with the run's arguments, each of its type."""
+    from sb3_hacl.io_utils import loads_json
+
+    with open(path, "rb") as stream:
+        data = stream.read(1 << 20)
+    saved = loads_json(data, path)
+    if not isinstance(saved, dict):
+        raise ValueError(f"{path} must be a JSON object of the run's arguments, got {type(saved).__name__}")
+    for key, kinds in _TRAIN_ARGS_TYPES.items():
+        if key not in saved:
+            raise ValueError(f"{path} lacks {key!r}: it is not a whole {TRAIN_ARGS_FILE}; start a new run")
+        value = saved[key]
+        if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
+            raise ValueError(f"{path}: {key} must be a {' or '.join(kind.__name__ for kind in kinds)}, got {value!r}")
+    unknown = sorted(set(saved) - _train_flags() - {"run_id"})
+    if unknown:
+        raise ValueError(f"{path} has unknown entries {unknown}")
+    return saved
+
+
+def _train_flags() -> frozenset[str]:
+    """The names ``train_args.json`` may hold: the train command's options."""
+    from sb3_hacl.cli import build_parser
+
+    parser = build_parser()
+    sub = next(action for action in parser._actions if isinstance(action, argparse._SubParsersAction)).choices["train"]
+    return frozenset(action.dest for action in sub._actions if action.dest != "help") | {"command", "debug"}
+
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
