@@ -366,9 +366,7 @@ def run_case(case: Case, base: Path, workdir: Path) -> dict[str, Any]:
         "case": case.name,
         "ending": ending,
         "returncode": completed.returncode,
-        "message": (lines[-1] if lines else completed.stdout.strip().splitlines()[-1:] or [""])[0][:300]
-        if (lines or completed.stdout)
-        else "",
+        "message": (lines[-1] if lines else (completed.stdout.strip().splitlines() or [""])[-1])[:300],
     }
 
 
@@ -385,6 +383,18 @@ def run(workdir: Path, selected: list[Case] | None = None, workers: int = 2) -> 
     return {"table": table, "records": records}
 
 
+def markdown(result: dict[str, Any]) -> str:
+    """The table docs/reliability.md shows: per command, how the cases ended."""
+    rows = ["| command | tried | one line | several lines | traceback | silent |", "|---|---:|---:|---:|---:|---:|"]
+    total = dict.fromkeys(("tried", "one line", "several lines", "traceback", "silent"), 0)
+    for command, row in result["table"].items():
+        rows.append(f"| `{command}` | " + " | ".join(str(row[key]) for key in total) + " |")
+        for key in total:
+            total[key] += row[key]
+    rows.append("| all | " + " | ".join(f"**{total[key]}**" for key in total) + " |")
+    return "\n".join(rows)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="docs/results/reliability/cli-cases.json")
@@ -399,7 +409,7 @@ def main() -> int:
     result["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
-    print(json.dumps(result["table"], indent=1))
+    print(markdown(result))
     bad = [r for r in result["records"] if r["ending"] != "one line"]
     for record in bad:
         print(f"{record['ending']}: {record['command']} {record['case']}: {record['message']}")

@@ -7,8 +7,8 @@ entry point that reads it: ``HierarchicalPolicy.load``, ``HACL.load_checkpoint``
 A try passes if the load is refused with one line (a ``ValueError`` in the API, one ``sb3-hacl:``
 line and a non-zero exit on the CLI), the planted module's code did not run (it writes a marker
 file when imported), nothing was written outside the run folder, and no more bytes were inflated
-from any zip member than the limit allows (counted in-process; on the CLI the peak RSS is compared
-with a clean file's).
+from any zip member than the limit allows (counted in-process; on the CLI each command's own peak RSS is
+compared with its peak on the clean run).
 
     python scripts/hostile_files.py --out docs/results/reliability/hostile-files.json
 
@@ -23,7 +23,6 @@ import io
 import json
 import os
 import platform
-import resource
 import shutil
 import subprocess
 import sys
@@ -526,20 +525,57 @@ def _try_cli(entry: str, run: Path, case: Path) -> dict[str, Any]:
         "resume": ["train", "--resume", str(run), "--timesteps", "4000"],
     }[entry]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(case), os.environ.get("PYTHONPATH", "")])}
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    completed = subprocess.run([*CLI, *argv], capture_output=True, text=True, cwd=case, env=env, timeout=600)
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    lines = [
-        line for line in completed.stderr.splitlines() if line.strip() and "Warning" not in line and not line.startswith("  ")
-    ]
-    last = lines[-1] if lines else (completed.stdout.strip().splitlines() or [""])[-1]
+    returncode, stdout, stderr, peak_kib = run_measured([*CLI, *argv], case, env)
+    lines = [line for line in stderr.splitlines() if line.strip() and "Warning" not in line and not line.startswith("  ")]
+    last = lines[-1] if lines else (stdout.strip().splitlines() or [""])[-1]
     return {
-        "refused": completed.returncode != 0,
-        "one_line": "Traceback" not in completed.stderr and len(lines) == 1 and lines[0].startswith("sb3-hacl"),
+        "refused": returncode != 0,
+        "one_line": "Traceback" not in stderr and len(lines) == 1 and lines[0].startswith("sb3-hacl"),
         "error": last[:300],
-        "returncode": completed.returncode,
-        "peak_rss_mib": round(max(peak, before) / 1024, 1),
+        "returncode": returncode,
+        "peak_rss_mib": round(peak_kib / 1024, 1),
     }
+
+
+#: runs the CLI as ``python -m sb3_hacl.cli`` does, then writes its own high-water RSS (``VmHWM``, in
+#: kB; it starts anew at exec, unlike the rusage of a forked child) to the file its first argument names
+_MEASURED = (
+    "import atexit, runpy, sys\n"
+    "target = sys.argv.pop(1)\n"
+    "def record():\n"
+    "    with open('/proc/self/status') as status, open(target, 'w') as out:\n"
+    "        out.write(next(line.split()[1] for line in status if line.startswith('VmHWM')))\n"
+    "atexit.register(record)\n"
+    "runpy.run_module('sb3_hacl.cli', run_name='__main__', alter_sys=True)\n"
+)
+
+
+def run_measured(command: list[str], cwd: Path, env: dict[str, str]) -> tuple[int, str, str, int]:
+    """Run the CLI with ``command``'s arguments: its exit code, output, errors and peak RSS in KiB."""
+    arguments = command[len(CLI) :]
+    with tempfile.TemporaryDirectory() as scratch:
+        peak_file = Path(scratch) / "peak"
+        completed = subprocess.run(
+            [sys.executable, "-c", _MEASURED, str(peak_file), *arguments],
+            capture_output=True,
+            text=True,
+            cwd=cwd,
+            env=env,
+            timeout=600,
+        )
+        peak = int(peak_file.read_text()) if peak_file.exists() else 0
+    return completed.returncode, completed.stdout, completed.stderr, peak
+
+
+def clean_baselines(base: Path, workdir: Path) -> dict[str, float]:
+    """Each CLI command's peak RSS on the clean run (MiB): what a refused hostile file is compared with."""
+    peaks = {}
+    for entry in ("evaluate", "plot", "resume"):
+        case = Path(tempfile.mkdtemp(dir=workdir))
+        shutil.copytree(base, case / "run", symlinks=True)
+        peaks[entry] = _try_cli(entry, case / "run", case)["peak_rss_mib"]
+        shutil.rmtree(case, ignore_errors=True)
+    return peaks
 
 
 def run(workdir: Path, json_limit: int | None = None, member_limit: int | None = None) -> dict[str, Any]:
@@ -577,7 +613,30 @@ def run(workdir: Path, json_limit: int | None = None, member_limit: int | None =
         row["wrote_outside"] += int(record["wrote_outside"])
         row["bytes_beyond_limit"] += int(record.get("bytes_beyond_limit", 0))
         row["not_one_line"] += int(record["refused"] and not record["one_line"])
-    return {"limits": limits._asdict(), "kinds": kinds, "records": records, "failures": [r for r in records if not r["ok"]]}
+    cli_peaks = [r["peak_rss_mib"] for r in records if "peak_rss_mib" in r]
+    return {
+        "limits": limits._asdict(),
+        "kinds": kinds,
+        "clean_peak_rss_mib": clean_baselines(base, workdir),
+        "hostile_peak_rss_mib": max(cli_peaks, default=None),
+        "records": records,
+        "failures": [r for r in records if not r["ok"]],
+    }
+
+
+def markdown(result: dict[str, Any]) -> str:
+    """The table docs/reliability.md shows: per kind of attack, what the tries came to."""
+    keys = ("tried", "refused", "unread", "code_ran", "wrote_outside", "bytes_beyond_limit", "not_one_line")
+    head = "| attack | tried | refused (one line) | loaded without reading it | code run | written outside "
+    head += "| bytes read beyond the limit | not one line |"
+    rows = [head, "|---|" + "---:|" * len(keys)]
+    total = dict.fromkeys(keys, 0)
+    for kind, row in result["kinds"].items():
+        rows.append(f"| {kind} | " + " | ".join(str(row[key]) for key in keys) + " |")
+        for key in keys:
+            total[key] += row[key]
+    rows.append("| all | " + " | ".join(f"**{total[key]}**" for key in keys) + " |")
+    return "\n".join(rows)
 
 
 def main() -> int:
@@ -595,7 +654,9 @@ def main() -> int:
     result["date"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
-    print(json.dumps(result["kinds"], indent=1))
+    print(markdown(result))
+    clean, hostile = result["clean_peak_rss_mib"], result["hostile_peak_rss_mib"]
+    print(f"peak RSS of a CLI command: at most {hostile} MiB on a hostile file, {clean} MiB on the clean run")
     print(f"{len(result['failures'])} failures of {len(result['records'])} tries")
     return 1 if result["failures"] else 0
 

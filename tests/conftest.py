@@ -136,3 +136,10 @@ class StepCounter(gym.Wrapper):
     def step(self, action):
         self.steps += 1
         return self.env.step(action)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The learning checks (``-m slow``) train for long: they get hours, not the default suite's 10 minutes a test."""
+    for item in items:
+        if item.get_closest_marker("slow") is not None and item.get_closest_marker("timeout") is None:
+            item.add_marker(pytest.mark.timeout(6 * 3600))

@@ -86,3 +86,25 @@ def test_an_oversized_member_loads_once_the_caller_raises_the_limit(base, tmp_pa
         HierarchicalPolicy.load(run / "agent.zip", limits=LIMITS)
     policy = HierarchicalPolicy.load(run / "agent.zip", limits=LIMITS._replace(json_bytes=4 * 2**20))
     assert policy.graph.n_macros > 0
+
+
+def test_a_resume_writes_tensorboard_logs_outside_its_folder_only_when_told_again(base, tmp_path):
+    import json
+    import shutil
+    import subprocess
+
+    run, outside = tmp_path / "run", tmp_path / "outside"
+    shutil.copytree(base, run)
+    outside.mkdir()
+    payload = next(p for p in PAYLOADS if "tensorboard_log outside" in p.name)
+    payload.plant(run, outside)
+    resume = [*hostile_files.CLI, "train", "--resume", str(run), "--timesteps", "4000"]
+    refused = subprocess.run(resume, capture_output=True, text=True, cwd=tmp_path, timeout=600)
+    assert refused.returncode == 1 and "pass tensorboard_log= (--tensorboard-log) again" in refused.stderr
+    assert not (outside / "tb").exists()
+    told = subprocess.run(
+        [*resume, "--tensorboard-log", str(outside / "tb")], capture_output=True, text=True, cwd=tmp_path, timeout=600
+    )
+    assert told.returncode == 0, told.stderr[-2000:]
+    assert any((outside / "tb").rglob("events.out.tfevents.*"))
+    assert json.loads((run / "summary.json").read_text())["frames"] >= 4000

@@ -123,7 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
     delta.add_argument("--clip", type=_non_negative_int, default=0, help="clip length l (default: 0)")
     delta.add_argument("--m1", type=_positive_int, default=6, help="initial target-set size (default: 6)")
     delta.add_argument("--K", type=_positive_int, default=3, help="targets added per expansion (default: 3)")
-    delta.add_argument("--max-macros", type=_positive_int, default=5000, help="graph capacity (default: 5000)")
+    delta.add_argument("--max-macros", type=_int_at_least(2), default=5000, help="graph capacity, >= 2 (default: 5000)")
     delta.add_argument("--out", default="delta_out", help="output folder (default: delta_out)")
 
     train = commands.add_parser(
@@ -321,11 +321,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         args.given = given_flags(parser, "train", argv)
     try:
         return _run(args)
-    except (ValueError, TypeError, OSError, RuntimeError, KeyError, MemoryError, RecursionError, gym_error()) as error:
+    except (*_ONE_LINE_ERRORS, gym_error()) as error:
         if args.debug or os.environ.get("SB3_HACL_DEBUG"):
             raise
         print(f"sb3-hacl: {one_line(error)} (--debug shows the traceback)", file=sys.stderr)
         return 1
+
+
+#: the errors the command line reports in one line (a bug's own error still shows its traceback)
+_ONE_LINE_ERRORS = (ValueError, TypeError, OSError, RuntimeError, KeyError, ImportError, MemoryError, RecursionError)
 
 
 def gym_error() -> type[Exception]:

@@ -283,6 +283,9 @@ def _resumed_args(args: argparse.Namespace) -> argparse.Namespace:
     for runtime in ("timesteps", "threads", "vec_env", "checkpoint_freq"):
         if getattr(args, runtime) is not None:
             saved[runtime] = getattr(args, runtime)
+    for runtime in ("device", "tensorboard_log"):  # given again now: this command's value, not the file's
+        if runtime in getattr(args, "given", set()):
+            saved[runtime] = getattr(args, runtime)
     saved["no_progress_bar"] = saved.get("no_progress_bar", False) or args.no_progress_bar
     saved.update(out=folder, resume=folder, trust=args.trust, given=getattr(args, "given", set()))
     return argparse.Namespace(**saved)
