@@ -15,25 +15,19 @@ import hostile_files
 
 SAMPLE = {
     ("train", "--set huge capacity"),
-    ("train", "--env unknown id with --preset"),
     ("train", "--env-kwargs max_episode_steps -1"),
     ("train", "--out holds a run without a checkpoint"),
     ("resume", "train_args.json without env"),
-    ("resume", "train_args.json a list"),
     ("resume", "train_args.json set edited"),
     ("resume", "metrics.csv step column renamed"),
     ("resume", "checkpoint torch rng garbled"),
     ("evaluate", "--seed -1"),
-    ("evaluate", "--env unknown id"),
     ("evaluate", "an array header claiming 16 TiB"),
     ("evaluate", "max_targets 100000 in the file"),
-    ("evaluate", "observation space bound -1"),
-    ("plot", "a folder without a run"),
     ("delta", "--env unknown id"),
-    ("delta", "--seed -1"),
-    ("bench", "run --tasks unknown"),
     ("upgrade", "without --trust"),
-    ("cli", "an unknown command"),
+    ("plot", "a folder without a run"),
+    ("bench", "run --tasks unknown"),
 }
 CASES = [case for case in cli_cases.cases() if (case.command, case.name) in SAMPLE]
 

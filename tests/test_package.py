@@ -58,3 +58,20 @@ def test_no_module_imports_a_module_that_imports_it_back():
 
     cycles = [name for name in graph if reaches(name, name, {name})]
     assert cycles == []
+
+
+def test_every_public_name_has_an_api_page_in_the_docs_site():
+    import re
+    from pathlib import Path
+
+    import sb3_hacl
+
+    api = Path(__file__).resolve().parents[1] / "docs" / "api"
+    index = (api / "index.md").read_text()
+    for name in sb3_hacl.__all__:
+        if name == "__version__":
+            continue
+        page = api / f"{name}.md"
+        assert page.exists(), f"docs/api/{name}.md is missing"
+        assert re.search(rf"\.\. auto(class|function):: sb3_hacl\.[\w.]+\.{name}$", page.read_text(), re.M), page
+        assert re.search(rf"^{name}$", index, re.M), f"docs/api/index.md does not list {name}"

@@ -12,7 +12,6 @@ from collections.abc import Callable, Sequence
 from typing import Any, NoReturn, Optional
 
 import sb3_hacl
-from sb3_hacl.delta import choose_delta
 
 _SQRT = re.compile(r"^sqrt\((.+)\)$")
 
@@ -393,6 +392,8 @@ def _run(args: argparse.Namespace) -> int:
 
         return upgrade_command(args)
     if args.command == "delta":
+        from sb3_hacl.delta import choose_delta  # matplotlib: only for the command that draws
+
         reports, frames = choose_delta(
             args.env,
             args.deltas,
