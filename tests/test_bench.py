@@ -394,3 +394,22 @@ def test_frame_cells_tell_no_interval_from_never_solved():
     from sb3_hacl.bench.comparison import _k
 
     assert _k(float("nan")) == "-" and _k(float("inf")) == "never" and _k(84_000.0) == "84k"
+
+
+def test_the_statistics_come_from_rliable_and_agree_with_a_direct_count():
+    import numpy as np
+    from rliable import metrics
+
+    from sb3_hacl.bench.comparison import run_profile
+    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
+
+    frames = np.array([60_000.0, 68_500.0, np.inf, 40_000.0, 50_000.0, 70_000.0, 80_000.0, 65_000.0])
+    finite = frames[np.isfinite(frames)]
+    assert interquartile_mean(finite) == pytest.approx(float(metrics.aggregate_iqm(finite)))
+    assert iqm_interval(frames) == iqm_interval(frames)  # seeded: the same interval every time
+    low, high = iqm_interval(finite)
+    assert low <= interquartile_mean(finite) <= high
+    grid = np.array([10_000.0, 50_000.0, 60_000.0, 65_000.0, 1e6])
+    profile, band = run_profile(frames, grid)
+    assert profile.tolist() == [(frames <= x).mean() for x in grid]  # solved at or before each count
+    assert band.shape == (2, len(grid)) and np.all(band[0] <= profile + 1e-12) and np.all(profile <= band[1] + 1e-12)

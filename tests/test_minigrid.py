@@ -26,13 +26,13 @@ def _empty():
 
 
 def test_fixed_layout_resets_to_one_layout_whatever_the_seed():
-    env = FixedLayout(gym.make("MiniGrid-MultiRoom-N4-S5-v0"), layout_seed=3)
+    env = FixedLayout(gym.make("MiniGrid-MultiRoom-N4-S5-v1"), layout_seed=3)
     grids = set()
     for seed in (None, 0, 1, 2):
         env.reset(seed=seed)
         grids.add((tuple(env.unwrapped.agent_pos), env.unwrapped.agent_dir, env.unwrapped.grid.encode().tobytes()))
     assert len(grids) == 1
-    other = FixedLayout(gym.make("MiniGrid-MultiRoom-N4-S5-v0"), layout_seed=4)
+    other = FixedLayout(gym.make("MiniGrid-MultiRoom-N4-S5-v1"), layout_seed=4)
     other.reset()
     assert other.unwrapped.grid.encode().tobytes() != next(iter(grids))[2]
 
@@ -130,7 +130,7 @@ def test_the_cli_trains_and_resumes_multiroom_with_our_wrappers_and_qrdqn(tmp_pa
 
     out = tmp_path / "multiroom"
     command = [
-        "train", "--env", "MiniGrid-MultiRoom-N4-S5-v0", "--preset", "minigrid-plan",
+        "train", "--env", "MiniGrid-MultiRoom-N4-S5-v1", "--preset", "minigrid-plan",
         "--wrapper", 'sb3_hacl.envs.minigrid:FixedLayout:{"layout_seed": 0}',
         "--wrapper", "sb3_hacl.envs.minigrid:NavigationObservation",
         "--algo", "qrdqn", "--algo-kwargs", '{"learning_starts": 500, "buffer_size": 5000}',
@@ -148,3 +148,31 @@ def test_the_cli_trains_and_resumes_multiroom_with_our_wrappers_and_qrdqn(tmp_pa
         "sb3_hacl.envs.minigrid:FixedLayout",
         "sb3_hacl.envs.minigrid:NavigationObservation",
     ]
+
+
+def test_the_registered_ids_make_no_deprecation_warning(recwarn):
+    from sb3_hacl.envs.minigrid import MINIGRID_TASKS
+
+    for name, (_, _, _, version) in MINIGRID_TASKS.items():
+        gym.make(f"HACL/MiniGrid-{name}-v{version}").reset()
+    deprecations = [w for w in recwarn.list if issubclass(w.category, DeprecationWarning) or "out of date" in str(w.message)]
+    assert deprecations == [], [str(w.message) for w in deprecations]
+
+
+def test_the_old_multiroom_id_is_a_deprecated_alias_of_the_same_six_room_env():
+    def layout(env):
+        env.reset()
+        unwrapped = env.unwrapped
+        return len(unwrapped.rooms), tuple(unwrapped.agent_pos), unwrapped.grid.encode().tobytes()
+
+    with pytest.warns(
+        DeprecationWarning, match="MiniGrid-MultiRoom-N4-S5-v0 is deprecated: it makes HACL/MiniGrid-MultiRoom-N6-S5-v0"
+    ):
+        old = gym.make("HACL/MiniGrid-MultiRoom-N4-S5-v0")
+    with pytest.warns(DeprecationWarning, match="out of date"):
+        minigrid_v0 = FixedLayout(gym.make("MiniGrid-MultiRoom-N4-S5-v0"), layout_seed=0)
+    new = gym.make("HACL/MiniGrid-MultiRoom-N6-S5-v0")
+    assert layout(old) == layout(new) == layout(minigrid_v0)
+    assert layout(new)[0] == 6
+    four = gym.make("HACL/MiniGrid-MultiRoom-N4-S5-v1")
+    assert layout(four)[0] == 4

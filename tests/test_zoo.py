@@ -24,7 +24,8 @@ ENTRIES = (
     "HACL/Maze15-v0",
     "HACL/Maze20-v0",
     "MiniGrid-FourRooms-v0",
-    "HACL/MiniGrid-MultiRoom-N4-S5-v0",
+    "HACL/MiniGrid-MultiRoom-N6-S5-v0",
+    "HACL/MiniGrid-MultiRoom-N4-S5-v1",
     "ALE/MontezumaRevenge-v5",
 )
 # small rollouts and buffers, so that a few hundred steps reach training updates

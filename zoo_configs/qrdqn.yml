@@ -63,7 +63,10 @@ HACL/MiniGrid-FourRooms-v0: &hacl-minigrid
         config: minigrid-plan
   n_timesteps: !!float 2e6
 
-HACL/MiniGrid-MultiRoom-N4-S5-v0:
+HACL/MiniGrid-MultiRoom-N6-S5-v0:
+  <<: *hacl-minigrid
+
+HACL/MiniGrid-MultiRoom-N4-S5-v1:
   <<: *hacl-minigrid
 
 # Montezuma's Revenge with the paper's stack (docs/montezuma.md): HACLZooWrapper adds the key

@@ -192,6 +192,32 @@ def shortest_path(task: str) -> int:
     return int(gym.make(spec.env_id, **spec.env_kwargs).unwrapped.shortest_path_length())  # type: ignore[attr-defined]
 
 
+def run_profile(frames: np.ndarray, grid: np.ndarray, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """
+    rliable's performance profile of one cell over runs (``library.score_distributions``): the
+    fraction of runs solved within each frame count of ``grid``, and its 95% bootstrap band
+    (``library.get_interval_estimates``, 2,000 resamples, seeded by
+    :func:`~sb3_hacl.bench.report.rliable_seeded`; ``create_performance_profile`` takes no seed).
+    rliable counts scores above a threshold, so the score is minus the frames to solve (never
+    solved: -1e150, below every threshold).
+    """
+    from rliable import library
+
+    from sb3_hacl.bench.report import rliable_seeded
+
+    scores = np.where(np.isinf(frames), -_NEVER_SCORE, -np.asarray(frames, dtype=float))[:, None]
+    thresholds = -np.nextafter(grid, np.inf)  # -frames > -x(1 + ulp): solved at or before x
+    with rliable_seeded(seed):
+        profiles, bands = library.get_interval_estimates(
+            {"cell": scores}, lambda runs: library.score_distributions(runs, thresholds), method="percentile", reps=2000
+        )
+    return np.asarray(profiles["cell"]), np.asarray(bands["cell"])
+
+
+#: never solved, as rliable's score is given it (finite: its bootstrap needs finite scores)
+_NEVER_SCORE = 1e150
+
+
 def performance_profiles(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: str) -> str:
     """One panel per headline task: the fraction of runs solved (and staying solved) by each frame count."""
     import matplotlib
@@ -209,11 +235,12 @@ def performance_profiles(grouped: dict[tuple[str, str], list[dict[str, Any]]], i
             results = grouped.get((task, method))
             if not results:
                 continue
-            frames = np.sort(_frames(results))
             budget = max(r["budget"] for r in results)
             grid = np.geomspace(1e4, budget, 300)
-            fraction = [(frames <= x).mean() for x in grid]
-            axis.step(grid, fraction, where="post", color=_COLOURS[method], label=f"{METHOD_LABELS[method]} ({len(results)})")
+            fraction, band = run_profile(_frames(results), grid)
+            colour = _COLOURS[method]
+            axis.step(grid, fraction, where="post", color=colour, label=f"{METHOD_LABELS[method]} ({len(results)})")
+            axis.fill_between(grid, band[0], band[1], step="post", color=colour, alpha=0.12, linewidth=0)
         axis.set_xscale("log")
         axis.set_ylim(-0.02, 1.02)
         axis.set_xlabel("frames (log scale; every environment step)")
@@ -310,7 +337,13 @@ def comparison_section(
     ]
     if headline:
         profile = performance_profiles(cells, img_dir)
-        lines += [f"![performance profiles]({os.path.join(relative, os.path.basename(profile))})", ""]
+        lines += [
+            f"![performance profiles]({os.path.join(relative, os.path.basename(profile))})",
+            "",
+            "Performance profiles (rliable's score distributions over runs): the fraction of runs solved, and staying",
+            "solved, by each frame count; shaded, its 95% percentile-bootstrap band (2,000 resamples of the runs).",
+            "",
+        ]
     robust = robustness_rows(cells)
     if robust:
         lines += ["### Robustness: layouts no preset was tuned on", "", robustness_table(robust), ""]

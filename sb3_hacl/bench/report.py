@@ -5,10 +5,12 @@ confidence intervals, and plots, all regenerated from the per-cell JSON files.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import warnings
 from collections import defaultdict
+from collections.abc import Iterator
 from typing import Any, Optional
 
 import numpy as np
@@ -95,31 +97,50 @@ _NEVER = 1e150
 
 
 def interquartile_mean(values: np.ndarray) -> float:
-    """The mean of the middle 50% (rliable's IQM: scipy's ``trim_mean(values, 0.25)``), ``inf`` allowed."""
-    from scipy.stats import trim_mean
+    """rliable's IQM (``metrics.aggregate_iqm``: the mean of the middle 50% of runs), ``inf`` allowed."""
+    from rliable import metrics
 
-    return float(trim_mean(np.asarray(values, dtype=float), 0.25))
+    return float(metrics.aggregate_iqm(np.asarray(values, dtype=float)))
+
+
+@contextlib.contextmanager
+def rliable_seeded(seed: int) -> Iterator[None]:
+    """
+    A repeatable rliable bootstrap: its ``StratifiedBootstrap`` draws the resampled runs from
+    numpy's global generator (``np.random.choice``) whatever ``random_state`` it is given, so that
+    generator is seeded for the call and put back as it was afterwards.
+    """
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():  # arch's notice that it will change its own default generator
+            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
+            yield
+    finally:
+        np.random.set_state(saved)
 
 
 def iqm_interval(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> tuple[float, float]:
-    """95% percentile-bootstrap interval of the IQM (scipy's ``bootstrap``; infinite bounds stay infinite)."""
-    from scipy.stats import bootstrap
+    """
+    95% percentile-bootstrap interval of the IQM, from rliable (``library.get_interval_estimates``,
+    ``resamples`` resamples of the runs; infinite bounds stay infinite).
+    """
+    from rliable import library, metrics
 
     if len(values) < 2:
         return (float("nan"), float("nan"))
-    # scipy needs finite data: never-solved runs become _NEVER, large enough to tell apart from any
-    # real frame count, small enough that bootstrap's means and variances do not overflow
-    finite_cap = np.where(np.isinf(values), _NEVER, values)
-    result = bootstrap(
-        (finite_cap,),
-        interquartile_mean,
-        n_resamples=resamples,
-        confidence_level=0.95,
-        method="percentile",
-        random_state=np.random.default_rng(seed),
-        vectorized=False,
-    )
-    low, high = float(result.confidence_interval.low), float(result.confidence_interval.high)
+    # the bootstrap needs finite scores: never-solved runs become _NEVER, large enough to tell apart
+    # from any real frame count, small enough that the resampled means do not overflow
+    scores = np.where(np.isinf(values), _NEVER, values).astype(float)[:, None]  # rliable's (runs, tasks)
+    with rliable_seeded(seed):
+        _, intervals = library.get_interval_estimates(
+            {"cell": scores},
+            lambda runs: np.array([metrics.aggregate_iqm(runs)]),
+            method="percentile",
+            reps=resamples,
+            confidence_interval_size=0.95,
+        )
+    low, high = (float(bound) for bound in intervals["cell"][:, 0])
     cap = _NEVER / (2 * len(values))  # an IQM with any never-solved run in it
     return (np.inf if low > cap else low, np.inf if high > cap else high)
 
@@ -327,7 +348,10 @@ def write_report(
         f"- Software: {', '.join(f'{k} {v}' for k, v in versions.items())}",
         "- Frames count every environment step, graph seeding included. Unsolved runs count as never",
         "  (infinite) in medians, IQRs and IQMs. IQM: mean of the middle 50% of runs; its 95% interval is",
-        "  a percentile bootstrap (scipy, 2,000 resamples).",
+        "  a percentile bootstrap over runs, 2,000 resamples; both from rliable (Agarwal et al. 2021), given",
+        "  frames to solve as the score, lower is better, never solved as 1e150 (reported as never). The",
+        "  scipy statistics they replaced agree: `python scripts/rliable_agreement.py` compares both on every",
+        "  cell group (`results/bench/rliable-agreement.json`).",
         "",
         *comparison,
         *_analysis(out, "analysis.md"),

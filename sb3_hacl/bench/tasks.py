@@ -87,7 +87,9 @@ TASKS: dict[str, BenchTask] = {
     **_robustness_tasks(),
     # MiniGrid on fixed layouts (sb3_hacl.envs.minigrid): the layout of seed 0 of each
     "fourrooms": BenchTask("HACL/MiniGrid-FourRooms-v0", "minigrid", None, "minigrid"),
-    "multiroom4": BenchTask("HACL/MiniGrid-MultiRoom-N4-S5-v0", "minigrid", None, "minigrid"),
+    # "multiroom4" is MiniGrid's old MultiRoom-N4-S5-v0: 6 rooms of at most 5 cells (its cells were
+    # run on that id, which now is a deprecated alias of this one, the same env)
+    "multiroom4": BenchTask("HACL/MiniGrid-MultiRoom-N6-S5-v0", "minigrid", None, "minigrid"),
     "multiroom6": BenchTask("HACL/MiniGrid-MultiRoom-N6-v0", "minigrid", None, "minigrid"),
     "doorkey8": BenchTask("HACL/MiniGrid-DoorKey-8x8-v0", "minigrid", None, "minigrid"),
     "keycorridor": BenchTask("HACL/MiniGrid-KeyCorridorS3R3-v0", "minigrid", None, "minigrid"),

@@ -337,7 +337,6 @@ def _train_flags() -> frozenset[str]:
     return frozenset(action.dest for action in sub._actions if action.dest != "help") | {"command", "debug"}
 
 
-
 def evaluate_command(args: argparse.Namespace) -> int:
     policy = HierarchicalPolicy.load(args.path, trust=args.trust)
     env_id = args.env or policy.metadata.get("env_id")

@@ -8,7 +8,8 @@ state graph needs a fixed layout: :class:`FixedLayout` resets with one seed ever
 so the executor needs the agent's direction, which ``FlatObsWrapper`` leaves out:
 :class:`NavigationObservation` gives it, with what the agent carries and its 7x7 view.
 
-The ids ``HACL/MiniGrid-<task>-v0`` (:data:`MINIGRID_TASKS`) are those three pieces put together:
+The ids ``HACL/MiniGrid-<task>-v<version>`` (:data:`MINIGRID_TASKS`, on MiniGrid's current
+versions) are those three pieces put together:
 ``gym.make("HACL/MiniGrid-FourRooms-v0")`` is FourRooms from (1, 1) to (17, 17) on the layout of
 seed 0. The same env from the CLI is ``--env MiniGrid-FourRooms-v0 --env-kwargs
 '{"agent_pos": [1, 1], "goal_pos": [17, 17]}' --wrapper sb3_hacl.envs.minigrid:FixedLayout
@@ -35,14 +36,20 @@ from sb3_hacl.envs.optimality import OptimalityResult, PolicyStep
 #: the position's third coordinate while the agent carries something (0 otherwise): more than any
 #: sensible ``delta`` in cells, so that a cell with a key and without one are different macro-states
 CARRY_OFFSET = 4.0
-#: the tasks registered as ``HACL/MiniGrid-<name>-v0``: MiniGrid id, its kwargs, the layout seed
-MINIGRID_TASKS: dict[str, tuple[str, dict[str, Any], int]] = {
-    "FourRooms": ("MiniGrid-FourRooms-v0", {"agent_pos": (1, 1), "goal_pos": (17, 17)}, 0),
-    "MultiRoom-N4-S5": ("MiniGrid-MultiRoom-N4-S5-v0", {}, 0),
-    "MultiRoom-N6": ("MiniGrid-MultiRoom-N6-v0", {}, 0),
-    "DoorKey-8x8": ("MiniGrid-DoorKey-8x8-v0", {}, 0),
-    "KeyCorridorS3R3": ("MiniGrid-KeyCorridorS3R3-v0", {}, 0),
+#: the tasks registered as ``HACL/MiniGrid-<name>-v<version>``: MiniGrid's current id, its kwargs,
+#: the layout seed, the version. ``MultiRoom-N6-S5`` is what MiniGrid's deprecated
+#: ``MiniGrid-MultiRoom-N4-S5-v0`` made (6 rooms of at most 5 cells: MiniGrid's v1 fixed the room
+#: count to 4), built from the current ``MultiRoom-N6-v0`` with its room size
+MINIGRID_TASKS: dict[str, tuple[str, dict[str, Any], int, int]] = {
+    "FourRooms": ("MiniGrid-FourRooms-v0", {"agent_pos": (1, 1), "goal_pos": (17, 17)}, 0, 0),
+    "MultiRoom-N4-S5": ("MiniGrid-MultiRoom-N4-S5-v1", {}, 0, 1),
+    "MultiRoom-N6-S5": ("MiniGrid-MultiRoom-N6-v0", {"maxRoomSize": 5}, 0, 0),
+    "MultiRoom-N6": ("MiniGrid-MultiRoom-N6-v0", {}, 0, 0),
+    "DoorKey-8x8": ("MiniGrid-DoorKey-8x8-v0", {}, 0, 0),
+    "KeyCorridorS3R3": ("MiniGrid-KeyCorridorS3R3-v0", {}, 0, 0),
 }
+#: old ids kept as deprecated aliases: old id -> the task it makes (the same env as before)
+DEPRECATED_MINIGRID_IDS = {"HACL/MiniGrid-MultiRoom-N4-S5-v0": "MultiRoom-N6-S5"}
 # MiniGrid's encoding: object type < 11, colour < 6, state < 3
 _VIEW_SCALE = np.array([10.0, 5.0, 2.0], dtype=np.float32)
 
@@ -124,7 +131,7 @@ class NavigationObservation(gym.ObservationWrapper[np.ndarray, Any, Any], gym.ut
 
 def make_minigrid_task(name: str, view: bool = True, layout_seed: Optional[int] = None, **kwargs: Any) -> gym.Env:
     """
-    The env of ``HACL/MiniGrid-<name>-v0``: MiniGrid's env, :class:`FixedLayout` and
+    The env of ``HACL/MiniGrid-<name>-v<version>``: MiniGrid's env, :class:`FixedLayout` and
     :class:`NavigationObservation`.
 
     :param name: a key of :data:`MINIGRID_TASKS`
@@ -136,7 +143,7 @@ def make_minigrid_task(name: str, view: bool = True, layout_seed: Optional[int] 
         raise ValueError(f"unknown MiniGrid task {name!r}; known: {sorted(MINIGRID_TASKS)}")
     import minigrid  # noqa: F401  (registers MiniGrid's ids)
 
-    env_id, defaults, seed = MINIGRID_TASKS[name]
+    env_id, defaults, seed, _ = MINIGRID_TASKS[name]
     env = gym.make(env_id, **{**defaults, **kwargs})
     return NavigationObservation(FixedLayout(env, seed if layout_seed is None else layout_seed), view=view)
 
@@ -270,24 +277,49 @@ MINIGRID = register_adapter(
 
 
 def register_minigrid_tasks() -> None:
-    """Register ``HACL/MiniGrid-<name>-v0`` for each of :data:`MINIGRID_TASKS` (idempotent; MiniGrid loads on ``make``)."""
+    """
+    Register ``HACL/MiniGrid-<name>-v<version>`` for each of :data:`MINIGRID_TASKS`, and the
+    deprecated aliases of :data:`DEPRECATED_MINIGRID_IDS` (idempotent; MiniGrid loads on ``make``).
+    """
     from gymnasium.envs.registration import register, registry
 
-    for name in MINIGRID_TASKS:
-        env_id = f"HACL/MiniGrid-{name}-v0"
+    for name, (_, _, _, version) in MINIGRID_TASKS.items():
+        env_id = f"HACL/MiniGrid-{name}-v{version}"
         if env_id not in registry:
             register(id=env_id, entry_point="sb3_hacl.envs.minigrid:make_minigrid_task", kwargs={"name": name})
+    for env_id, name in DEPRECATED_MINIGRID_IDS.items():
+        if env_id not in registry:
+            register(id=env_id, entry_point="sb3_hacl.envs.minigrid:make_deprecated_minigrid_task", kwargs={"name": name})
+
+
+def make_deprecated_minigrid_task(name: str, **kwargs: Any) -> gym.Env:
+    """
+    A deprecated id's env, the same as before, with a ``DeprecationWarning`` that names the id to use
+    (gymnasium also says the id is out of date where a newer version exists).
+    """
+    import warnings
+
+    old = next(env_id for env_id, task in DEPRECATED_MINIGRID_IDS.items() if task == name)
+    warnings.warn(
+        f"{old} is deprecated: it makes HACL/MiniGrid-{name}-v0 (6 rooms of at most 5 cells, what MiniGrid's "
+        f"MiniGrid-MultiRoom-N4-S5-v0 made); MiniGrid's current 4-room task is HACL/MiniGrid-MultiRoom-N4-S5-v1",
+        DeprecationWarning,
+        stacklevel=2,
+    )
+    return make_minigrid_task(name, **kwargs)
 
 
 register_minigrid_tasks()
 
 __all__ = [
     "CARRY_OFFSET",
+    "DEPRECATED_MINIGRID_IDS",
     "MINIGRID",
     "MINIGRID_TASKS",
     "FixedLayout",
     "NavigationObservation",
     "is_optimal_minigrid_policy",
+    "make_deprecated_minigrid_task",
     "make_minigrid_task",
     "minigrid_optimality",
     "minigrid_position",
