@@ -200,7 +200,7 @@ def read_archive(
     :raises FileNotFoundError: if it does not exist
     :raises ValueError: if it is truncated, corrupt, foreign, oversized, or lacks a member
     """
-    where = f"{path}"
+    where = os.fspath(path) if isinstance(path, (str, os.PathLike)) else f"the {kind} stream"
     try:
         with zipfile.ZipFile(path) as archive:
             names = set(archive.namelist())
@@ -220,7 +220,7 @@ def read_archive(
     except (zipfile.BadZipFile, ValueError, KeyError, OSError, EOFError, zlib.error) as error:
         if isinstance(error, ValueError) and str(error).startswith(where):
             raise ValueError(str(error)) from None
-        raise ValueError(f"{path} is not a readable sb3-hacl {kind}: {error}") from error
+        raise ValueError(f"{where} is not a readable sb3-hacl {kind}: {error}") from error
     return meta, members
 
 
