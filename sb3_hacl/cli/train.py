@@ -207,7 +207,7 @@ def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, 
             raise SystemExit(
                 f"sb3-hacl: --resume {args.out}: {TRAIN_ARGS_FILE}'s preset and --set give {differing}, "
                 f"but {CHECKPOINT_FILE}'s run has {_config_values(agent.config, differing)}; "
-                f"{TRAIN_ARGS_FILE} was edited: put it back, or start a new run"
+                f"{TRAIN_ARGS_FILE} was edited (or the preset changed since the run began): put it back, or start a new run"
             )
         saved = agent.init_args
         for name in ("env", "algo", "seed", "n_envs"):
