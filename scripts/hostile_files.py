@@ -329,25 +329,20 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             limit=member_limit,
         )
     )
+
+    def nested(members: dict[str, bytes]) -> dict[str, bytes]:
+        text = members["hacl.json"].decode()
+        deep = '"metadata": {"deep": ' + "[" * 100_000 + "]" * 100_000 + ", "
+        return {**members, "hacl.json": text.replace('"metadata": {', deep, 1).encode()}
+
     found.append(
         Payload(
             "deeply nested JSON",
             "hacl.json metadata nested 100,000 deep",
-            _agent_edit(lambda members: _edit_json(members, "hacl.json", lambda meta: None)),  # replaced below
+            _agent_edit(nested),
             ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint"),
         )
     )
-
-    def nested(members: dict[str, bytes]) -> dict[str, bytes]:
-        text = members["hacl.json"].decode()
-        return {
-            **members,
-            "hacl.json": text.replace(
-                '"metadata": {', '"metadata": {"deep": ' + "[" * 100_000 + "]" * 100_000 + ", ", 1
-            ).encode(),
-        }
-
-    found[-1].plant = _agent_edit(nested)
 
     # 4. links in the run folder
     def lock_link(run: Path, outside: Path) -> None:
