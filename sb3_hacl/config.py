@@ -388,11 +388,38 @@ TASK_PRESETS = {
 ABLATIONS = ("none", "noabs", "no2hl", "random")
 
 
+#: the preset chosen from the env itself (:mod:`sb3_hacl.auto`): the default of ``HACL`` and the CLI
+AUTO_PRESET = "auto"
+
+
 def get_preset(name: str) -> HACLConfig:
-    """A preset by name (see :data:`PRESETS`)."""
+    """A preset by name (see :data:`PRESETS`; ``"auto"`` needs the env, so only ``HACL`` resolves it)."""
+    if name == AUTO_PRESET:
+        raise ValueError("the 'auto' preset is chosen from the env: pass it to HACL(env, config='auto'), not get_preset")
     if name not in PRESETS:
-        raise ValueError(f"unknown preset {name!r}; available: {sorted(PRESETS)}")
+        raise ValueError(f"unknown preset {name!r}; available: {sorted([AUTO_PRESET, *PRESETS])}")
     return PRESETS[name]
+
+
+def auto_overrides(config: Union[HACLConfig, dict[str, Any], str, None]) -> Optional[dict[str, Any]]:
+    """
+    The fields a user set over ``auto`` if ``config`` asks for it (``None``, ``"auto"``, or a dict
+    ``{"preset": "auto", field: value, ...}``), else ``None``.
+    """
+    if config is None or config == AUTO_PRESET:
+        return {}
+    if isinstance(config, dict) and config.get("preset") == AUTO_PRESET:
+        fields = {key: value for key, value in config.items() if key != "preset"}
+        HACLConfig._check_known(fields)
+        return fields
+    return None
+
+
+def ablation_overrides(ablation: str) -> dict[str, Any]:
+    """:func:`apply_ablation`'s changes as config fields (for ``auto``, which chooses the rest)."""
+    if ablation not in ABLATIONS:
+        raise ValueError(f"ablation must be one of {ABLATIONS}, got {ablation!r}")
+    return {"noabs": {"delta": 0.0}, "no2hl": {"n_explore": 0}, "random": {"conductor": "random"}}.get(ablation, {})
 
 
 def apply_ablation(config: HACLConfig, ablation: str) -> HACLConfig:
@@ -401,19 +428,15 @@ def apply_ablation(config: HACLConfig, ablation: str) -> HACLConfig:
     ``random`` (random high level). NoCL needs a saved graph: set ``fixed_graph`` and
     ``fixed_targets`` instead.
     """
-    if ablation not in ABLATIONS:
-        raise ValueError(f"ablation must be one of {ABLATIONS}, got {ablation!r}")
-    if ablation == "noabs":
-        return config.replace(delta=0.0)
-    if ablation == "no2hl":
-        return config.replace(n_explore=0)
-    if ablation == "random":
-        return config.replace(conductor="random")
-    return config
+    return config.replace(**ablation_overrides(ablation))
 
 
 def resolve_config(config: Union[HACLConfig, dict[str, Any], str, None]) -> HACLConfig:
-    """A config from a config, a dict of its fields (e.g. from YAML), a preset name, or ``None`` (defaults)."""
+    """
+    A config from a config, a dict of its fields (e.g. from YAML) over the defaults or over the
+    preset its ``"preset"`` key names, a preset name, or ``None`` (the defaults). The ``auto``
+    preset needs the env: :class:`~sb3_hacl.hacl.HACL` resolves it.
+    """
     if config is None:
         return HACLConfig()
     if isinstance(config, HACLConfig):
@@ -421,5 +444,9 @@ def resolve_config(config: Union[HACLConfig, dict[str, Any], str, None]) -> HACL
     if isinstance(config, str):
         return get_preset(config)
     if isinstance(config, dict):
+        if "preset" in config:
+            fields = {key: value for key, value in config.items() if key != "preset"}
+            HACLConfig._check_known(fields)
+            return get_preset(config["preset"]).replace(**fields)
         return HACLConfig.from_dict(config)
     raise TypeError(f"config must be an HACLConfig, a dict of its fields or a preset name, got {type(config).__name__}")

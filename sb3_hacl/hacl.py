@@ -20,6 +20,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
+from sb3_hacl.auto import AutoChoice, auto_configure
 from sb3_hacl.callbacks import HACLCallback
 from sb3_hacl.checkpoint import (
     HACLCheckpointCallback,
@@ -33,7 +34,7 @@ from sb3_hacl.checkpoint import (
     restore_rng,
     write_checkpoint,
 )
-from sb3_hacl.config import TASK_PRESETS, HACLConfig, resolve_config
+from sb3_hacl.config import HACLConfig, auto_overrides, resolve_config
 from sb3_hacl.envs.user_wrappers import (
     ResolvedWrapper,
     WrappedTask,
@@ -153,8 +154,11 @@ class HACL:
         ``"ppo_lstm"``), ``"module:Class"``, or any SB3 algorithm class; it gets ``MlpPolicy``
         with the flat observation layout and ``MultiInputPolicy`` with the Dict one (or its own
         variant of them, e.g. ``MlpLstmPolicy``)
-    :param config: HACL hyperparameters: a config, a dict of fields, or a preset name; ``None``
-        uses the task's preset (:data:`~sb3_hacl.config.TASK_PRESETS`), else the defaults
+    :param config: HACL hyperparameters: ``None`` or ``"auto"`` (the default: chosen from the env
+        by a few random walks, which then seed the graph; :mod:`sb3_hacl.auto`, recorded in
+        :attr:`auto`), ``{"preset": "auto", field: value, ...}`` (``auto`` with your fields), a
+        preset name (:data:`~sb3_hacl.config.PRESETS`, e.g. the tuned ``"maze15-plan"``), a
+        config, or a dict of fields (over the defaults, or over its ``"preset"``)
     :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
     :param vec_env: ``"dummy"`` (one process), ``"subproc"`` (one process per env), or ``"auto"``:
         ``"subproc"`` for Atari ids (``ALE/...``), whose emulator dominates a step, else ``"dummy"``.
@@ -207,7 +211,7 @@ class HACL:
             "env_wrappers": specs,
             "device": device,
         }
-        self.config = self._resolve_config(env, config, n_envs, algo_kwargs)
+        check_int("n_envs", n_envs, minimum=1)
         self.vec_env = self._resolve_vec_env(env, vec_env)
         self.algo_class = _resolve_algo(algo)
         self.env_id = env if isinstance(env, str) else getattr(env, "__name__", "custom")
@@ -217,26 +221,37 @@ class HACL:
         self.make_task: Callable[[], gym.Env] = (
             WrappedTask(env, self.env_kwargs, given_wrappers(env_wrappers)) if isinstance(env, str) else env
         )
+        #: how ``auto`` chose the config (``None`` for a given config or preset), see :mod:`sb3_hacl.auto`
+        self.auto: Optional[AutoChoice] = None
+        self.config = self._resolve_config(config, n_envs, algo_kwargs, position_fn)
         self.device = device
         self.env: VecEnv = self._make_envs(n_envs, position_fn)
         _check_masks(self.algo_class, self.env)
         self.model = self._make_executor(algo_kwargs, verbose, tensorboard_log, device)
         self.learner = HighLevel(self.config)
+        if self.auto is not None and self.auto.walks is not None:  # the measuring walks are the graph seeding
+            self.learner.seed(self.auto.walks.trajectories, self.auto.walks.frames)
+            if verbose:
+                print(self.auto.describe())
         self.callback = HACLCallback(learner=self.learner, seed=seed, verbose=verbose)
         self.verbose = verbose
 
     # --- construction, step by step -------------------------------------------------------------------
-    @staticmethod
     def _resolve_config(
-        env: Union[str, Callable[[], gym.Env]],
+        self,
         config: Union[HACLConfig, dict[str, Any], str, None],
         n_envs: int,
         algo_kwargs: Optional[dict[str, Any]],
+        position_fn: Union[str, PositionFn, None],
     ) -> HACLConfig:
-        """The config: the given one, else the task's preset, else the defaults; checked against ``n_envs``."""
-        check_int("n_envs", n_envs, minimum=1)
-        if config is None and isinstance(env, str) and env in TASK_PRESETS:
-            config = TASK_PRESETS[env]
+        """
+        The config: the given one, else ``auto`` (chosen from the env, :mod:`sb3_hacl.auto`);
+        checked against ``n_envs``.
+        """
+        overrides = auto_overrides(config)
+        if overrides is not None:
+            self.auto = auto_configure(self.make_task, overrides, position_fn, self.seed, n_envs)
+            config = self.auto.config
         resolved = _layout_for_replay_buffer(resolve_config(config), algo_kwargs or {})
         if resolved.n_explore > n_envs:
             raise ValueError(f"config.n_explore={resolved.n_explore} exceeds n_envs={n_envs}")
@@ -287,6 +302,15 @@ class HACL:
         except (TypeError, ValueError, AssertionError) as error:
             self.env.close()
             raise ValueError(f"{self.algo_class.__name__} cannot be built on this task: {error}") from None
+
+    @property
+    def auto_record(self) -> Optional[dict[str, Any]]:
+        """What ``auto`` chose and why, as a run records it (``None`` for a given config)."""
+        if self.auto is not None:
+            return self.auto.to_dict()
+        return self._resumed_auto
+
+    _resumed_auto: Optional[dict[str, Any]] = None
 
     @property
     def frames(self) -> int:
@@ -394,6 +418,7 @@ class HACL:
             "callback": self.callback.state_dict(),
             "rng": capture_rng(self.env),
             "explore_bonus": self.env.state_dict() if isinstance(self.env, VecCountBonus) else None,
+            "auto": self.auto_record,
             "extra": extra or {},
         }
         write_checkpoint(path, meta, policy_bytes.getvalue(), buffer_parts)
@@ -430,10 +455,16 @@ class HACL:
             config = HACLConfig.from_dict(meta["config"])
         except (TypeError, KeyError, ValueError) as error:
             raise ValueError(f"{path}: checkpoint.json's config is invalid: {error}") from None
+        auto = meta.get("auto")
+        if auto is not None and not isinstance(auto, dict):
+            raise ValueError(
+                f"{path}: checkpoint.json's auto must be an object (what auto chose) or null, got {type(auto).__name__}"
+            )
         saved_rng = capture_global_rng()
         agent: Optional[HACL] = None
         try:
             agent = cls(args.pop("env"), config=config, **args)
+            agent._resumed_auto = auto
             agent._restore(meta, members, path, trust, custom_classes, limits)
         except BaseException:
             if agent is not None:

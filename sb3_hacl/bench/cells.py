@@ -29,6 +29,7 @@ from sb3_hacl.policy import HierarchicalPolicy
 #: method -> what it runs; HACL methods use PPO as the executor, but those of :data:`CONTINUOUS_EXECUTORS`
 HACL_METHODS = (
     "hacl",
+    "hacl-auto",
     "hacl-paper",
     "hacl-noabs",
     "hacl-no2hl",
@@ -57,7 +58,7 @@ RULES = ("first-optimal", "stays-solved")
 CONTINUOUS_EXECUTORS = {"hacl-sac": "sac", "hacl-sac-her": "sac", "hacl-tqc": "tqc"}
 #: the methods of the reproduction grid (run under the first-optimal rule, in folders named by the method)
 REPRODUCTION_METHODS = (
-    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-explore", *CONTINUOUS_EXECUTORS)),
+    *(m for m in HACL_METHODS if m not in (*PLANNER_METHODS, "hacl-auto", "hacl-explore", *CONTINUOUS_EXECUTORS)),
     "ppo",
     "a2c",
     "dqn",
@@ -157,6 +158,8 @@ def _greedy_return(step, env: gym.Env, episodes: int = 5, seed: int = 0) -> floa
 
 def _hacl_config(cell: Cell, out: str):
     task = TASKS[cell.task]
+    if cell.method == "hacl-auto":
+        return "auto"  # chosen from the env (sb3_hacl.auto): no preset
     if cell.method == "hacl-paper":
         return get_preset(task.paper_preset)  # type: ignore[arg-type]
     if cell.method in PLANNER_METHODS:
@@ -345,6 +348,8 @@ def run_cell(cell: Cell, out: str) -> dict[str, Any]:
         os.makedirs(os.path.dirname(cell.path(out)), exist_ok=True)
         run.agent.learner.graph.save(os.path.join(os.path.dirname(cell.path(out)), graph_file))
         extra = {"config": run.agent.config.to_dict(), "graph_file": graph_file}
+        if run.agent.auto_record is not None:
+            extra["auto"] = run.agent.auto_record
     check_env = run.check_env(task_env)
     greedy = _greedy_return(run.step_fn(), check_env)
     final, frames = run.final(), run.frames

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any, Optional
 
-from sb3_hacl.envs.maze_layout import generate_maze
+from sb3_hacl.envs.maze_layout import generate_maze, generate_rooms
 
 
 @dataclass(frozen=True)
@@ -27,6 +27,7 @@ class BenchTask:
     :param env_kwargs: keyword arguments of ``gym.make`` (a generated layout)
     :param robustness: one of the robustness layouts
     :param source: the task whose trained agent ``hacl-warm`` starts from (the same maze, another goal)
+    :param suite: the generalisation-suite family the task belongs to (:data:`SUITE`), if any
     """
 
     env_id: str
@@ -36,6 +37,7 @@ class BenchTask:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     robustness: bool = False
     source: Optional[str] = None
+    suite: Optional[str] = None
 
 
 #: maze side -> generator seeds of its robustness layouts
@@ -97,6 +99,75 @@ TASKS: dict[str, BenchTask] = {
     "pointmaze15": BenchTask("HACL/PointMaze15-v0", "pointmaze", None, "pointmaze"),
     "pointmaze-medium": BenchTask("HACL/PointMazeMedium-v0", "pointmaze", None, "pointmaze"),
 }
+
+#: The generalisation suite (issue 36): tasks that no preset and no tuning run saw, fixed on
+#: 2026-12-22 before any run of the ``auto`` configuration, and never tuned on. Generator seeds
+#: 3000+ (mazes), 6000+ (rooms) and MiniGrid layout seeds 7000+ were used nowhere before. family
+#: -> (task name -> (env id, gym.make kwargs, frame budget)).
+SUITE_MAZE_SEEDS: dict[int, tuple[int, ...]] = {15: (3000, 3001), 20: (4000, 4001), 30: (5000,)}
+SUITE_ROOMS_SEEDS = (6000, 6001)
+SUITE_CHAIN_STATES = (17, 25, 40)
+SUITE_MINIGRID_SEEDS = (7000, 7001, 7002)
+SUITE_BUDGET = 2_000_000
+#: the 30x30 mazes' budget (the issue's 5M)
+SUITE_BIG_BUDGET = 5_000_000
+#: methods of the suite, each at its own default: HACL's ``auto`` and the two exploration baselines
+#: (and on the chain the recurrent count-bonus agent, its one flat opponent that can be optimal)
+SUITE_METHODS = ("hacl-auto", "ppo-count", "ppo-rnd")
+SUITE_CHAIN_METHODS = (*SUITE_METHODS, "rppo-count")
+SUITE_SEEDS = (0, 1, 2)
+
+
+@cache
+def rooms_layout(seed: int) -> str:
+    """The ASCII layout of one suite rooms maze: 4 x 4 rooms of 4 x 4 cells (21 x 21)."""
+    return generate_rooms(4, 4, seed).to_ascii()
+
+
+def _suite_tasks() -> dict[str, BenchTask]:
+    limits = {15: 500, 20: 800, 30: 2000}
+    tasks: dict[str, BenchTask] = {}
+    for size, seeds in SUITE_MAZE_SEEDS.items():
+        for seed in seeds:
+            kwargs = {"layout": robustness_layout(size, seed), "max_episode_steps": limits[size]}
+            preset = f"maze{size}"
+            tasks[f"gen-maze{size}-s{seed}"] = BenchTask(
+                f"HACL/Maze{size}-v0", preset, None, "maze", kwargs, suite=f"maze{size}"
+            )
+    for seed in SUITE_ROOMS_SEEDS:
+        kwargs = {"layout": rooms_layout(seed), "max_episode_steps": 500}
+        tasks[f"gen-rooms-s{seed}"] = BenchTask("HACL/Maze20-v0", "maze20", None, "maze", kwargs, suite="rooms")
+    for n_states in SUITE_CHAIN_STATES:
+        kwargs = {"n_states": n_states}
+        tasks[f"gen-chain{n_states}"] = BenchTask("HACL/StochasticChain-v0", "chain", None, "chain", kwargs, suite="chain")
+    for name, env_id in (
+        ("fourrooms", "HACL/MiniGrid-FourRooms-v0"),
+        ("multiroom4", "HACL/MiniGrid-MultiRoom-N4-S5-v1"),
+        ("multiroom6", "HACL/MiniGrid-MultiRoom-N6-v0"),
+        ("doorkey8", "HACL/MiniGrid-DoorKey-8x8-v0"),
+        ("keycorridor", "HACL/MiniGrid-KeyCorridorS3R3-v0"),
+    ):
+        for seed in SUITE_MINIGRID_SEEDS:
+            tasks[f"gen-{name}-l{seed}"] = BenchTask(
+                env_id, "minigrid", None, "minigrid", {"layout_seed": seed}, suite="minigrid"
+            )
+    return tasks
+
+
+def suite_budget(task: str) -> int:
+    """A suite task's frame budget."""
+    spec = TASKS[task]
+    return SUITE_BIG_BUDGET if spec.suite == "maze30" else SUITE_BUDGET
+
+
+def suite_methods(task: str) -> tuple[str, ...]:
+    """The methods a suite task runs."""
+    return SUITE_CHAIN_METHODS if TASKS[task].suite == "chain" else SUITE_METHODS
+
+
+TASKS.update(_suite_tasks())
+#: the suite's tasks, in the order they are run (cheapest families first)
+SUITE_TASKS = tuple(name for name, spec in TASKS.items() if spec.suite is not None)
 MINIGRID_TASKS = ("fourrooms", "multiroom4", "multiroom6", "doorkey8", "keycorridor")
 POINTMAZE_TASKS = ("pointmaze15", "pointmaze-medium")
 HEADLINE_TASKS = ("chain", "maze15", "maze20")

@@ -159,7 +159,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="frame budget, graph seeding included (default: 1,000,000; with --resume: the interrupted run's)",
     )
-    train.add_argument("--preset", default=None, help="HACL preset (default: the task's; see sb3_hacl.config.PRESETS)")
+    train.add_argument(
+        "--preset",
+        default=None,
+        help="HACL preset (default: auto, chosen from the env by a few random walks; "
+        "or a tuned one of sb3_hacl.config.PRESETS, e.g. maze15-plan)",
+    )
     train.add_argument("--ablation", default="none", choices=["none", "noabs", "no2hl", "random"], help="paper ablation")
     train.add_argument(
         "--set",

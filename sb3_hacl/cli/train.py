@@ -15,7 +15,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
-from sb3_hacl.config import TASK_PRESETS, apply_ablation, get_preset
+from sb3_hacl.config import AUTO_PRESET, HACLConfig, ablation_overrides, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
 from sb3_hacl.envs.user_wrappers import WrappedTask, parse_wrapper, resolve_wrappers
 from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, evaluate_goal, is_solved
@@ -90,7 +90,7 @@ def _train(args: argparse.Namespace, out: str) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    preset = args.preset or TASK_PRESETS.get(args.env)
+    preset = args.preset or AUTO_PRESET
     config = _config_of(args)
     checkpoint = os.path.join(out, CHECKPOINT_FILE)
     solved_state: dict[str, Any] = {}
@@ -117,6 +117,8 @@ def _train(args: argparse.Namespace, out: str) -> int:
             tensorboard_log=getattr(args, "tensorboard_log", None),
             device=getattr(args, "device", "auto"),
         )
+        if agent.auto is not None:
+            print(agent.auto.describe())
         args.run_id = new_run_id()
         saved = {key: value for key, value in vars(args).items() if key not in NOT_SAVED}
         atomic_write_text(os.path.join(out, TRAIN_ARGS_FILE), json.dumps(saved, indent=1) + "\n")
@@ -166,6 +168,7 @@ def _train(args: argparse.Namespace, out: str) -> int:
         "preset": preset,
         "ablation": args.ablation,
         "config": agent.config.to_dict(),
+        "auto": agent.auto_record,
         "frames": agent.frames,
         "seed_frames": agent.learner.seed_frames,
         "wall_seconds": round(wall, 1),
@@ -236,10 +239,18 @@ def _resume(args: argparse.Namespace, checkpoint: str) -> tuple[HACL, dict[str, 
 
 
 def _config_differences(config: Any, args: argparse.Namespace) -> dict[str, Any]:
-    """The fields where the config ``train_args.json`` describes (preset, --set, ablation) differs from ``config``."""
-    described = _config_of(args).to_dict()
+    """
+    The fields where the config ``train_args.json`` describes (preset, --set, ablation) differs
+    from ``config``; under ``auto``, the fields the user set (the others were chosen from the env).
+    """
+    described = _config_of(args)
+    fields = (
+        {key: value for key, value in described.items() if key != "preset"}
+        if isinstance(described, dict)
+        else described.to_dict()
+    )
     actual = config.to_dict()
-    return {key: value for key, value in described.items() if actual.get(key) != value}
+    return {key: value for key, value in fields.items() if actual.get(key) != value}
 
 
 def _config_values(config: Any, fields: dict[str, Any]) -> dict[str, Any]:
@@ -248,12 +259,18 @@ def _config_values(config: Any, fields: dict[str, Any]) -> dict[str, Any]:
 
 
 def _config_of(args: argparse.Namespace) -> Any:
-    """The HACL config the arguments describe: the preset (the task's by default), ``--set``, ``--ablation``."""
-    preset = args.preset or TASK_PRESETS.get(args.env)
-    config = get_preset(preset) if preset else None
-    if config is None:
-        raise SystemExit(f"sb3-hacl: no preset for {args.env}; pass --preset (one of sb3_hacl.config.PRESETS)")
-    return apply_ablation(config.replace(**parse_overrides(args.set)), args.ablation)
+    """
+    The HACL config the arguments describe: the preset (``auto`` by default), ``--set``,
+    ``--ablation``; under ``auto`` the dict ``{"preset": "auto", field: value}`` of the fields set,
+    which ``HACL`` completes from the env.
+    """
+    preset = args.preset or AUTO_PRESET
+    overrides = parse_overrides(args.set)
+    if preset == AUTO_PRESET:
+        fields = {**overrides, **ablation_overrides(args.ablation)}
+        HACLConfig._check_known(fields)
+        return {"preset": AUTO_PRESET, **fields}
+    return apply_ablation(get_preset(preset).replace(**overrides), args.ablation)
 
 
 def _seed_within_budget(agent: HACL, timesteps: int) -> None:

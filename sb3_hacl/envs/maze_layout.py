@@ -172,6 +172,52 @@ def generate_maze(size: int, seed: int) -> MazeLayout:
     return MazeLayout(walls, start, goal)  # type: ignore[arg-type]
 
 
+def generate_rooms(rooms: int, room_size: int, seed: int) -> MazeLayout:
+    """
+    A rooms-and-doors maze: ``rooms x rooms`` square rooms of ``room_size`` free cells a side,
+    walls one cell thick between them, and one door (a free cell in the wall) per edge of a
+    spanning tree of the rooms drawn by a randomised depth-first search, at a random place along
+    the wall. The start is the top-left room's top-left cell, the goal the free cell farthest
+    from it by shortest path.
+
+    :param rooms: rooms per side (>= 2)
+    :param room_size: free cells per room side (>= 2)
+    :param seed: random seed
+    """
+    if rooms < 2 or room_size < 2:
+        raise ValueError(f"rooms and room_size must be >= 2, got {rooms} and {room_size}")
+    rng = np.random.default_rng(seed)
+    size = rooms * (room_size + 1) + 1
+    walls = np.ones((size, size), dtype=bool)
+    for i in range(rooms):
+        for j in range(rooms):
+            top, left = 1 + i * (room_size + 1), 1 + j * (room_size + 1)
+            walls[top : top + room_size, left : left + room_size] = False
+    seen = {(0, 0)}
+    stack = [(0, 0)]
+    while stack:
+        i, j = stack[-1]
+        around = [(i + di, j + dj) for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1))]
+        around = [(a, b) for a, b in around if 0 <= a < rooms and 0 <= b < rooms and (a, b) not in seen]
+        if not around:
+            stack.pop()
+            continue
+        a, b = around[rng.integers(len(around))]
+        offset = int(rng.integers(room_size))
+        if a != i:  # a door in the horizontal wall between rows of rooms
+            row = (max(a, i)) * (room_size + 1)
+            walls[row, 1 + j * (room_size + 1) + offset] = False
+        else:
+            column = (max(b, j)) * (room_size + 1)
+            walls[1 + i * (room_size + 1) + offset, column] = False
+        seen.add((a, b))
+        stack.append((a, b))
+    start = (1, 1)
+    dist = MazeLayout(walls, start, start).distances_from(start)
+    goal = tuple(int(v) for v in np.unravel_index(np.argmax(dist), dist.shape))
+    return MazeLayout(walls, start, goal)  # type: ignore[arg-type]
+
+
 def find_shipped_seed(name: str, max_seed: int = 10_000) -> tuple[int, MazeLayout]:
     """The first seed whose generated maze satisfies the path bounds of ``SHIPPED[name]``."""
     size, low, high = SHIPPED[name]
