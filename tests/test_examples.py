@@ -27,6 +27,10 @@ def test_the_example_chooses_delta_trains_resumes_and_evaluates(example_run):
     # the first piece stopped near half the frames; the resumed run went on to the whole budget
     assert 3000 <= result["frames_first_piece"] < result["frames"] and result["frames"] >= 6000
     assert result["shortest_path"] == 67
+    # no HACL field was set by hand: auto chose them from the warehouse (cells one unit apart, 300-step shifts)
+    assert result["auto"]["overrides"] == []
+    assert result["auto"]["chosen"]["delta"] == 2**0.5 and result["auto"]["measurements"]["step_limit"] is None
+    assert result["auto"]["measurements"]["episode_length"] == 300
     assert 0.0 <= result["mean_return"] <= 1.0 and result["greedy_episode_length"] >= 1
     for name in ("delta/delta_report.json", "delta/graph_delta_2.png", "checkpoint.zip", "agent.zip"):
         assert (example_run / name).stat().st_size > 0, name

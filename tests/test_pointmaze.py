@@ -94,7 +94,8 @@ def test_the_cli_trains_sac_on_pointmaze15_and_evaluate_reports_a_success_rate(t
     from sb3_hacl.cli import main
 
     out = tmp_path / "pointmaze"
-    command = ["train", "--env", "HACL/PointMaze15-v0", "--algo", "sac", "--env-kwargs", '{"max_episode_steps": 100}']
+    command = ["train", "--env", "HACL/PointMaze15-v0", "--preset", "pointmaze", "--algo", "sac"]
+    command += ["--env-kwargs", '{"max_episode_steps": 100}']
     command += ["--algo-kwargs", '{"learning_starts": 100}', "--set", "seed_episodes=1", "--set", "n_explore=1"]
     command += ["--n-envs", "2", "--timesteps", "1500", "--eval-episodes", "1", "--no-progress-bar", "--out", str(out)]
     assert main(command) == 0

@@ -112,7 +112,7 @@ def test_bad_facade_arguments():
     with pytest.raises(ValueError, match="algo"):
         HACL("HACL/Maze15-v0", algo="sac")
     with pytest.raises(ValueError, match="n_explore"):
-        HACL("HACL/Maze15-v0", n_envs=1)
+        HACL("HACL/Maze15-v0", config="maze15-plan", n_envs=1)
     with pytest.raises(ValueError, match="vec_env"):
         HACL("HACL/Maze15-v0", vec_env="ray")
 

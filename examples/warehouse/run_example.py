@@ -1,8 +1,9 @@
 """
 HACL on your own env, end to end, with the warehouse of ``warehouse.py``:
 
-1. choose ``delta`` from random walks (``sb3_hacl.delta.choose_delta``, as ``sb3-hacl delta``);
-2. train HACL + PPO on an env built by your own factory (your wrapper included), checkpointing;
+1. draw the graphs a few deltas give (``sb3_hacl.delta.choose_delta``, as ``sb3-hacl delta``), to see;
+2. train HACL + PPO on an env built by your own factory (your wrapper included), checkpointing,
+   with no HACL setting set by hand: ``auto`` chooses them from the env (``agent.auto``);
 3. resume the run from its checkpoint, giving the factory again, and train on;
 4. save the agent, load it, and evaluate it with SB3's ``evaluate_policy``.
 
@@ -63,16 +64,17 @@ def main(argv: list[str] | None = None) -> dict:
     os.makedirs(args.out, exist_ok=True)
     start = time.time()
 
-    # 1. delta: one cell apart, sqrt(2) and 2; pick the one with few macro-states and no false edges
+    # 1. what delta does: the graphs of one cell apart, sqrt(2) and 2 (for the pictures; HACL chooses its own)
     reports, walk_frames = choose_delta(
         make_warehouse(), [1.0, 2**0.5, 2.0], os.path.join(args.out, "delta"), n_episodes=args.delta_episodes, seed=args.seed
     )
-    delta = 2**0.5
 
-    # 2. train on the factory's env, with a checkpoint at the end of each piece
-    config = {"delta": delta, "option_steps": 40, "seed_episodes": 5, "planning": True, "max_macros": 128}
+    # 2. train on the factory's env, with a checkpoint at the end of each piece; no config: auto
     checkpoint = os.path.join(args.out, "checkpoint.zip")
-    agent = HACL(make_warehouse, algo="ppo", config=config, n_envs=6, seed=args.seed)
+    agent = HACL(make_warehouse, algo="ppo", n_envs=6, seed=args.seed)
+    assert agent.auto is not None
+    print(agent.auto.describe())
+    auto = agent.auto.to_dict()
     agent.learn(args.frames // 2, checkpoint_path=checkpoint, checkpoint_freq=max(args.frames // 10, 1000))
     first_piece = agent.frames
     agent.close()
@@ -95,6 +97,7 @@ def main(argv: list[str] | None = None) -> dict:
         "command": "python examples/warehouse/run_example.py " + " ".join(argv if argv is not None else sys.argv[1:]),
         "delta_report": [{"delta": r.delta, "n_macros": r.n_macros, "n_edges": r.n_edges} for r in reports],
         "delta_walk_frames": walk_frames,
+        "auto": auto,
         "frames_first_piece": first_piece,
         "frames": frames,
         "mean_return": mean_return,
