@@ -50,7 +50,20 @@ class Evil:
     pass
 """
 #: a tiny run: a few seeding walks, checkpoints early
-QUICK = ["--preset", "maze15-plan", "--set", "seed_episodes=5", "--set", "n_explore=1", "--n-envs", "2", "--eval-episodes", "1", "--check-freq", "4000"]
+QUICK = [
+    "--preset",
+    "maze15-plan",
+    "--set",
+    "seed_episodes=5",
+    "--set",
+    "n_explore=1",
+    "--n-envs",
+    "2",
+    "--eval-episodes",
+    "1",
+    "--check-freq",
+    "4000",
+]
 QUICK += [
     "--no-progress-bar",
     "--threads",
