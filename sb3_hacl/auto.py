@@ -7,8 +7,8 @@ and records what the settings depend on:
 
 - the step limit and the walks' episode lengths;
 - the position space: its dimensions, whether positions lie on a lattice (a grid) and its step,
-  the random walk's per-step displacement, and axes that take only a few values (a carried
-  object, a room number);
+  the random walk's per-step displacement, and how many values each axis took and how often it
+  changed (a carried-object or a room axis takes few values and changes seldom);
 - how the graph of those walks grows with ``delta``.
 
 :func:`choose_config` turns that into an :class:`~sb3_hacl.config.HACLConfig`, every choice with
@@ -43,8 +43,6 @@ MAX_WALK_STEPS = 2_000
 DELTA_FACTORS = (1.0, math.sqrt(2), 2.0, 2 * math.sqrt(2), 4.0, 8.0, 16.0, 32.0, 64.0, 128.0)
 #: the most macro-states the measuring walks' graph may have; a finer delta is too fine
 WALK_MACROS = 48
-#: an axis with at most this many values is discrete (a carried object, a room): it never merges
-FEW_VALUES = 4
 #: subgoal reach time per delta of distance, in steps of the position's per-step speed: the
 #: planner presets' 40 steps for a delta of sqrt(2) cells at one cell a step (chosen on Maze15 and
 #: Maze20, tuning seeds 100-103)
@@ -71,7 +69,8 @@ class EnvMeasurements:
     :param position_step: that step (lattice), else the median non-zero per-step displacement
     :param speed: the 90th percentile of the non-zero per-step displacements
     :param still: the fraction of steps that did not move the agent
-    :param discrete_axes: axes that took at most :data:`FEW_VALUES` values (and moved)
+    :param axis_values: distinct values each axis took (a carried-object or room axis takes few)
+    :param axis_changes: per axis, the fraction of the moving steps that changed it
     :param distinct_positions: distinct positions visited
     :param growth: ``delta -> macro-states`` of the walks' graph, for each tried delta
     """
@@ -87,13 +86,15 @@ class EnvMeasurements:
     position_step: float
     speed: float
     still: float
-    discrete_axes: tuple[int, ...]
+    axis_values: tuple[int, ...]
+    axis_changes: tuple[float, ...]
     distinct_positions: int
     growth: dict[float, int]
 
     def to_dict(self) -> dict[str, Any]:
         values = dict(self.__dict__)
-        values["discrete_axes"] = list(self.discrete_axes)
+        values["axis_values"] = list(self.axis_values)
+        values["axis_changes"] = list(self.axis_changes)
         values["growth"] = {f"{delta:g}": count for delta, count in self.growth.items()}
         return values
 
@@ -197,8 +198,9 @@ def _measure(
     moved = norms[norms > 1e-9]
     every = np.concatenate(walks.trajectories)
     values_per_axis = [np.unique(every[:, axis]) for axis in range(dim)]
-    spread = max(len(values) for values in values_per_axis)
-    discrete = tuple(axis for axis, values in enumerate(values_per_axis) if 2 <= len(values) <= FEW_VALUES < spread)
+    axis_values = tuple(len(values) for values in values_per_axis)
+    moves = max(int((norms > 1e-9).sum()), 1)
+    axis_changes = tuple(round(float((np.abs(steps[:, axis]) > 1e-9).sum()) / moves, 4) for axis in range(dim))
     nonzero = np.abs(steps[np.abs(steps) > 1e-9]) if len(steps) else np.zeros(0)
     base = float(nonzero.min()) if len(nonzero) else 1.0
     ratio = nonzero / base
@@ -224,7 +226,8 @@ def _measure(
         position_step=position_step,
         speed=speed,
         still=float(1.0 - len(moved) / max(len(norms), 1)),
-        discrete_axes=discrete,
+        axis_values=axis_values,
+        axis_changes=axis_changes,
         distinct_positions=len(np.unique(np.round(every, 6), axis=0)),
         growth=growth,
     )
@@ -293,8 +296,6 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
         choose("probe_distance", 4.0, "4 deltas: the planner presets' (tuned on Maze15 and Maze20)")
         choose("probe_steps", max(option_steps // 2, 1), "half an option")
         choose("wanderer_attempts", True, "every explorer's arrivals count for the curriculum, as the planner presets")
-    if m.discrete_axes:
-        reasons["delta"] += f"; axes {list(m.discrete_axes)} take few values (a carried object, a room): one unit apart"
     targets = min(max_targets_within(TABLE_BUDGET), 812)
     choose("max_targets", targets, f"the most targets whose HC-explore tables fit in {TABLE_BUDGET // 2**20} MiB")
     choose(

@@ -14,6 +14,7 @@ from typing import Any, Optional
 import gymnasium as gym
 import numpy as np
 
+from sb3_hacl.bench.suite import suite_section
 from sb3_hacl.bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
 
 #: the comparison's methods, in the order of the tables
@@ -22,6 +23,7 @@ COMPARED = (
     "hacl-warm-map",
     "hacl-warm-graph",
     "hacl-explore",
+    "hacl-auto",
     "hacl-plan",
     "hacl",
     "ppo-count",
@@ -36,6 +38,7 @@ _COLOURS = {
     "hacl-warm-map": "tab:olive",
     "hacl-warm-graph": "tab:pink",
     "hacl-plan": "tab:blue",
+    "hacl-auto": "tab:gray",
     "hacl-explore": "tab:purple",
     "hacl": "tab:cyan",
     "ppo-count": "tab:orange",
@@ -390,11 +393,13 @@ def comparison_section(
             pointmaze_table(pointmaze),
             "",
         ]
+    suite, suite_summary = suite_section(cells)
+    lines += suite
     scale_path, scale_rows = scaling_plot(cells, img_dir)
     if any(row["task"] in ("maze30", "maze40") for row in scale_rows):
         lines += ["### Scale: bigger mazes", "", scale_table(scale_rows), ""]
         lines += [f"![frames against path length]({os.path.join(relative, os.path.basename(scale_path))})", ""]
-    return lines, headline + robust + transfer + minigrid + pointmaze + scale_rows
+    return lines, headline + robust + transfer + minigrid + pointmaze + scale_rows + suite_summary
 
 
 #: the methods of the MiniGrid cells: HACL (planner preset, with and without the explorers' count

@@ -43,6 +43,7 @@ METHOD_LABELS = {
     "ppo": "PPO",
     "a2c": "A2C",
     "dqn": "DQN",
+    "hacl-auto": "HACL with no preset (auto: settings chosen from the env)",
     "hacl-plan": "HACL with the graph planner",
     "hacl-explore": "HACL with the graph planner and the explorers' count bonus",
     "hacl-warm": "HACL with the planner, warm-started from the trained agent of the same maze (its goal elsewhere)",

@@ -1,0 +1,44 @@
+"""The generalisation suite: fixed tasks nobody tuned on, and a verdict that can fail."""
+
+from sb3_hacl.bench.suite import suite_section, verdict
+from sb3_hacl.bench.tasks import SUITE_TASKS, TASKS, suite_budget, suite_methods
+from sb3_hacl.envs.maze_layout import generate_rooms
+
+
+def _cells(task, method, frames):
+    return [{"seed": seed, "frames_to_solve": f, "budget": 2_000_000} for seed, f in enumerate(frames)]
+
+
+def test_the_suite_is_the_fixed_one_and_uses_no_tuning_or_shipped_seed():
+    spec = {name: TASKS[name] for name in SUITE_TASKS}
+    assert len(spec) == 5 + 2 + 3 + 15
+    assert {s.suite for s in spec.values()} == {"maze15", "maze20", "maze30", "rooms", "chain", "minigrid"}
+    for name in SUITE_TASKS:
+        digits = [int(part[1:]) for part in name.split("-") if part[:1] in "sl" and part[1:].isdigit()]
+        assert all(seed >= 3000 for seed in digits), name  # tuning seeds are 100-103, robustness 1000-2009
+    assert suite_budget("gen-maze30-s5000") == 5_000_000 and suite_budget("gen-maze15-s3000") == 2_000_000
+    assert "rppo-count" in suite_methods("gen-chain40") and "rppo-count" not in suite_methods("gen-rooms-s6000")
+
+
+def test_rooms_layouts_are_reproducible_rooms_with_doors():
+    a, b = generate_rooms(4, 4, 6000), generate_rooms(4, 4, 6000)
+    assert a.to_ascii() == b.to_ascii() and a.shape == (21, 21)
+    assert a.shortest_path_length() > 0 and (~a.walls).sum() == 16 * 16 + 15  # 16 rooms, a spanning tree of doors
+
+
+def test_the_verdict_says_where_auto_loses():
+    task = "gen-maze15-s3000"
+    cells = {
+        (task, "hacl-auto"): _cells(task, "hacl-auto", [100_000, 100_000, 120_000]),
+        (task, "ppo-count"): _cells(task, "ppo-count", [50_000, None, 50_000]),
+        ("maze15", "hacl-auto"): _cells("maze15", "hacl-auto", [100_000] * 3),
+        ("maze15", "hacl-plan"): _cells("maze15", "hacl-plan", [70_000] * 3),
+    }
+    lines, rows = suite_section(cells)
+    judged = rows[-1]
+    assert judged["fractions"]["maze15"]["met"]  # 3/3 against 2/3
+    assert not judged["medians"][task]["met"] and not judged["medians_met"]  # 100k against 50k
+    assert not judged["presets"]["maze15"]["met"] and judged["presets"]["maze15"]["ratio"] > 1.4
+    text = "\n".join(lines)
+    assert "**not met**" in text and "Not run yet" in text
+    assert verdict([], [], {})["median_share"] is None
