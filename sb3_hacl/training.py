@@ -5,7 +5,8 @@ Deprecated: the CLI handlers are :mod:`sb3_hacl.cli.train`, and ``evaluate_agent
 
 import warnings
 
-from sb3_hacl.cli.train import evaluate_command, parse_overrides, train_command
+from sb3_hacl.cli.evaluate import evaluate_command
+from sb3_hacl.cli.train import parse_overrides, train_command
 from sb3_hacl.evaluation import evaluate_agent
 
 warnings.warn(

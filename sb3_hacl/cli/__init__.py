@@ -385,7 +385,7 @@ def _run(args: argparse.Namespace) -> int:
 
         return train_command(args)
     if args.command == "evaluate":
-        from sb3_hacl.cli.train import evaluate_command
+        from sb3_hacl.cli.evaluate import evaluate_command
 
         return evaluate_command(args)
     if args.command == "plot":
@@ -393,7 +393,7 @@ def _run(args: argparse.Namespace) -> int:
 
         return plot_command(args)
     if args.command == "upgrade":
-        from sb3_hacl.cli.train import upgrade_command
+        from sb3_hacl.cli.upgrade import upgrade_command
 
         return upgrade_command(args)
     if args.command == "delta":

@@ -1,4 +1,4 @@
-"""What ``sb3-hacl train`` and ``sb3-hacl evaluate`` do."""
+"""What ``sb3-hacl train`` does: a run folder, its checkpoints, its resume and its summary."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable
-from typing import IO, Any
+from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, KVWriter, Logger, TensorBoardOutputFormat
@@ -17,12 +16,11 @@ from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
 from sb3_hacl.config import AUTO_PRESET, HACLConfig, ablation_overrides, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
-from sb3_hacl.envs.user_wrappers import WrappedTask, parse_wrapper, resolve_wrappers
-from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, evaluate_goal, is_solved
+from sb3_hacl.envs.user_wrappers import parse_wrapper
+from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, is_solved
 from sb3_hacl.hacl import HACL
-from sb3_hacl.io_utils import atomic_write, atomic_write_text
+from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.plotting import plot_state_graph
-from sb3_hacl.policy import HierarchicalPolicy
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, Any]:
@@ -352,79 +350,3 @@ def _train_flags() -> frozenset[str]:
     parser = build_parser()
     sub = next(action for action in parser._actions if isinstance(action, argparse._SubParsersAction)).choices["train"]
     return frozenset(action.dest for action in sub._actions if action.dest != "help") | {"command", "debug"}
-
-
-def evaluate_command(args: argparse.Namespace) -> int:
-    policy = HierarchicalPolicy.load(args.path, trust=args.trust)
-    env_id = args.env or policy.metadata.get("env_id")
-    if not env_id:
-        raise SystemExit("sb3-hacl: the agent does not say which env it was trained on; pass --env")
-    if not isinstance(env_id, str):
-        raise SystemExit(f"sb3-hacl: {args.path}: its env_id must be a gymnasium id, got {env_id!r}; pass --env")
-    if args.env is None and ":" in env_id and not args.trust:  # gymnasium would import the module it names
-        raise SystemExit(
-            f"sb3-hacl: {args.path}: its env_id {env_id!r} names a module to import, which runs its code; "
-            "pass --env ID again, or --trust to import it"
-        )
-    env_kwargs = policy.metadata.get("env_kwargs") if args.env is None else None
-    if env_kwargs is not None and not isinstance(env_kwargs, dict):
-        raise SystemExit(f"sb3-hacl: {args.path}: its env_kwargs must be a JSON object, got {type(env_kwargs).__name__}")
-    wrappers = resolve_wrappers(policy.metadata.get("env_wrappers") or [], trust=args.trust, path=args.path)
-    make_task = WrappedTask(env_id, env_kwargs or {}, wrappers)
-    if args.goal is not None:
-        try:
-            reached = evaluate_goal(policy, make_task, args.goal, args.episodes, not args.stochastic, args.seed)
-        except ValueError as error:
-            raise SystemExit(f"sb3-hacl evaluate --goal: {error}") from None
-        print(
-            f"{env_id}: goal {tuple(reached['goal'])} (nearest macro-state {tuple(reached['macro_position'])}, "
-            f"{reached['macro_distance']:.2f} away), {args.episodes} episodes, reached in {reached['success_rate']:.2f} "
-            f"of them, in {reached['mean_steps']:.1f} steps on average"
-        )
-        return 0
-    result = evaluate_agent(policy, make_task, args.episodes, deterministic=not args.stochastic, seed=args.seed)
-    optimal = is_solved(policy, make_task())
-    print(
-        f"{env_id}: {args.episodes} episodes, success rate {result['success_rate']:.2f}, "
-        f"return {result['mean_return']:.3f} +- {result['std_return']:.3f}, length {result['mean_length']:.1f}"
-        + ("" if optimal is None else f", optimal policy: {optimal.optimal}")
-    )
-    return 0
-
-
-def upgrade_command(args: argparse.Namespace) -> int:
-    """Rewrite format-1 agent files as format 2, after checking that the new file acts the same."""
-    import io
-
-    for path in args.paths:
-        old = HierarchicalPolicy.load(path, trust=True)
-        stream = io.BytesIO()
-        old.save(stream)
-        new = HierarchicalPolicy.load(io.BytesIO(stream.getvalue()))
-        compared = _compare_actions(old, new)
-        atomic_write(path, _writer(stream.getvalue()))
-        print(f"{path}: format 2 written; the same greedy actions on {compared} observations")
-    return 0
-
-
-def _writer(data: bytes) -> Callable[[IO[bytes]], object]:
-    return lambda out: out.write(data)
-
-
-def _compare_actions(old: HierarchicalPolicy, new: HierarchicalPolicy, n: int = 200) -> int:
-    """Greedy actions of both on ``n`` sampled task observations and graph positions; raises if any differ."""
-    import numpy as np
-
-    rng = np.random.default_rng(0)
-    space = old.task_observation_space
-    space.seed(0)
-    positions = old.graph.positions
-    observations = {
-        "observation": np.stack([space.sample() for _ in range(n)]),
-        "agent_position": positions[rng.integers(len(positions), size=n)],
-    }
-    first, _ = old.predict(observations)
-    second, _ = new.predict(observations)
-    if not np.array_equal(first, second):
-        raise SystemExit("sb3-hacl: the rewritten agent acts differently; the file is left as it was")
-    return n
