@@ -46,7 +46,6 @@ from sb3_hacl.io_utils import (
     ReadLimits,
     atomic_write,
     check_format_or_trusted,
-    moved_names,
     read_archive,
 )
 from sb3_hacl.policy import HierarchicalPolicy
@@ -331,7 +330,3 @@ def _decode(value: Any) -> Any:
     if isinstance(value, list):
         return [_decode(item) for item in value]
     return value
-
-
-#: moved onto the run it rebuilds (resolved on access, so this module imports nothing above the policy)
-__getattr__ = moved_names("sb3_hacl.checkpoint", {"load_checkpoint": "sb3_hacl.hacl:HACL.load_checkpoint"})

@@ -10,9 +10,7 @@ import contextlib
 import io
 import json
 import os
-import pkgutil
 import tempfile
-import warnings
 import zipfile
 import zlib
 from collections.abc import Callable
@@ -301,29 +299,3 @@ def check_format_or_trusted(
             )
         return
     check_format(meta, path, kind, expected, version)
-
-
-def moved_names(module: str, moved: dict[str, str]) -> Callable[[str], Any]:
-    """
-    A module-level ``__getattr__`` for names that moved: ``moved`` maps each old name to where it
-    lives now (``"package.module:Qual.name"``, resolved with ``pkgutil.resolve_name`` on access),
-    and each access warns with a ``DeprecationWarning``.
-
-    :param module: the old module's name, for the messages
-    """
-
-    def __getattr__(name: str) -> Any:
-        if name not in moved:
-            raise AttributeError(f"module {module!r} has no attribute {name!r}")
-        warnings.warn(
-            f"{module}.{name} moved to {moved[name].replace(':', '.')}; the old name goes in a later release",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        return pkgutil.resolve_name(moved[name])
-
-    return __getattr__
-
-
-#: ``import_class`` trusted a prefix of the name; resolve_class takes known classes only (or ``trust``)
-__getattr__ = moved_names("sb3_hacl.io_utils", {"import_class": "sb3_hacl.save_util:resolve_class"})

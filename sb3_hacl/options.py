@@ -21,7 +21,6 @@ from typing import Optional
 import numpy as np
 
 from sb3_hacl.high_level import EXPLORE, HighLevel
-from sb3_hacl.io_utils import moved_names
 
 #: ``OptionState.subgoal_macro`` of a probe: a point beyond the known graph, not a macro-state
 PROBE = -2
@@ -267,13 +266,3 @@ def end_option(state: OptionState, reached: bool) -> None:
     """
     if reached and state.subgoal is not None:
         state.previous = state.subgoal
-
-
-#: names that moved to :mod:`sb3_hacl.wrappers.observation`; still importable from here, with a warning
-__getattr__ = moved_names(
-    "sb3_hacl.options",
-    {
-        name: f"sb3_hacl.wrappers.observation:{name}"
-        for name in ("ExecutorObservation", "GoalEncoder", "resolve_observation_layout")
-    },
-)

@@ -19,7 +19,6 @@ from typing import Optional, Union
 import gymnasium as gym
 
 from sb3_hacl.envs.adapter import PositionFn, adapter_for, get_adapter, registered_adapters
-from sb3_hacl.io_utils import moved_names
 
 
 def resolve_position_fn(env: gym.Env, position_fn: Union[str, PositionFn, None] = None) -> PositionFn:
@@ -71,26 +70,6 @@ def _import_position_fn(path: str) -> PositionFn:
     if not callable(function):
         raise ValueError(f"position_fn {path!r} is not callable")
     return function  # type: ignore[no-any-return]
-
-
-#: names that moved to their task adapters' modules; still importable from here, with a warning
-__getattr__ = moved_names(
-    "sb3_hacl.positions",
-    {
-        "native_position": "sb3_hacl.envs.native:native_position",
-        "minigrid_position": "sb3_hacl.envs.minigrid:minigrid_position",
-        **{
-            name: f"sb3_hacl.envs.montezuma:{name}"
-            for name in (
-                "montezuma_position",
-                "montezuma_global_position",
-                "montezuma_room_and_xy",
-                "MONTEZUMA_ROOMS",
-                "MONTEZUMA_ROOM_PITCH",
-            )
-        },
-    },
-)
 
 
 __all__ = ["PositionFn", "position_fn_name", "resolve_position_fn"]

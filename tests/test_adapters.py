@@ -200,18 +200,11 @@ def test_no_generic_module_imports_a_task_family(path):
             assert not names & FAMILY_NAMES, f"{path.name} imports {names & FAMILY_NAMES}"
 
 
-def test_moved_names_still_import_with_a_deprecation_warning():
+def test_the_unreleased_shims_are_gone():
     import importlib
-    import sys
 
-    from sb3_hacl.envs import montezuma, native
-
-    sys.modules.pop("sb3_hacl.montezuma", None)
-    with pytest.warns(DeprecationWarning, match="moved to sb3_hacl.envs.montezuma"):
-        old = importlib.import_module("sb3_hacl.montezuma")
-    assert old.LifeLossEndsEpisode is montezuma.LifeLossEndsEpisode
-    with pytest.warns(DeprecationWarning, match="moved to sb3_hacl.envs.native.native_position"):
-        from sb3_hacl.positions import native_position
-    assert native_position is native.native_position
-    with pytest.raises(AttributeError, match="no attribute 'nothing_here'"):
-        importlib.import_module("sb3_hacl.positions").nothing_here  # noqa: B018
+    for old in ("sb3_hacl.montezuma", "sb3_hacl.learner", "sb3_hacl.training"):
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(old)
+    with pytest.raises(ImportError, match="native_position"):
+        from sb3_hacl.positions import native_position  # noqa: F401

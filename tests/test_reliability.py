@@ -151,14 +151,6 @@ def test_saved_class_names_resolve_only_to_known_classes_without_trust():
         resolve_class("stable_baselines3:NoSuchAlgo", "executor class", trust=True)
 
 
-def test_the_old_checkpoint_function_still_loads_with_a_deprecation_warning(tmp_path):
-    import sb3_hacl.checkpoint as checkpoint
-
-    with pytest.warns(DeprecationWarning, match="HACL.load_checkpoint"):
-        load = checkpoint.load_checkpoint
-    assert load == HACL.load_checkpoint
-
-
 def test_sigkill_mid_run_then_resume_starts_from_the_last_checkpoint(tmp_path):
     out = tmp_path / "run"
     command = [*CLI, "train", "--env", "HACL/Maze15-v0", "--seed", "0", "--timesteps", "400000", "--threads", "1"]

@@ -42,7 +42,6 @@ from sb3_hacl.envs.optimality import (
     is_optimal_chain_policy,
     is_optimal_maze_policy,
 )
-from sb3_hacl.io_utils import moved_names
 
 #: gymnasium id -> (entry point, default kwargs; ``max_episode_steps`` is the registered ``TimeLimit``)
 REGISTRATIONS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -82,10 +81,6 @@ def register_envs() -> None:
 
 
 register_envs()
-
-
-#: renamed, so that TASKS means one thing: the benchmark's tasks (sb3_hacl.bench.tasks.TASKS)
-__getattr__ = moved_names("sb3_hacl.envs", {"TASKS": "sb3_hacl.envs:REGISTRATIONS"})
 
 
 __all__ = [
