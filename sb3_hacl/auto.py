@@ -66,7 +66,8 @@ class EnvMeasurements:
     :param reward_seen: whether any walk got a non-zero reward
     :param position_dim: the position's dimensions
     :param lattice: whether every position change is a multiple of one step on every axis
-    :param position_step: that step (lattice), else the median non-zero per-step displacement
+    :param lattice_step: that step (``None`` off a lattice)
+    :param position_step: the median displacement of the steps that moved (the typical step)
     :param speed: the 90th percentile of the non-zero per-step displacements
     :param still: the fraction of steps that did not move the agent
     :param axis_values: distinct values each axis took (a carried-object or room axis takes few)
@@ -83,6 +84,7 @@ class EnvMeasurements:
     reward_seen: bool
     position_dim: int
     lattice: bool
+    lattice_step: Optional[float]
     position_step: float
     speed: float
     still: float
@@ -205,7 +207,8 @@ def _measure(
     base = float(nonzero.min()) if len(nonzero) else 1.0
     ratio = nonzero / base
     lattice = bool(len(nonzero)) and bool(np.all(np.abs(ratio - np.round(ratio)) < 1e-6))
-    position_step = base if lattice else (float(np.median(moved)) if len(moved) else 1.0)
+    lattice_step = base if lattice else None
+    position_step = float(np.median(moved)) if len(moved) else 1.0
     speed = float(np.quantile(moved, 0.9)) if len(moved) else position_step
     growth = {}
     for factor in (0.0, *DELTA_FACTORS):
@@ -223,6 +226,7 @@ def _measure(
         reward_seen=reward_seen,
         position_dim=dim,
         lattice=lattice,
+        lattice_step=lattice_step,
         position_step=position_step,
         speed=speed,
         still=float(1.0 - len(moved) / max(len(norms), 1)),
@@ -234,24 +238,19 @@ def _measure(
 
 
 def _delta(m: EnvMeasurements) -> tuple[float, str]:
-    """``delta``: exact states on a line, one macro-state per two lattice cells, else what keeps the walks' graph small."""
+    """``delta``: exact states on a line, else the finest of sqrt(2), 2, ... typical steps keeping the walks' graph small."""
     if m.lattice and m.position_dim == 1:
         return 0.0, "positions on a line: every state is its own macro-state (merging neighbours loses the order)"
-    if m.lattice:
-        delta = math.sqrt(2) * m.position_step
-        return delta, (
-            f"positions on a lattice of step {m.position_step:g}: sqrt(2) steps, a macro-state every other cell "
-            f"(the walks' graph: {m.growth.get(round(delta, 9), '?')} macro-states)"
-        )
+    kind = f"a lattice of step {m.lattice_step:g}" if m.lattice else "continuous positions"
     for factor in DELTA_FACTORS[1:]:
-        delta = round(factor * m.position_step, 9)
-        if m.growth[delta] <= WALK_MACROS:
-            return float(delta), (
-                f"continuous positions (median step {m.position_step:.3g}): the smallest tried delta whose "
-                f"walks' graph has <= {WALK_MACROS} macro-states ({m.growth[delta]})"
+        macros = m.growth[round(factor * m.position_step, 9)]
+        if macros <= WALK_MACROS:
+            return factor * m.position_step, (
+                f"{kind}, a typical step of {m.position_step:.3g}: {factor:.3g} steps, the finest from sqrt(2) on "
+                f"whose walks' graph has <= {WALK_MACROS} macro-states ({macros}); on a grid, one every other cell"
             )
     delta = round(DELTA_FACTORS[-1] * m.position_step, 9)
-    return float(delta), f"continuous positions: the largest tried delta ({m.growth[delta]} macro-states from the walks)"
+    return float(delta), f"{kind}: the largest tried delta ({m.growth[delta]} macro-states from the walks)"
 
 
 def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = None, n_envs: int = 6) -> AutoChoice:

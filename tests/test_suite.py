@@ -42,3 +42,18 @@ def test_the_verdict_says_where_auto_loses():
     text = "\n".join(lines)
     assert "**not met**" in text and "Not run yet" in text
     assert verdict([], [], {})["median_share"] is None
+
+
+def test_auto_chooses_the_grid_delta_on_every_suite_task():
+    """The suite's runs were made before the delta rule counted typical steps; both rules choose these."""
+    import math
+
+    import gymnasium as gym
+
+    from sb3_hacl.auto import choose_config, measure_env
+
+    for name in SUITE_TASKS:
+        spec = TASKS[name]
+        config = choose_config(measure_env(gym.make(spec.env_id, **spec.env_kwargs))[0]).config
+        expected = 0.0 if spec.suite == "chain" else math.sqrt(2)
+        assert config.delta == expected and config.option_steps == 40, name

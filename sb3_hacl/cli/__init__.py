@@ -397,7 +397,10 @@ def _run(args: argparse.Namespace) -> int:
 
         return upgrade_command(args)
     if args.command == "delta":
+        from sb3_hacl.cli.smoke import SMOKE_WALKS, smoke_count
         from sb3_hacl.delta import choose_delta  # matplotlib: only for the command that draws
+
+        args.episodes = smoke_count(args.episodes, SMOKE_WALKS, "random walks")
 
         reports, frames = choose_delta(
             args.env,

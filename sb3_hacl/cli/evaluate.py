@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import argparse
 
+from sb3_hacl.cli.smoke import SMOKE_EPISODES, smoke_count
 from sb3_hacl.envs.user_wrappers import WrappedTask, resolve_wrappers
 from sb3_hacl.evaluation import evaluate_agent, evaluate_goal, is_solved
 from sb3_hacl.policy import HierarchicalPolicy
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
+    args.episodes = smoke_count(args.episodes, SMOKE_EPISODES, "episodes")
     policy = HierarchicalPolicy.load(args.path, trust=args.trust)
     env_id = args.env or policy.metadata.get("env_id")
     if not env_id:

@@ -14,6 +14,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
+from sb3_hacl.cli.smoke import SMOKE_EPISODES, SMOKE_VARIABLE, smoke_count, smoke_steps
 from sb3_hacl.config import AUTO_PRESET, HACLConfig, ablation_overrides, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
 from sb3_hacl.envs.user_wrappers import parse_wrapper
@@ -144,7 +145,12 @@ def _train(args: argparse.Namespace, out: str) -> int:
             )
         )
     start = time.time()
-    agent.learn(args.timesteps, callback=CallbackList(callbacks), progress_bar=not args.no_progress_bar)
+    total = args.timesteps
+    smoke = smoke_steps()
+    if smoke is not None and agent.frames + smoke < total:
+        total = agent.frames + smoke
+        print(f"{SMOKE_VARIABLE}: a smoke run, training to {total} frames instead of --timesteps {args.timesteps}")
+    agent.learn(total, callback=CallbackList(callbacks), progress_bar=not args.no_progress_bar)
     wall = time.time() - start
     agent.save(os.path.join(out, "agent.zip"))
     graph = agent.learner.graph
@@ -158,7 +164,8 @@ def _train(args: argparse.Namespace, out: str) -> int:
     )
     policy = agent.policy()
     result = is_solved(policy, agent.make_task())
-    evaluation = evaluate_agent(policy, agent.make_task, episodes=args.eval_episodes, seed=args.seed)
+    episodes = smoke_count(args.eval_episodes, SMOKE_EPISODES, "evaluation episodes")
+    evaluation = evaluate_agent(policy, agent.make_task, episodes=episodes, seed=args.seed)
     summary = {
         "env": args.env,
         "algo": args.algo,
