@@ -384,7 +384,7 @@ def write_report(
         "bash scripts/bench_compare.sh                    # the comparison; rerun to resume",
         "bash scripts/bench_grid.sh                       # the reproduction grid; rerun to resume",
         "sb3-hacl bench run --tasks maze15 --methods hacl ppo --seeds 0 1 2 3 4   # any sub-grid",
-        "sb3-hacl bench run --address 10.0.0.5:6379 ...   # on a cluster started with `ray start --head`",
+        "sb3-hacl bench run --address 10.0.0.5:6379 --tasks maze15 --methods hacl ppo   # on a `ray start --head` cluster",
         "sb3-hacl bench report docs/results/bench        # this page",
         "```",
         "",

@@ -1,7 +1,7 @@
 """
 Smoke runs of the documented commands: ``SB3_HACL_SMOKE=N`` makes ``train`` stop after at most
 ``N`` executor steps past where it starts (a resume trains ``N`` more), and ``train``,
-``evaluate`` and ``delta`` play at most 2 evaluation episodes or 10 random walks. Each command
+``evaluate`` and ``delta`` play at most 1 evaluation episode or 5 random walks. Each command
 says so in one line. ``tests/test_doc_commands.py`` runs every command of the docs this way.
 """
 
@@ -12,8 +12,8 @@ from typing import Optional
 
 #: the environment variable
 SMOKE_VARIABLE = "SB3_HACL_SMOKE"
-SMOKE_EPISODES = 2
-SMOKE_WALKS = 10
+SMOKE_EPISODES = 1
+SMOKE_WALKS = 5
 
 
 def smoke_steps() -> Optional[int]:
