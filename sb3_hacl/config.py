@@ -419,7 +419,12 @@ def ablation_overrides(ablation: str) -> dict[str, Any]:
     """:func:`apply_ablation`'s changes as config fields (for ``auto``, which chooses the rest)."""
     if ablation not in ABLATIONS:
         raise ValueError(f"ablation must be one of {ABLATIONS}, got {ablation!r}")
-    return {"noabs": {"delta": 0.0}, "no2hl": {"n_explore": 0}, "random": {"conductor": "random"}}.get(ablation, {})
+    changes: dict[str, dict[str, Any]] = {
+        "noabs": {"delta": 0.0},
+        "no2hl": {"n_explore": 0},
+        "random": {"conductor": "random"},
+    }
+    return changes.get(ablation, {})
 
 
 def apply_ablation(config: HACLConfig, ablation: str) -> HACLConfig:

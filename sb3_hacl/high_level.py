@@ -16,7 +16,7 @@ import warnings
 import weakref
 from collections import deque
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any, Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -25,11 +25,7 @@ from sb3_hacl.config import HACLConfig
 from sb3_hacl.curriculum import TargetSet
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.rewards import explore_reward
-
-if TYPE_CHECKING:
-    from sb3_hacl.options import OptionReport
-
-EXPLORE, EXPLOIT = "explore", "exploit"
+from sb3_hacl.type_aliases import EXPLOIT, EXPLORE, OptionReport
 
 _active: Optional[weakref.ReferenceType[HighLevel]] = None
 

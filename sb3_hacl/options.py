@@ -20,7 +20,8 @@ from typing import Optional
 
 import numpy as np
 
-from sb3_hacl.high_level import EXPLORE, HighLevel
+from sb3_hacl.high_level import HighLevel
+from sb3_hacl.type_aliases import EXPLORE
 
 #: ``OptionState.subgoal_macro`` of a probe: a point beyond the known graph, not a macro-state
 PROBE = -2
@@ -28,50 +29,6 @@ PROBE = -2
 REWARD = -3
 #: ``OptionState.subgoal_macro`` of go-anywhere's last approach: the goal point itself (held in ``probe``)
 GOAL = -4
-
-
-@dataclass(frozen=True)
-class OptionReport:
-    """What an env reports at an option's end (``info["hacl"]``), for the learner.
-
-    :param role: ``"explore"`` or ``"exploit"``
-    :param target: HC-explore's target slot (0 for HC-exploit)
-    :param target_macro: the target's macro-state (-1 for HC-exploit)
-    :param previous: the context's previous-subgoal slot
-    :param action: the subgoal slot chosen (``None`` before the target set existed)
-    :param n_live: target-set size at the decision
-    :param extrinsic: extrinsic reward accumulated during the option
-    :param reached: the subgoal was reached
-    :param target_reached: HC-explore's target was reached during the option
-    :param steps: executor steps of the option
-    :param hl_end: the high-level episode ended with this option
-    :param hl_terminal: ... and ended for good (no bootstrap)
-    :param next_previous: the previous-subgoal slot for the next decision
-    :param planned: the subgoal came from the graph planner (``config.planning``), not a conductor
-    :param reward: the largest positive extrinsic reward of one step of the option (0 without one)
-    :param reward_position: the agent's position at that step (``None`` without one)
-    """
-
-    role: str
-    target: int
-    target_macro: int
-    previous: int
-    action: Optional[int]
-    n_live: int
-    extrinsic: float
-    reached: bool
-    target_reached: bool
-    steps: int
-    hl_end: bool
-    hl_terminal: bool
-    next_previous: int
-    planned: bool = False
-    reward: float = 0.0
-    reward_position: Optional[tuple[float, ...]] = None
-
-    def __deepcopy__(self, memo: dict) -> OptionReport:
-        # immutable: SB3's DummyVecEnv deep-copies every info each step, and a copy buys nothing
-        return self
 
 
 @dataclass

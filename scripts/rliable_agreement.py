@@ -73,7 +73,8 @@ def _overlap(first: list[float], second: list[float]) -> bool:
 
 def compare(folder: str) -> dict[str, Any]:
     from sb3_hacl.bench.comparison import _frames
-    from sb3_hacl.bench.report import interquartile_mean, iqm_interval, load_results
+    from sb3_hacl.bench.report import load_results
+    from sb3_hacl.bench.stats import interquartile_mean, iqm_interval
 
     cells = []
     for (task, method), results in sorted(load_results(folder).items()):

@@ -146,7 +146,7 @@ def test_report_writes_the_table_plots_and_summary(tmp_path):
 def test_iqm_and_its_interval():
     import numpy as np
 
-    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
+    from sb3_hacl.bench.stats import interquartile_mean, iqm_interval
 
     values = np.array([1.0, 2.0, 3.0, 4.0, 100.0, np.inf, 5.0, 6.0])
     assert interquartile_mean(values) == pytest.approx(np.mean([3.0, 4.0, 5.0, 6.0]))
@@ -401,7 +401,7 @@ def test_the_statistics_come_from_rliable_and_agree_with_a_direct_count():
     from rliable import metrics
 
     from sb3_hacl.bench.comparison import run_profile
-    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
+    from sb3_hacl.bench.stats import interquartile_mean, iqm_interval
 
     frames = np.array([60_000.0, 68_500.0, np.inf, 40_000.0, 50_000.0, 70_000.0, 80_000.0, 65_000.0])
     finite = frames[np.isfinite(frames)]

@@ -10,7 +10,7 @@ from conftest import corridor_learner
 import sb3_hacl  # noqa: F401
 from sb3_hacl.conductor import Decision, RandomConductor, TabularConductor
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
-from sb3_hacl.options import OptionReport
+from sb3_hacl.type_aliases import OptionReport
 
 
 def test_a2c_update_matches_a_hand_computation():

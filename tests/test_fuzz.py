@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from sb3_hacl import StateGraph, TargetSet
 from sb3_hacl.config import HACLConfig
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
-from sb3_hacl.options import OptionReport
+from sb3_hacl.type_aliases import OptionReport
 
 coordinate = st.one_of(
     st.integers(-3, 3).map(float),  # small integers: duplicates and exact ties

@@ -20,7 +20,7 @@ def test_moved_names_stay_importable_from_their_old_places():
 
 
 def _module_imports():
-    """Each sb3_hacl module -> the sb3_hacl modules it imports at module level (not inside functions)."""
+    """Each sb3_hacl module -> the sb3_hacl modules it imports anywhere (module level, in functions, TYPE_CHECKING)."""
     import ast
     import pathlib
 
@@ -34,7 +34,7 @@ def _module_imports():
     graph = {}
     for name, path in names.items():
         found = set()
-        for node in ast.parse(path.read_text()).body:
+        for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("sb3_hacl"):
                 found |= {node.module} | {f"{node.module}.{alias.name}" for alias in node.names}
             elif isinstance(node, ast.Import):

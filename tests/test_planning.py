@@ -207,7 +207,7 @@ def test_count_after_reward_keeps_the_window_until_a_reward_then_draws_any_live_
 
 def test_arrivals_are_counted_from_reports_and_saved_with_the_learner():
     from sb3_hacl.high_level import HighLevel as Learner
-    from sb3_hacl.options import OptionReport
+    from sb3_hacl.type_aliases import OptionReport
 
     learner = planning_learner(chain_graph(6), [0, 2, 4, 5], target_sampling="count")
     learner.targets.initialize(learner.graph)

@@ -14,6 +14,7 @@ from typing import Any, Optional
 import gymnasium as gym
 import numpy as np
 
+from sb3_hacl.bench.stats import METHOD_LABELS, interquartile_mean, iqm_interval, rliable_seeded
 from sb3_hacl.bench.suite import suite_section
 from sb3_hacl.bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
 
@@ -100,7 +101,6 @@ def _row_head(section: str, task: str, method: str, results: list[dict[str, Any]
 
 def _frame_stats(frames: np.ndarray) -> dict[str, Any]:
     """Median, quartiles, IQM and its interval of frames to solve (unsolved runs infinite)."""
-    from sb3_hacl.bench.report import interquartile_mean, iqm_interval
 
     low, high = iqm_interval(frames)
     return {
@@ -133,7 +133,6 @@ def _k(value: float) -> str:
 
 
 def comparison_table(rows: list[dict[str, Any]]) -> str:
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     lines = [
         "| task | method | solved (stays solved) | frames to solve: median [IQR] | IQM [95% CI] | "
@@ -175,7 +174,6 @@ def robustness_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> lis
 
 
 def robustness_table(rows: list[dict[str, Any]]) -> str:
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     lines = [
         "| maze size | method | layouts solved (stays solved) | median frames to solve | budget |",
@@ -200,13 +198,11 @@ def run_profile(frames: np.ndarray, grid: np.ndarray, seed: int = 0) -> tuple[np
     rliable's performance profile of one cell over runs (``library.score_distributions``): the
     fraction of runs solved within each frame count of ``grid``, and its 95% bootstrap band
     (``library.get_interval_estimates``, 2,000 resamples, seeded by
-    :func:`~sb3_hacl.bench.report.rliable_seeded`; ``create_performance_profile`` takes no seed).
+    :func:`~sb3_hacl.bench.stats.rliable_seeded`; ``create_performance_profile`` takes no seed).
     rliable counts scores above a threshold, so the score is minus the frames to solve (never
     solved: -1e150, below every threshold).
     """
     from rliable import library
-
-    from sb3_hacl.bench.report import rliable_seeded
 
     scores = np.where(np.isinf(frames), -_NEVER_SCORE, -np.asarray(frames, dtype=float))[:, None]
     thresholds = -np.nextafter(grid, np.inf)  # -frames > -x(1 + ulp): solved at or before x
@@ -227,8 +223,6 @@ def performance_profiles(grouped: dict[tuple[str, str], list[dict[str, Any]]], i
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     os.makedirs(img_dir, exist_ok=True)
     tasks = [t for t in HEADLINE_TASKS if any((t, m) in grouped for m in COMPARED)]
@@ -263,8 +257,6 @@ def scaling_plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     rows = []
     figure, axis = plt.subplots(figsize=(6.5, 4.4))
@@ -305,7 +297,6 @@ def scaling_plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: 
 
 
 def scale_table(rows: list[dict[str, Any]]) -> str:
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     lines = ["| maze | shortest path | method | solved | median frames to solve | budget |", "|---|---|---|---|---|---|"]
     for row in sorted(rows, key=lambda r: (r["path"], COMPARED.index(r["method"]))):
@@ -472,7 +463,6 @@ def _held_after_first(result: dict[str, Any]) -> Optional[list[int]]:
 
 
 def pointmaze_table(rows: list[dict[str, Any]]) -> str:
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     def rates(values: list[Any]) -> str:
         return ", ".join("-" if value is None else f"{value:.1f}" for value in values)
@@ -503,7 +493,6 @@ def _fewest_steps(env_id: str) -> Optional[int]:
 
 
 def minigrid_table(rows: list[dict[str, Any]]) -> str:
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     lines = [
         "| task | method | reached the goal (stays) | frames: median [IQR] | IQM [95% CI] | "

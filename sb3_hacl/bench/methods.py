@@ -42,6 +42,7 @@ from sb3_hacl.envs import StochasticChainEnv, adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult, sample_chain_policy
 from sb3_hacl.exploration import GoalPositionEnv, RNDCallback, make_count_bonus_env
 from sb3_hacl.hacl import EXECUTOR_DEFAULTS
+from sb3_hacl.type_aliases import PolicyStep
 
 #: the baselines' settings; ``--param key=value`` overrides them (the sweeps do)
 BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -54,8 +55,6 @@ BASELINE_DEFAULTS: dict[str, dict[str, Any]] = {
     "sac-count": {"beta": 0.1, "cell_size": 1.0},
 }
 BASELINE_METHODS = tuple(BASELINE_DEFAULTS)
-
-PolicyStep = Callable[[Any, Any], tuple[Any, Any]]
 
 
 def as_env_action(action: Any, space: gym.Space) -> Any:

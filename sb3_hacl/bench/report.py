@@ -5,18 +5,17 @@ confidence intervals, and plots, all regenerated from the per-cell JSON files.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import warnings
 from collections import defaultdict
-from collections.abc import Iterator
 from typing import Any, Optional
 
 import numpy as np
 
 from sb3_hacl.bench.cells import METHODS, load_cell_result
 from sb3_hacl.bench.comparison import comparison_section, rule_of
+from sb3_hacl.bench.stats import METHOD_LABELS, censored_frames, interquartile_mean, iqm_interval
 from sb3_hacl.bench.tasks import TASKS
 from sb3_hacl.io_utils import atomic_write_text
 
@@ -32,34 +31,6 @@ PAPER_TABLE1: dict[str, dict[str, Optional[str]]] = {
         "hacl-nocl": "14.8M (HACL*: 12.2M)",
         "flat": "60M+",
     },
-}
-METHOD_LABELS = {
-    "hacl": "HACL (our preset)",
-    "hacl-paper": "HACL (Table B.4 preset)",
-    "hacl-noabs": "HACL-NoAbs",
-    "hacl-no2hl": "HACL-No2hl",
-    "hacl-nocl": "HACL*-NoCL",
-    "hacl-random": "HACL-random",
-    "ppo": "PPO",
-    "a2c": "A2C",
-    "dqn": "DQN",
-    "hacl-auto": "HACL with no preset (auto: settings chosen from the env)",
-    "hacl-plan": "HACL with the graph planner",
-    "hacl-explore": "HACL with the graph planner and the explorers' count bonus",
-    "hacl-warm": "HACL with the planner, warm-started from the trained agent of the same maze (its goal elsewhere)",
-    "hacl-warm-map": "HACL with the planner, given that agent's graph and executor only (a new curriculum)",
-    "hacl-warm-graph": "HACL with the planner, given that agent's graph only (a new curriculum, a new executor)",
-    "ppo-count": "PPO + count bonus",
-    "ppo-rnd": "PPO + RND",
-    "dqn-her": "DQN + HER",
-    "rppo-count": "RecurrentPPO + count bonus",
-    "hacl-sac": "HACL + SAC",
-    "hacl-sac-her": "HACL + SAC, HER over its subgoals",
-    "hacl-tqc": "HACL + TQC",
-    "sac": "SAC",
-    "sac-her": "SAC + HER",
-    "tqc-her": "TQC + HER",
-    "sac-count": "SAC + count bonus",
 }
 
 
@@ -87,63 +58,6 @@ def load_results(out: str) -> dict[tuple[str, str], list[dict[str, Any]]]:
     for results in grouped.values():
         results.sort(key=lambda r: r["seed"])
     return grouped
-
-
-def censored_frames(results: list[dict[str, Any]]) -> np.ndarray:
-    """Frames to solve per run; an unsolved run counts as ``inf``."""
-    return np.array([np.inf if r["frames_to_solve"] is None else float(r["frames_to_solve"]) for r in results])
-
-
-_NEVER = 1e150
-
-
-def interquartile_mean(values: np.ndarray) -> float:
-    """rliable's IQM (``metrics.aggregate_iqm``: the mean of the middle 50% of runs), ``inf`` allowed."""
-    from rliable import metrics
-
-    return float(metrics.aggregate_iqm(np.asarray(values, dtype=float)))
-
-
-@contextlib.contextmanager
-def rliable_seeded(seed: int) -> Iterator[None]:
-    """
-    A repeatable rliable bootstrap: its ``StratifiedBootstrap`` draws the resampled runs from
-    numpy's global generator (``np.random.choice``) whatever ``random_state`` it is given, so that
-    generator is seeded for the call and put back as it was afterwards.
-    """
-    saved = np.random.get_state()
-    np.random.seed(seed)
-    try:
-        with warnings.catch_warnings():  # arch's notice that it will change its own default generator
-            warnings.filterwarnings("ignore", "random_state is deprecated", FutureWarning)
-            yield
-    finally:
-        np.random.set_state(saved)
-
-
-def iqm_interval(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> tuple[float, float]:
-    """
-    95% percentile-bootstrap interval of the IQM, from rliable (``library.get_interval_estimates``,
-    ``resamples`` resamples of the runs; infinite bounds stay infinite).
-    """
-    from rliable import library, metrics
-
-    if len(values) < 2:
-        return (float("nan"), float("nan"))
-    # the bootstrap needs finite scores: never-solved runs become _NEVER, large enough to tell apart
-    # from any real frame count, small enough that the resampled means do not overflow
-    scores = np.where(np.isinf(values), _NEVER, values).astype(float)[:, None]  # rliable's (runs, tasks)
-    with rliable_seeded(seed):
-        _, intervals = library.get_interval_estimates(
-            {"cell": scores},
-            lambda runs: np.array([metrics.aggregate_iqm(runs)]),
-            method="percentile",
-            reps=resamples,
-            confidence_interval_size=0.95,
-        )
-    low, high = (float(bound) for bound in intervals["cell"][:, 0])
-    cap = _NEVER / (2 * len(values))  # an IQM with any never-solved run in it
-    return (np.inf if low > cap else low, np.inf if high > cap else high)
 
 
 def _millions(value: float) -> str:

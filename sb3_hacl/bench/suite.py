@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_hacl.bench.stats import METHOD_LABELS
 from sb3_hacl.bench.tasks import (
     SUITE_BIG_BUDGET,
     SUITE_BUDGET,
@@ -157,7 +158,6 @@ def _k(value: float) -> str:
 
 def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[list[str], list[dict[str, Any]]]:
     """The report's lines for the suite and its summary rows (none if no suite cell has run)."""
-    from sb3_hacl.bench.report import METHOD_LABELS
 
     instances = instance_rows(cells)
     if not instances:

@@ -31,7 +31,8 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_hacl.envs.adapter import StepFnFactory, TaskAdapter, register_adapter
-from sb3_hacl.envs.optimality import OptimalityResult, PolicyStep
+from sb3_hacl.envs.optimality import OptimalityResult
+from sb3_hacl.type_aliases import PolicyStep
 
 #: the position's third coordinate while the agent carries something (0 otherwise): more than any
 #: sensible ``delta`` in cells, so that a cell with a key and without one are different macro-states

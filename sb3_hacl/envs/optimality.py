@@ -15,11 +15,7 @@ from typing import Any, Optional
 import numpy as np
 
 from sb3_hacl.envs.chain import HIGH_REWARD, LEFT, LOW_REWARD, RIGHT
-
-#: ``step_fn(observation, policy_state) -> (action, next_policy_state)``; the policy state must be
-#: hashable (e.g. a tuple of the current option and the previous subgoal) and is ``initial_state``
-#: at the episode start. This is SB3's ``predict(obs, state)`` protocol with deterministic actions.
-PolicyStep = Callable[[Any, Hashable], tuple[int, Hashable]]
+from sb3_hacl.type_aliases import PolicyStep
 
 
 def chain_optimal_return_infinite_horizon(n_states: int) -> float:
