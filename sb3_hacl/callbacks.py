@@ -17,13 +17,13 @@ from collections import deque
 from typing import Any, Optional, Union
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EventCallback
 from stable_baselines3.common.utils import safe_mean
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import METRICS_KEY
-from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel, active_learner, set_active_learner
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
@@ -107,7 +107,6 @@ class HACLCallback(BaseCallback):
         self._shared = isinstance(venv.unwrapped, DummyVecEnv)
         if self._shared:
             venv.env_method("hacl_attach", self.learner)
-        set_active_learner(self.learner)
 
     def seed_graph(self, venv: VecEnv) -> int:
         """
@@ -122,6 +121,7 @@ class HACLCallback(BaseCallback):
         return int(walks.frames)
 
     def _on_training_start(self) -> None:
+        self._hand_learner_to_evaluation_envs()
         seeded = False
         frames = self.seed_graph(self.training_env)
         if frames:
@@ -141,6 +141,25 @@ class HACLCallback(BaseCallback):
             self.model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
             if self.model._vec_normalize_env is not None:
                 self.model._last_original_obs = self.model._vec_normalize_env.get_original_obs()
+
+    def _hand_learner_to_evaluation_envs(self) -> None:
+        """
+        Give the training learner to the HACL wrappers of the evaluation callbacks that run beside
+        this one (rl-zoo3's ``EvalCallback`` env, built from the same ``env_wrapper``): SB3 passes
+        ``learn()``'s locals, its root callback among them, to ``on_training_start``. Only wrappers
+        that ask for it (``follow_training_learner``) and live in this process are given it.
+        """
+        pending = [self.locals.get("callback")]
+        while pending:
+            callback = pending.pop()
+            if isinstance(callback, CallbackList):
+                pending.extend(callback.callbacks)
+            elif isinstance(callback, EventCallback):
+                pending.append(callback.callback)
+            venv = getattr(callback, "eval_env", None)
+            if callback is not self and isinstance(venv, VecEnv):
+                for wrapper in _evaluation_wrappers(venv):
+                    wrapper.hacl_evaluate_with(self.learner)
 
     def _on_step(self) -> bool:
         learner = self.learner
@@ -201,8 +220,6 @@ class HACLCallback(BaseCallback):
     def _on_training_end(self) -> None:
         if getattr(self, "model", None) is None:  # rl-zoo3 calls this after a failed start, too
             return
-        if active_learner() is self.learner:
-            set_active_learner(None)
         self._log()
         if self.save_path is not None and self.learner.ready:
             self.saved_to = self._save_agent(self.save_path)
@@ -270,3 +287,20 @@ class HACLCallback(BaseCallback):
             for name in self._metrics[-1]:
                 values = [float(episode[name]) for episode in self._metrics if name in episode]
                 record(f"hacl/{name}", float(safe_mean(values)))
+
+
+def _evaluation_wrappers(venv: VecEnv) -> list[Any]:
+    """The HACL wrappers with ``follow_training_learner`` in ``venv``'s envs, if they live in this process."""
+    while isinstance(venv, VecEnvWrapper):
+        venv = venv.venv
+    if not isinstance(venv, DummyVecEnv):
+        return []  # another process: such a wrapper warns that it runs without a learner
+    found = []
+    for top in venv.envs:
+        env: Any = top
+        while env is not None:
+            if getattr(env, "follow_training_learner", False):
+                found.append(env)
+                break
+            env = getattr(env, "env", None)
+    return found

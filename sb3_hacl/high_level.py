@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import math
 import warnings
-import weakref
 from collections import deque
 from collections.abc import Sequence
 from typing import Any, Optional
@@ -26,23 +25,6 @@ from sb3_hacl.curriculum import TargetSet
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.rewards import explore_reward
 from sb3_hacl.type_aliases import EXPLOIT, EXPLORE, OptionReport
-
-_active: Optional[weakref.ReferenceType[HighLevel]] = None
-
-
-def set_active_learner(learner: Optional[HighLevel]) -> None:
-    """
-    Make ``learner`` the one that wrappers with ``follow_active_learner`` use in this process
-    (``None`` clears it). :class:`~sb3_hacl.callbacks.HACLCallback` calls it at training start, so
-    that an evaluation env built like the training envs (rl-zoo3's) sees the live learner.
-    """
-    global _active
-    _active = weakref.ref(learner) if learner is not None else None
-
-
-def active_learner() -> Optional[HighLevel]:
-    """The learner of the HACL callback that started training last in this process, if alive."""
-    return _active() if _active is not None else None
 
 
 class HighLevel:

@@ -44,8 +44,9 @@ def zoo_config(config: Any = None, **overrides: Any) -> HACLConfig:
 class HACLZooWrapper(HACLOptionWrapper):
     """
     The HACL wrapper stack (agent position, graph recording, options) for rl-zoo3's
-    ``env_wrapper``, from plain YAML values; it follows the active learner of the process (see
-    :func:`~sb3_hacl.high_level.set_active_learner`).
+    ``env_wrapper``, from plain YAML values. As the env of an ``EvalCallback`` it evaluates the
+    training learner, which the run's :class:`~sb3_hacl.callbacks.HACLCallback` hands it at
+    training start (``follow_training_learner``).
 
     :param env: the task env (rl-zoo3 has wrapped it in ``Monitor`` already)
     :param config: a preset name (e.g. ``maze15``, ``chain-paper``) or a dict of config fields
@@ -70,4 +71,4 @@ class HACLZooWrapper(HACLOptionWrapper):
             env = adapter.wrap_task(env)  # above rl-zoo3's Monitor, as make_hacl_env does
         inner = GraphRecorder(AgentPositionWrapper(env, position_fn), clip_length=resolved.clip_length)
         super().__init__(inner, resolved, role=EXPLOIT, seed=seed)
-        self.follow_active_learner = True
+        self.follow_training_learner = True

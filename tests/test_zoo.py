@@ -144,45 +144,53 @@ def test_rl_zoo3_optuna_search_runs_on_a_hacl_config(tmp_path):
     assert result.stderr.count("finished with value") == 2  # optuna logs to stderr
 
 
-def test_an_unattached_zoo_wrapper_follows_the_active_compatible_learner():
-    from sb3_hacl.high_level import HighLevel, set_active_learner
-
-    config = get_preset("maze15").replace(seed_episodes=5)
-    learner = HighLevel(config)
-    walker = HACLZooWrapper(gym.make("HACL/Maze15-v0"), config="maze15", seed_episodes=5)
-    learner.seed(*_walks(walker))
-    other = HighLevel(config.replace(goal_scale=0.25))  # another run's, incompatible
-    try:
-        set_active_learner(other)
-        env = HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=5)
-        env.reset(seed=0)
-        assert env.learner is not other and not env.evaluation_mode
-        set_active_learner(learner)
-        env.reset(seed=0)
-        assert env.learner is learner and env.evaluation_mode
-        successes, ends = [], 0
-        for _ in range(600):
-            _, _, terminated, truncated, info = env.step(env.action_space.sample())
-            if "is_success" in info:
-                successes.append(info["is_success"])
-            if terminated or truncated:
-                ends += bool("episode" in info)
-                env.reset()
-        # in evaluation mode is_success is the task's, at real episode ends only (500 steps each)
-        assert successes == [False] and ends == 1
-    finally:
-        set_active_learner(None)
+def _zoo_env(**overrides):
+    return HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=2, n_explore=0, **overrides)
 
 
-def _walks(wrapper):
-    walks = wrapper.hacl_random_walks(5, seed=0)
-    return walks.trajectories, walks.frames
+def _zoo_run(evaluation_overrides=None):
+    """A tiny PPO run as rl-zoo3 builds it: the HACL callback beside an EvalCallback on a wrapper of its own."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_hacl.callbacks import HACLCallback
+
+    evaluation = DummyVecEnv([lambda: _zoo_env(**(evaluation_overrides or {}))])
+    hacl = HACLCallback(seed=0)
+    model = PPO("MlpPolicy", DummyVecEnv([_zoo_env]), n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(64, callback=[hacl, EvalCallback(evaluation, eval_freq=10**9, verbose=0)])
+    return hacl, evaluation.envs[0]
+
+
+def test_the_callback_hands_its_learner_to_its_own_evaluation_env_only():
+    first, first_eval = _zoo_run()
+    assert first_eval.learner is first.learner and first_eval.evaluation_mode
+    second, second_eval = _zoo_run()  # a second run in the same process (an optuna trial) shares nothing
+    assert second_eval.learner is second.learner and second.learner is not first.learner
+    assert first_eval.learner is first.learner
+    first_eval.reset(seed=0)
+    successes, ends = [], 0
+    for _ in range(600):
+        _, _, terminated, truncated, info = first_eval.step(first_eval.action_space.sample())
+        if "is_success" in info:
+            successes.append(info["is_success"])
+        if terminated or truncated:
+            ends += bool("episode" in info)
+            first_eval.reset()
+    # in evaluation mode is_success is the task's, at real episode ends only (500 steps each)
+    assert successes == [False] and ends == 1
+
+
+def test_an_evaluation_env_built_from_another_config_is_refused_by_name():
+    with pytest.raises(ValueError, match="goal_scale"):
+        _zoo_run({"goal_scale": 0.25})
 
 
 def test_a_following_env_without_a_learner_warns_once():
     env = HACLZooWrapper(Monitor(gym.make("HACL/Maze15-v0")), config="maze15", seed_episodes=5, option_steps=3)
     env.reset(seed=0)
-    with pytest.warns(RuntimeWarning, match="without one"):
+    with pytest.warns(RuntimeWarning, match="without the training learner"):
         for _ in range(3):
             env.step(0)
     import warnings

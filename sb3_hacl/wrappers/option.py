@@ -13,7 +13,7 @@ from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import adapter_for
-from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel, active_learner
+from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.options import OptionState, advance, decide, end_option, new_episode, subgoal_point
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
@@ -97,8 +97,9 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         self._nearest = -1
         self._state = OptionState(previous=self.config.max_targets)
         self._decision_n_live = 0
-        #: an unattached wrapper adopts the active learner of this process at reset (rl-zoo3's eval env)
-        self.follow_active_learner = False
+        #: an evaluation env's wrapper (rl-zoo3's): the HACL callback of the run it evaluates hands it the
+        #: training learner at training start (:meth:`hacl_evaluate_with`)
+        self.follow_training_learner = False
         #: set once it follows: HC-exploit decides greedily and ``info["is_success"]`` is the task's,
         #: at real episode ends only (what an evaluation callback expects)
         self.evaluation_mode = False
@@ -112,8 +113,6 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
             self._rng = np.random.default_rng(seed)
             self._needs_reset = True
         info: dict[str, Any] = {}
-        if self.follow_active_learner and self.owns_learner:
-            self._follow_active_learner()
         if self._needs_reset:
             self._obs, info = self.env.reset(seed=seed, options=options)
             self._position = info.pop(POSITION_KEY)
@@ -179,14 +178,6 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         return np.asarray(executor_reward(reached, False, 0.0, config.alpha, config.c2, config.c3), dtype=np.float32)
 
     # --- internals ---------------------------------------------------------------------------------------
-    def _follow_active_learner(self) -> None:
-        active = active_learner()
-        # an incompatible learner belongs to another run in this process (an earlier optuna trial)
-        if active is not None and active is not self.learner and self.config.mismatch(active.config) is None:
-            self.hacl_attach(active)
-            self.evaluation_mode = True
-            self._needs_reset = True
-
     def _nearest_macro(self, position: np.ndarray) -> int:
         return self.learner.graph.nearest_index(position)
 
@@ -197,11 +188,12 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         )
 
     def _finish_option(self, reached: bool, terminated: bool, episode_end: bool) -> OptionReport:
-        if self.follow_active_learner and self.owns_learner and not self._warned_alone:
+        if self.follow_training_learner and self.owns_learner and not self._warned_alone:
             self._warned_alone = True
             warnings.warn(
-                "a HACL env that follows the active learner runs without one (an evaluation env in another "
-                "process than the HACLCallback?): it has no graph and no subgoals. Use a DummyVecEnv for it.",
+                "a HACL evaluation env runs without the training learner (in another process than the "
+                "HACLCallback, or not under an EvalCallback of its run?): it has no graph and no subgoals. "
+                "Use a DummyVecEnv for it.",
                 RuntimeWarning,
                 stacklevel=2,
             )
@@ -253,6 +245,16 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         self.learner = learner
         self.owns_learner = False
         self.evaluation_mode = False  # the callback drives this env: it trains
+
+    def hacl_evaluate_with(self, learner: HighLevel) -> None:
+        """
+        Evaluate the training ``learner`` (same process, the callback's object): HC-exploit decides
+        greedily and ``info["is_success"]`` is the task's, at real episode ends only, as an
+        evaluation callback expects. The next reset starts a new episode.
+        """
+        self.hacl_attach(learner)
+        self.evaluation_mode = True
+        self._needs_reset = True
 
     def hacl_sync(self, snapshot: dict[str, Any]) -> None:
         """Refresh a replica of the owner's learner (another process)."""
