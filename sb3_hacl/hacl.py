@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterable, Sequence
 from typing import Any, Optional, Union
 
 import gymnasium as gym
-from stable_baselines3 import A2C, DQN, PPO, HerReplayBuffer
+from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
@@ -54,26 +54,45 @@ from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers import make_hacl_env
 from sb3_hacl.wrappers.option import EXPLORE_STEP_KEY
 
+#: the executors ``algo`` may name, as ``module:Class`` (imported when named, so that ``import
+#: sb3_hacl`` loads no sb3-contrib): SB3's, and sb3-contrib's with rl-zoo3's names too. Any other
+#: SB3 algorithm: its class, or ``"module:Class"``.
+ALGORITHMS: dict[str, str] = {
+    "ppo": "stable_baselines3:PPO",
+    "a2c": "stable_baselines3:A2C",
+    "dqn": "stable_baselines3:DQN",
+    "sac": "stable_baselines3:SAC",
+    "td3": "stable_baselines3:TD3",
+    "ddpg": "stable_baselines3:DDPG",
+    "qrdqn": "sb3_contrib:QRDQN",
+    "trpo": "sb3_contrib:TRPO",
+    "ars": "sb3_contrib:ARS",
+    "tqc": "sb3_contrib:TQC",
+    "crossq": "sb3_contrib:CrossQ",
+    "recurrentppo": "sb3_contrib:RecurrentPPO",
+    "ppo_lstm": "sb3_contrib:RecurrentPPO",
+    "maskableppo": "sb3_contrib:MaskablePPO",
+    "ppo_mask": "sb3_contrib:MaskablePPO",
+}
 
-def _algorithms() -> dict[str, type[BaseAlgorithm]]:
-    """The executors by name: SB3's, and sb3-contrib's where it is installed (with rl-zoo3's names too)."""
-    from stable_baselines3 import DDPG, SAC, TD3
 
-    names: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "a2c": A2C, "dqn": DQN, "sac": SAC, "td3": TD3, "ddpg": DDPG}
+def algorithm_class(name: str) -> type[BaseAlgorithm]:
+    """
+    The algorithm class of one of :data:`ALGORITHMS`' names.
+
+    :raises ValueError: the name is unknown, or its package (sb3-contrib) is missing or too old to have it
+    """
+    path = ALGORITHMS.get(name.lower())
+    if path is None:
+        raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, 'module:Class' or an SB3 algorithm class, got {name!r}")
+    module, _, class_name = path.partition(":")
     try:
-        import sb3_contrib as contrib
+        return pkgutil.resolve_name(path)
     except ImportError:
-        return names
-    names.update(qrdqn=contrib.QRDQN, trpo=contrib.TRPO, ars=contrib.ARS, tqc=contrib.TQC)
-    names.update(recurrentppo=contrib.RecurrentPPO, ppo_lstm=contrib.RecurrentPPO)
-    names.update(maskableppo=contrib.MaskablePPO, ppo_mask=contrib.MaskablePPO)
-    if hasattr(contrib, "CrossQ"):
-        names["crossq"] = contrib.CrossQ
-    return names
+        raise ValueError(f"algo {name!r} needs {module.replace('_', '-')}: pip install {module.replace('_', '-')}") from None
+    except AttributeError:
+        raise ValueError(f"algo {name!r}: the installed {module.replace('_', '-')} has no {class_name}; upgrade it") from None
 
-
-#: the executors ``algo`` may name (any other SB3 algorithm: its class, or ``"module:Class"``)
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = _algorithms()
 
 #: Executor hyperparameters for the paper's small tasks (one-hot cell plus subgoal input); anything
 #: passed as ``algo_kwargs`` overrides them. Chosen by short runs on Maze15 (docs/hierarchy.md).
@@ -674,11 +693,7 @@ def _resolve_algo(algo: Union[str, type[BaseAlgorithm]]) -> type[BaseAlgorithm]:
         except (ImportError, AttributeError, ValueError) as error:
             raise ValueError(f"algo {algo!r} cannot be imported: {error}") from None
     if isinstance(algo, str):
-        if algo.lower() not in ALGORITHMS:
-            raise ValueError(
-                f"algo must be one of {sorted(ALGORITHMS)}, 'module:Class' or an SB3 algorithm class, got {algo!r}"
-            )
-        return _serves(ALGORITHMS[algo.lower()])
+        return _serves(algorithm_class(algo))
     if isinstance(algo, type) and issubclass(algo, BaseAlgorithm):
         return _serves(algo)
     raise TypeError(f"algo must be a name, 'module:Class' or an SB3 algorithm class, got {algo!r}")

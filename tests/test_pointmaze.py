@@ -15,7 +15,7 @@ from sb3_hacl.envs.pointmaze import (
     pointmaze_success,
     shortest_path_cells,
 )
-from sb3_hacl.hacl import ALGORITHMS
+from sb3_hacl.hacl import algorithm_class
 from sb3_hacl.policy import make_eval_env
 
 CORRIDOR = [[1, 1, 1, 1, 1], [1, "r", 0, "g", 1], [1, 1, 1, 1, 1]]
@@ -66,8 +66,10 @@ CONTINUOUS = ["sac", "td3", "ddpg", "tqc", "crossq", "ppo", "a2c", "trpo"]
 @pytest.mark.parametrize("algo", CONTINUOUS)
 def test_every_box_action_algorithm_serves_as_the_executor(algo, tmp_path):
     """The CI matrix for Box actions: trains, saves, loads, and SB3's evaluate_policy plays it."""
-    if algo not in ALGORITHMS:
-        pytest.skip(f"{algo} needs sb3-contrib")
+    try:
+        algorithm_class(algo)
+    except ValueError as missing:
+        pytest.skip(str(missing))
     from stable_baselines3.common.evaluation import evaluate_policy
 
     small = {"ppo": {"n_steps": 32, "batch_size": 64}, "a2c": {"n_steps": 8}, "trpo": {"n_steps": 32, "batch_size": 64}}
