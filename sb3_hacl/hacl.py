@@ -35,6 +35,7 @@ from sb3_hacl.checkpoint import (
     write_checkpoint,
 )
 from sb3_hacl.config import HACLConfig, auto_overrides, resolve_config
+from sb3_hacl.envs.adapter import adapter_for_id
 from sb3_hacl.envs.user_wrappers import (
     ResolvedWrapper,
     WrappedTask,
@@ -180,7 +181,8 @@ class HACL:
         config, or a dict of fields (over the defaults, or over its ``"preset"``)
     :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
     :param vec_env: ``"dummy"`` (one process), ``"subproc"`` (one process per env), or ``"auto"``:
-        ``"subproc"`` for Atari ids (``ALE/...``), whose emulator dominates a step, else ``"dummy"``.
+        what the id's task family asks for (:attr:`~sb3_hacl.envs.TaskAdapter.vec_env`: ``"subproc"``
+        for Montezuma's ``ALE/...`` ids, whose emulator dominates a step), else ``"dummy"``.
         Runs are bitwise repeatable with ``"dummy"`` only (docs/reliability.md)
     :param seed: seed of everything (envs, executor, seeding walks, subgoal sampling)
     :param algo_kwargs: executor keyword arguments (override :data:`EXECUTOR_DEFAULTS`, or
@@ -281,7 +283,8 @@ class HACL:
         if vec_env not in ("auto", "dummy", "subproc"):
             raise ValueError(f"vec_env must be 'auto', 'dummy' or 'subproc', got {vec_env!r}")
         if vec_env == "auto":
-            return "subproc" if isinstance(env, str) and env.startswith("ALE/") else "dummy"
+            adapter = adapter_for_id(env) if isinstance(env, str) else None
+            return "dummy" if adapter is None else adapter.vec_env
         return vec_env
 
     def _make_envs(self, n_envs: int, position_fn: Union[str, PositionFn, None]) -> VecEnv:

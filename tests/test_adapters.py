@@ -131,6 +131,25 @@ def test_the_latest_registered_family_is_asked_first(robot_family):
     assert adapter_for(gym.make("HACL/Maze15-v0")).name == "native"
 
 
+def test_a_familys_ids_pick_its_vec_env_and_a_bad_kind_is_refused():
+    from sb3_hacl.envs import adapter_for_id
+    from sb3_hacl.hacl import HACL
+
+    assert adapter_for_id("ALE/MontezumaRevenge-v5").vec_env == "subproc"
+    assert adapter_for_id("HACL/Maze15-v0") is None and HACL._resolve_vec_env("HACL/Maze15-v0", "auto") == "dummy"
+    emulated = TaskAdapter(
+        "emulated", detects=lambda env: False, position=lambda env: np.zeros(2), id_prefixes=("Emu/",), vec_env="subproc"
+    )
+    register_adapter(emulated)
+    try:
+        assert HACL._resolve_vec_env("Emu/Game-v0", "auto") == "subproc"
+        assert HACL._resolve_vec_env("Emu/Game-v0", "dummy") == "dummy"  # the user's choice stands
+    finally:
+        unregister_adapter("emulated")
+    with pytest.raises(ValueError, match="TaskAdapter 'bad': vec_env must be 'dummy' or 'subproc', got 'ray'"):
+        TaskAdapter("bad", detects=lambda env: False, position=lambda env: np.zeros(2), vec_env="ray")
+
+
 def test_make_hacl_env_uses_the_familys_position_task_wrappers_walks_and_view(robot_family):
     flat = make_hacl_env(RobotCorridor(), get_preset("chain").replace(seed_episodes=3))
     layers = []
@@ -190,8 +209,6 @@ FAMILY_NAMES = {"GridMazeEnv", "StochasticChainEnv", "is_montezuma", "MontezumaK
 @pytest.mark.parametrize("path", GENERIC, ids=lambda path: path.name)
 def test_no_generic_module_imports_a_task_family(path):
     """Outside envs/ (and the benchmark of named tasks), a module imports adapters, never a family."""
-    if path.name == "montezuma.py" and path.parent.name == "sb3_hacl":
-        pytest.skip("the deprecation alias of sb3_hacl.envs.montezuma")
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("sb3_hacl.envs"):
             family = node.module.split(".")[2:3]

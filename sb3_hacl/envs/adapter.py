@@ -69,6 +69,8 @@ class TaskAdapter:
         (``"MiniGrid-"``): :func:`register_family_ids` calls ``register_ids`` for such an id
     :param register_ids: registers the family package's ids with gymnasium (imports the package,
         a fixed one the family names, never a name read from a file)
+    :param vec_env: the vectorised env the ``HACL`` facade's ``vec_env="auto"`` picks for the
+        family's ids: ``"subproc"`` where the task's own step dominates (an emulator), else ``"dummy"``
     """
 
     name: str
@@ -83,6 +85,11 @@ class TaskAdapter:
     optimality: Optional[Callable[[StepFnFactory, gym.Env], Any]] = None
     id_prefixes: tuple[str, ...] = ()
     register_ids: Optional[Callable[[], None]] = None
+    vec_env: str = "dummy"
+
+    def __post_init__(self) -> None:
+        if self.vec_env not in ("dummy", "subproc"):
+            raise ValueError(f"TaskAdapter {self.name!r}: vec_env must be 'dummy' or 'subproc', got {self.vec_env!r}")
 
     def wrap_task(self, env: gym.Env) -> gym.Env:
         """``env`` with the family's task wrappers (itself if it has none)."""
@@ -140,17 +147,24 @@ def get_adapter(name: str) -> TaskAdapter:
         raise ValueError(f"no task adapter named {name!r}; registered: {', '.join(registered_adapters())}") from None
 
 
+def adapter_for_id(env_id: str) -> Optional[TaskAdapter]:
+    """The family whose ``id_prefixes`` ``env_id`` starts with (the latest registered), or ``None``."""
+    for name in registered_adapters():
+        adapter = _ADAPTERS[name]
+        if adapter.id_prefixes and env_id.startswith(adapter.id_prefixes):
+            return adapter
+    return None
+
+
 def register_family_ids(env_id: str) -> None:
     """
     Before ``gym.make(env_id)``: let the family whose ids start as ``env_id`` does register them
     (MiniGrid registers its ids only when ``minigrid`` is imported, ALE's only through ``ale_py``).
     An id of no family is left to gymnasium.
     """
-    for name in registered_adapters():
-        adapter = _ADAPTERS[name]
-        if adapter.register_ids is not None and env_id.startswith(adapter.id_prefixes):
-            adapter.register_ids()
-            return
+    adapter = adapter_for_id(env_id)
+    if adapter is not None and adapter.register_ids is not None:
+        adapter.register_ids()
 
 
 def adapter_for(env: gym.Env) -> Optional[TaskAdapter]:
@@ -170,6 +184,7 @@ __all__ = [
     "StepFnFactory",
     "TaskAdapter",
     "adapter_for",
+    "adapter_for_id",
     "get_adapter",
     "register_adapter",
     "register_family_ids",
