@@ -62,9 +62,6 @@ KNOWN_MODULES = (
     "sb3_contrib.common.maskable.policies",
     "sb3_contrib.common.recurrent.policies",
     "gymnasium.wrappers",
-    "minigrid.wrappers",
-    "sb3_hacl.envs.minigrid",
-    "sb3_hacl.envs.montezuma",
 )
 
 
@@ -77,8 +74,9 @@ def describe_space(space: Any) -> str:
     return f"{type(space).__name__}(shape={getattr(space, 'shape', None)}, dtype={getattr(space, 'dtype', None)})"
 
 
-#: the packages whose classes in :data:`KNOWN_MODULES` are known (not what those modules import from elsewhere)
-KNOWN_PACKAGES = ("stable_baselines3", "sb3_contrib", "torch", "gymnasium", "minigrid", "sb3_hacl")
+#: the packages whose classes in :data:`KNOWN_MODULES` are known (not what those modules import from
+#: elsewhere); a task family's :attr:`~sb3_hacl.envs.TaskAdapter.class_modules` add their own packages
+KNOWN_PACKAGES = ("stable_baselines3", "sb3_contrib", "torch", "gymnasium", "sb3_hacl")
 
 
 def space_mismatch(first: BaseAlgorithm, second: BaseAlgorithm) -> Optional[tuple[str, str, str]]:
@@ -98,14 +96,22 @@ def class_name(cls: type) -> str:
     return f"{cls.__module__}:{cls.__qualname__}"
 
 
-@functools.lru_cache(maxsize=1)
 def known_classes() -> dict[str, type]:
     """
-    The classes a file may name without ``trust``: those of :data:`KNOWN_MODULES` (sb3-contrib's
-    and MiniGrid's only where installed) and each known algorithm's policy classes.
+    The classes a file may name without ``trust``: those of :data:`KNOWN_MODULES` and of the
+    registered task families' ``class_modules`` (each only where installed), and each known
+    algorithm's policy classes.
     """
+    from sb3_hacl.envs.adapter import family_class_modules
+
+    return _known_classes((*KNOWN_MODULES, *family_class_modules()))
+
+
+@functools.lru_cache(maxsize=4)
+def _known_classes(module_names: tuple[str, ...]) -> dict[str, type]:
+    packages = {*KNOWN_PACKAGES, *(name.split(".")[0] for name in module_names)}
     found: dict[str, type] = {}
-    for module_name in KNOWN_MODULES:
+    for module_name in module_names:
         try:
             module = importlib.import_module(module_name)
         except ImportError:  # sb3-contrib is optional
@@ -118,9 +124,9 @@ def known_classes() -> dict[str, type]:
                 continue
             if not isinstance(value, type):
                 continue
-            if value.__module__.split(".")[0] in KNOWN_PACKAGES:
+            if value.__module__.split(".")[0] in packages:
                 found[class_name(value)] = value
-            if attribute in public or value.__module__.split(".")[0] in KNOWN_PACKAGES:
+            if attribute in public or value.__module__.split(".")[0] in packages:
                 # the public path too (gymnasium.wrappers:TimeLimit), whatever the process put there
                 # (rl_zoo3 replaces gymnasium.wrappers.TimeLimit with its own subclass)
                 found[f"{module_name}:{attribute}"] = value

@@ -150,6 +150,26 @@ def test_a_familys_ids_pick_its_vec_env_and_a_bad_kind_is_refused():
         TaskAdapter("bad", detects=lambda env: False, position=lambda env: np.zeros(2), vec_env="ray")
 
 
+def test_a_familys_class_modules_are_known_to_saved_files_only_while_it_is_registered():
+    from sb3_hacl.save_util import known_classes
+
+    name = "stable_baselines3.common.atari_wrappers:AtariWrapper"
+    assert "sb3_hacl.envs.minigrid:FixedLayout" in known_classes() and name not in known_classes()
+    register_adapter(
+        TaskAdapter(
+            "atari-like",
+            detects=lambda env: False,
+            position=lambda env: np.zeros(2),
+            class_modules=("stable_baselines3.common.atari_wrappers",),
+        )
+    )
+    try:
+        assert name in known_classes()
+    finally:
+        unregister_adapter("atari-like")
+    assert name not in known_classes()
+
+
 def test_make_hacl_env_uses_the_familys_position_task_wrappers_walks_and_view(robot_family):
     flat = make_hacl_env(RobotCorridor(), get_preset("chain").replace(seed_episodes=3))
     layers = []

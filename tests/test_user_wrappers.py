@@ -183,14 +183,14 @@ def test_a_known_wrapper_resolves_even_when_rl_zoo3_has_patched_it():
     pytest.importorskip("rl_zoo3")
     import rl_zoo3  # noqa: F401 - replaces gymnasium.wrappers.TimeLimit with its PatchedTimeLimit
 
-    from sb3_hacl.save_util import known_classes
+    from sb3_hacl.save_util import _known_classes
 
-    known_classes.cache_clear()
+    _known_classes.cache_clear()
     try:
         [(cls, _)] = resolve_wrappers([{"class": "gymnasium.wrappers:TimeLimit", "kwargs": {}}], trust=False)
         assert cls is gym.wrappers.TimeLimit
     finally:
-        known_classes.cache_clear()
+        _known_classes.cache_clear()
 
 
 def _all_moves(env):

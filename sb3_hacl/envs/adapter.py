@@ -69,6 +69,9 @@ class TaskAdapter:
         (``"MiniGrid-"``): :func:`register_family_ids` calls ``register_ids`` for such an id
     :param register_ids: registers the family package's ids with gymnasium (imports the package,
         a fixed one the family names, never a name read from a file)
+    :param class_modules: modules whose classes (the family's wrappers) a saved file may name
+        without ``trust`` (:func:`~sb3_hacl.save_util.known_classes`); fixed names, imported only
+        when a file is read, and skipped where not installed
     :param vec_env: the vectorised env the ``HACL`` facade's ``vec_env="auto"`` picks for the
         family's ids: ``"subproc"`` where the task's own step dominates (an emulator), else ``"dummy"``
     """
@@ -85,6 +88,7 @@ class TaskAdapter:
     optimality: Optional[Callable[[StepFnFactory, gym.Env], Any]] = None
     id_prefixes: tuple[str, ...] = ()
     register_ids: Optional[Callable[[], None]] = None
+    class_modules: tuple[str, ...] = ()
     vec_env: str = "dummy"
 
     def __post_init__(self) -> None:
@@ -147,6 +151,11 @@ def get_adapter(name: str) -> TaskAdapter:
         raise ValueError(f"no task adapter named {name!r}; registered: {', '.join(registered_adapters())}") from None
 
 
+def family_class_modules() -> tuple[str, ...]:
+    """Every registered family's :attr:`TaskAdapter.class_modules`, in registration order."""
+    return tuple(module for adapter in _ADAPTERS.values() for module in adapter.class_modules)
+
+
 def adapter_for_id(env_id: str) -> Optional[TaskAdapter]:
     """The family whose ``id_prefixes`` ``env_id`` starts with (the latest registered), or ``None``."""
     for name in registered_adapters():
@@ -185,6 +194,7 @@ __all__ = [
     "TaskAdapter",
     "adapter_for",
     "adapter_for_id",
+    "family_class_modules",
     "get_adapter",
     "register_adapter",
     "register_family_ids",

@@ -273,6 +273,7 @@ MINIGRID = register_adapter(
         optimality=minigrid_optimality,
         id_prefixes=("MiniGrid-", "BabyAI-"),
         register_ids=_register_minigrid_ids,
+        class_modules=("minigrid.wrappers", "sb3_hacl.envs.minigrid"),
     )
 )
 

@@ -390,6 +390,7 @@ MONTEZUMA = register_adapter(
         background=room_background,
         id_prefixes=("ALE/",),
         register_ids=_register_ale_ids,
+        class_modules=("sb3_hacl.envs.montezuma",),
         vec_env="subproc",  # the emulator dominates a step
     )
 )
