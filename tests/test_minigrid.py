@@ -101,9 +101,9 @@ def test_the_exact_check_takes_only_a_shortest_episode():
     assert is_optimal_minigrid_policy(_scripted([forward, forward, right, forward, forward]), env).optimal
     detour = [left, right, forward, forward, right, forward, forward]
     result = is_optimal_minigrid_policy(_scripted(detour), env)
-    assert not result.optimal and result.counterexample == 7  # reached, in 7 steps
+    assert not result.optimal and result.length == 7  # reached, in 7 steps
     spinning = is_optimal_minigrid_policy(_scripted([left] * 200), env)
-    assert not spinning.optimal and spinning.counterexample is None
+    assert not spinning.optimal and spinning.length is None
 
 
 def test_the_adapter_detects_minigrid_and_checks_fixed_layouts_only():

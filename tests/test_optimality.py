@@ -78,7 +78,7 @@ def test_canonical_policy_is_optimal():
 def test_reactive_policies_are_not_optimal(policy):
     result = is_optimal_chain_policy(policy, n_states=17)
     assert not result.optimal
-    assert result.counterexample is not None
+    assert result.deviation is not None
 
 
 def test_turning_back_one_state_early_is_not_optimal():
@@ -88,7 +88,7 @@ def test_turning_back_one_state_early_is_not_optimal():
 
     result = is_optimal_chain_policy(early, n_states=17, initial_state=False)
     assert not result.optimal
-    state, visited, _, action = result.counterexample
+    state, visited, _, action = result.deviation
     assert (state, visited, action) == (15, False, LEFT)
 
 
@@ -120,7 +120,7 @@ def test_the_sampled_check_passes_the_optimal_policy_and_catches_a_rare_deviatio
         return (LEFT if len(history) > 60 and 16 not in history else action), history
 
     result = sample_chain_policy(slips_late, n_states=17, episodes=1000)
-    assert not result.optimal and result.counterexample[1] is False and result.counterexample[3] == LEFT
+    assert not result.optimal and result.deviation[1] is False and result.deviation[3] == LEFT
 
 
 def test_unbounded_policy_state_is_reported():
@@ -153,7 +153,7 @@ def shortest_path_policy(env):
 def test_maze_shortest_path_policy_is_optimal_and_a_detour_is_not(env_id):
     env = gym.make(env_id)
     result = is_optimal_maze_policy(shortest_path_policy(env), env)
-    assert result.optimal and result.counterexample == env.unwrapped.shortest_path_length()
+    assert result.optimal and result.length == env.unwrapped.shortest_path_length()
     greedy = shortest_path_policy(env)
 
     def detour(obs, bumped):

@@ -143,8 +143,8 @@ def check_point(result: OptimalityResult, env: gym.Env) -> dict[str, Any]:
     """
     point: dict[str, Any] = {"optimal": bool(result.optimal)}
     if solves_by_goal(env):
-        point["solved"] = result.counterexample is not None
-        point["length"] = result.counterexample
+        point["solved"] = result.length is not None
+        point["length"] = result.length
     success_rate = getattr(result, "success_rate", None)
     if success_rate is not None:  # a continuous task's check (pointmaze_success)
         point["success_rate"] = success_rate

@@ -214,7 +214,7 @@ def is_optimal_minigrid_policy(step_fn: PolicyStep, env: gym.Env, initial_state:
     """
     Whether a deterministic policy reaches the goal of a fixed-layout MiniGrid task in the fewest
     steps there are (:func:`minigrid_shortest_path`): one episode decides, as on the mazes. The
-    episode is played to its end, so the result's ``counterexample`` is the steps it took to the
+    episode is played to its end, so the result's ``length`` is the steps it took to the
     goal even when that is more than the fewest (``None``: the goal was not reached).
 
     :param step_fn: ``step_fn(observation, policy_state) -> (action, next_policy_state)``
@@ -232,10 +232,10 @@ def is_optimal_minigrid_policy(step_fn: PolicyStep, env: gym.Env, initial_state:
         step += 1
         if terminated:
             reached = float(reward) > 0
-            return OptimalityResult(reached and step == target, step, step if reached else None)
+            return OptimalityResult(reached and step == target, step, length=step if reached else None)
         if truncated:
             break
-    return OptimalityResult(False, step, None)
+    return OptimalityResult(False, step)
 
 
 def _is_minigrid(env: gym.Env) -> bool:

@@ -107,14 +107,17 @@ class OptimalityResult:
 
     :param optimal: whether the policy is optimal
     :param n_situations: how many distinct situations were examined
-    :param counterexample: for the chain, ``(state, visited_end, policy_state, action)`` of the
-        first situation in which the policy deviates; for the maze, the episode length reached
-        (or ``None`` when the goal was never reached)
+    :param deviation: the chain's first situation in which the policy deviates, ``(state,
+        visited_end, policy_state, action)`` (``None``: it never deviates, or a task checked by
+        its episode length)
+    :param length: a goal task's (maze, MiniGrid) greedy episode's steps to the goal, ``None`` when it
+        never got there (and on the chain)
     """
 
     optimal: bool
     n_situations: int
-    counterexample: Optional[Any] = None
+    deviation: Optional[tuple[Any, ...]] = None
+    length: Optional[int] = None
 
     def __bool__(self) -> bool:
         return self.optimal
@@ -153,7 +156,7 @@ def is_optimal_chain_policy(
         action = int(action)
         wanted = LEFT if visited else RIGHT
         if action != wanted:
-            return OptimalityResult(False, len(seen), (state, visited, policy_state, action))
+            return OptimalityResult(False, len(seen), deviation=(state, visited, policy_state, action))
         successors = [state - 1]
         if action == RIGHT:
             successors.append(min(state + 1, top))
@@ -189,10 +192,10 @@ def is_optimal_maze_policy(step_fn: PolicyStep, env: Any, initial_state: Hashabl
         action, policy_state = step_fn(obs, policy_state)
         obs, _, terminated, truncated, _ = env.step(int(action))
         if terminated:
-            return OptimalityResult(step == target, step, step)
+            return OptimalityResult(step == target, step, length=step)
         if truncated:
             break
-    return OptimalityResult(False, target, None)
+    return OptimalityResult(False, target)
 
 
 def sample_chain_policy(
@@ -227,7 +230,7 @@ def sample_chain_policy(
             action, policy_state = step_fn(state, policy_state)
             checked += 1
             if int(action) != (LEFT if visited else RIGHT):
-                return OptimalityResult(False, checked, (state, visited, None, int(action)))
+                return OptimalityResult(False, checked, deviation=(state, visited, None, int(action)))
             state = min(state + 1, top) if action == RIGHT and rng.random() < 0.5 else state - 1
             visited = visited or state == top
             if state == 0:

@@ -169,7 +169,8 @@ class SuccessResult:
     closest_cells: Optional[int] = None
 
     @property
-    def counterexample(self) -> Optional[float]:
+    def length(self) -> Optional[float]:
+        """The check's length, as :class:`~sb3_hacl.envs.OptimalityResult`'s: the mean path (``None``: no success)."""
         return self.path_length
 
     def __bool__(self) -> bool:
