@@ -258,132 +258,74 @@ def max_targets_within(limit: int) -> int:
     return size
 
 
-_PAPER_COMMON: dict[str, Any] = {
-    "penalize_termination": False,
-    "alpha": 0.5,
-    "gamma": 0.99,
-    "entropy": 0.02,
-    "c1": 2.0,
-    "c2": 5.0,
-    "option_steps": 40,
-    "goal_encoding": "onehot",
-    "conductor_lr": 5e-5,
-    "normalize_advantage": False,
-}
+#: the file format of a preset file (``sb3_hacl/presets/*.json``)
+PRESET_FORMAT = "sb3-hacl/presets"
 
-#: Table B.4 of the paper, as published (its learning rate 5e-5 was for Adam on A3C).
-PAPER_PRESETS: dict[str, HACLConfig] = {
-    "chain-paper": HACLConfig(
-        delta=0.0,
-        clip_length=0,
-        initial_targets=2,
-        expand_count=1,
-        sample_window=2,
-        success_threshold=0.2,
-        decision_budget={"base": 10_000, "factor": 2.0},
-        n_explore=4,
-        c3=0.1,
-        fill_covered=True,
-        **_PAPER_COMMON,
-    ),
-    "maze15-paper": HACLConfig(
-        delta=math.sqrt(2),
-        initial_targets=6,
-        expand_count=3,
-        sample_window=6,
-        success_threshold=0.5,
-        decision_budget=None,
-        n_explore=2,
-        c3=0.1,
-        **_PAPER_COMMON,
-    ),
-    "montezuma-paper": HACLConfig(
-        delta=20.0,
-        clip_length=30,
-        initial_targets=6,
-        expand_count=2,
-        sample_window=6,
-        success_threshold=0.4,
-        decision_budget=2500,
-        n_explore=1,
-        c3=0.0,
-        **{**_PAPER_COMMON, "option_steps": 300},
-    ),
-}
 
-# Table B.4 gives Maze20 the Maze15 settings but for 3 HC-explore workers.
-PAPER_PRESETS["maze20-paper"] = PAPER_PRESETS["maze15-paper"].replace(n_explore=3)
+def load_presets(folder: Any = None) -> tuple[dict[str, HACLConfig], dict[str, str], dict[str, str]]:
+    """
+    The presets, read from data: one JSON file per task family in ``sb3_hacl/presets/`` (shipped
+    with the package; docs/presets.md says why each value is what it is). A preset is ``{"base":
+    name, "groups": [...], "fields": {...}}``: its base preset's values (the defaults without one),
+    then each named field group of ``groups.json``, then its own fields.
 
-#: Our defaults: the paper's structure, with conductor steps that learn within our budget (scale-free
-#: through advantage normalisation), Eq. 6 without its escape hatch, and the relative subgoal encoding.
-_OURS: dict[str, Any] = {
-    "conductor_lr": 0.5,
-    "normalize_advantage": True,
-    "penalize_termination": True,
-    "goal_encoding": "relative",
-    "goal_scale": 0.1,
-}
-PRESETS: dict[str, HACLConfig] = {
-    **PAPER_PRESETS,
-    # the chain: a shorter conductor horizon, so the direct plan START -> s16 -> s0 clearly beats
-    # detours through contexts that are ambiguous before and after the visit; more entropy, so
-    # HC-exploit does not lock onto the sure 0.01 before the executor can reach s16; a goal scale
-    # that separates "one state left" from "here" for the executor
-    "chain": PAPER_PRESETS["chain-paper"].replace(
-        **{**_OURS, "goal_scale": 0.5}, decision_budget=2_000, gamma=0.9, entropy=0.1
-    ),
-    "maze15": PAPER_PRESETS["maze15-paper"].replace(**_OURS),
-    "maze20": PAPER_PRESETS["maze20-paper"].replace(**_OURS),
-    "montezuma": PAPER_PRESETS["montezuma-paper"].replace(**{**_OURS, "goal_scale": 0.01}),
-}
-# Bigger mazes (not in the paper): Maze20's settings with room for ~0.4 macro-states per free cell
-# (Maze30: 401 free cells, Maze40: 732) and a target set that can cover them.
-PRESETS["maze30"] = PRESETS["maze20"].replace(max_macros=512, max_targets=192)
-PRESETS["maze40"] = PRESETS["maze20"].replace(max_macros=1024, max_targets=384)
-#: The graph planner with frontier probes (``planning``), 5 seeding walks instead of 200, and every
-#: explorer's arrivals counted by the curriculum: chosen on tuning seeds 100-103 of Maze15 and
-#: Maze20 (docs/results/tuning/hacl-frames.jsonl, run "plan-seed5-wander-v2"; the alternatives
-#: measured there: 20 or 1 walks, probes of 3x15 or 6x30, windows of 2, 3 or 10, K = 10, 4 HC-explore
-#: envs, count-based target sampling; scripts/frames_breakdown.py tabulates them).
-PLANNING: dict[str, Any] = {
-    "planning": True,
-    "seed_episodes": 5,
-    "probe_distance": 4.0,
-    "probe_steps": 20,
-    "wanderer_attempts": True,
-}
-# MiniGrid (not in the paper): Maze15's settings on its cells (positions x, y and a carried-object
-# coordinate, sb3_hacl.envs.minigrid); room for every cell of a 25x25 grid with and without a key.
-PRESETS["minigrid"] = PRESETS["maze15"].replace(max_macros=512, max_targets=192)
-for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
-    PRESETS[f"{_maze}-plan"] = PRESETS[_maze].replace(**PLANNING)
-#: The planner with the explorers' count bonus (``explore_bonus``, paid to HC-explore and to the
-#: wanderers before any reward): for curricula that stall behind doors. beta = 0.1 was chosen on
-#: MultiRoom-N4-S5's tuning seeds 100 and 101 (docs/results/tuning/minigrid-budget.jsonl); on the
-#: mazes it is untuned
-for _maze in ("maze15", "maze20", "maze30", "maze40", "minigrid"):
-    PRESETS[f"{_maze}-explore"] = PRESETS[f"{_maze}-plan"].replace(explore_bonus=0.1)
+    :param folder: where the files are (default: the package's)
+    :returns: ``(presets by name, the preset each task id uses, the file each preset comes from)``
+    :raises ValueError: naming the file, for a malformed file, a name given twice, an unknown base
+        or group, or a cycle of bases
+    """
+    import importlib.resources
+    import json
 
-# PointMaze (not in the paper; untuned): the planner on one-cell macro-states, with options long
-# enough for a ball that needs about 40 steps per cell (sb3_hacl.envs.pointmaze)
-PRESETS["pointmaze"] = PRESETS["maze15-plan"].replace(delta=1.0, option_steps=100)
-#: ... with subgoals as absolute positions, so that an off-policy executor's HerReplayBuffer can
-#: relabel them (the benchmark's ``hacl-sac-her``; untuned)
-PRESETS["pointmaze-her"] = PRESETS["pointmaze"].replace(goal_encoding="absolute")
-_MINIGRID_NAMES = ("FourRooms", "MultiRoom-N4-S5", "MultiRoom-N6", "DoorKey-8x8", "KeyCorridorS3R3")
-#: Which preset a task uses by default.
-TASK_PRESETS = {
-    "HACL/StochasticChain-v0": "chain",
-    "HACL/Maze15-v0": "maze15",
-    "HACL/Maze20-v0": "maze20",
-    "HACL/Maze30-v0": "maze30",
-    "HACL/Maze40-v0": "maze40",
-    "ALE/MontezumaRevenge-v5": "montezuma",
-    **{f"HACL/MiniGrid-{name}-v0": "minigrid" for name in _MINIGRID_NAMES},
-    "HACL/PointMaze15-v0": "pointmaze",
-    "HACL/PointMaze20-v0": "pointmaze",
-    "HACL/PointMazeMedium-v0": "pointmaze",
-}
+    folder = importlib.resources.files("sb3_hacl") / "presets" if folder is None else folder
+    groups = json.loads((folder / "groups.json").read_text())["groups"]
+    raw: dict[str, dict[str, Any]] = {}
+    tasks: dict[str, str] = {}
+    source: dict[str, str] = {}
+    for entry in sorted(folder.iterdir(), key=lambda item: item.name):
+        if not entry.name.endswith(".json") or entry.name == "groups.json":
+            continue
+        data = json.loads(entry.read_text())
+        if not isinstance(data, dict) or data.get("format") != PRESET_FORMAT or not isinstance(data.get("presets"), dict):
+            raise ValueError(f"preset file {entry.name}: not a {PRESET_FORMAT} file")
+        for name, spec in data["presets"].items():
+            if name in raw:
+                raise ValueError(f"preset file {entry.name}: preset {name!r} is defined in {source[name]} already")
+            raw[name], source[name] = spec, entry.name
+        tasks.update(data.get("tasks", {}))
+    presets: dict[str, HACLConfig] = {}
+
+    def build(name: str, chain: tuple[str, ...]) -> HACLConfig:
+        if name in presets:
+            return presets[name]
+        if name in chain:
+            raise ValueError(f"preset file {source[chain[0]]}: the bases of {chain[0]!r} form a cycle through {name!r}")
+        spec = raw[name]
+        base = spec.get("base")
+        if base is not None and base not in raw:
+            raise ValueError(f"preset file {source[name]}: preset {name!r} has the unknown base {base!r}")
+        values = build(base, (*chain, name)).to_dict() if base is not None else {}
+        for group in spec.get("groups", []):
+            if group not in groups:
+                raise ValueError(f"preset file {source[name]}: preset {name!r} names the unknown group {group!r}")
+            values.update(groups[group])
+        values.update(spec.get("fields", {}))
+        presets[name] = HACLConfig.from_dict(values)
+        return presets[name]
+
+    for name in raw:
+        build(name, ())
+    unknown = sorted({preset for preset in tasks.values() if preset not in presets})
+    if unknown:
+        raise ValueError(f"preset files: tasks use the unknown presets {unknown}")
+    return {name: presets[name] for name in raw}, tasks, source
+
+
+#: Every preset by name, from ``sb3_hacl/presets/*.json``: Table B.4 as published (``*-paper``)
+#: and ours (docs/presets.md holds why each is what it is, and the tuning history)
+PRESETS, TASK_PRESETS, _PRESET_FILES = load_presets()
+#: Table B.4 of the paper, as published (its learning rate 5e-5 was for Adam on A3C)
+PAPER_PRESETS: dict[str, HACLConfig] = {name: PRESETS[name] for name, file in _PRESET_FILES.items() if file == "paper.json"}
 
 ABLATIONS = ("none", "noabs", "no2hl", "random")
 

@@ -1,10 +1,11 @@
 """HACLConfig: the presets follow Table B.4, ablations are flags, bad values are refused by name."""
 
 import math
+import pathlib
 
 import pytest
 
-import sb3_hacl  # noqa: F401
+import sb3_hacl
 from sb3_hacl.config import PRESETS, HACLConfig, apply_ablation, get_preset
 
 
@@ -60,3 +61,51 @@ def test_ablations_are_flags():
 def test_bad_config_is_rejected_by_name(changes, match):
     with pytest.raises((ValueError, TypeError), match=match):
         HACLConfig().replace(**changes)
+
+
+def _preset_folder(tmp_path, **files):
+    import json
+    import shutil
+
+    from sb3_hacl.config import PRESET_FORMAT
+
+    shutil.copy(pathlib.Path(sb3_hacl.config.__file__).parent / "presets" / "groups.json", tmp_path / "groups.json")
+    for name, presets in files.items():
+        (tmp_path / f"{name}.json").write_text(json.dumps({"format": PRESET_FORMAT, "presets": presets}))
+    return tmp_path
+
+
+def test_the_presets_are_the_shipped_data_files_with_bases_and_groups():
+    from sb3_hacl.config import PAPER_PRESETS, TASK_PRESETS
+
+    assert sorted(PAPER_PRESETS) == ["chain-paper", "maze15-paper", "maze20-paper", "montezuma-paper"]
+    assert PRESETS["maze20-paper"] == PAPER_PRESETS["maze15-paper"].replace(n_explore=3)
+    plan = PRESETS["maze15-plan"]
+    assert plan.planning and plan.seed_episodes == 5 and plan.conductor_lr == 0.5  # groups "ours", then "planning"
+    assert PRESETS["pointmaze"] == plan.replace(delta=1.0, option_steps=100)
+    assert TASK_PRESETS["HACL/Maze15-v0"] == "maze15" and TASK_PRESETS["ALE/MontezumaRevenge-v5"] == "montezuma"
+
+
+def test_a_preset_file_that_is_wrong_is_refused_naming_it(tmp_path):
+    from sb3_hacl.config import load_presets
+
+    presets, _, files = load_presets(_preset_folder(tmp_path, mine={"a": {"fields": {"delta": 3.0}}, "b": {"base": "a"}}))
+    assert presets["b"].delta == 3.0 and files["b"] == "mine.json"
+    cases = {
+        "unknown base 'nope'": {"x": {"base": "nope"}},
+        "unknown group 'nope'": {"x": {"groups": ["nope"]}},
+        "form a cycle": {"x": {"base": "y"}, "y": {"base": "x"}},
+        "unknown HACL parameter": {"x": {"fields": {"detla": 1.0}}},
+    }
+    for i, (message, presets) in enumerate(cases.items()):
+        folder = tmp_path / str(i)
+        folder.mkdir()
+        with pytest.raises((ValueError, TypeError), match=message):
+            load_presets(_preset_folder(folder, bad=presets))
+    twice = tmp_path / "twice"
+    twice.mkdir()
+    with pytest.raises(ValueError, match=r"preset file two.json: preset 'a' is defined in one.json already"):
+        load_presets(_preset_folder(twice, one={"a": {}}, two={"a": {}}))
+    (twice / "two.json").write_text("{}")
+    with pytest.raises(ValueError, match=r"preset file two\.json: not a sb3-hacl/presets file"):
+        load_presets(twice)
