@@ -35,6 +35,7 @@ from sb3_hacl.save_util import (
     describe_space,
     resolve_class,
     space_from_json,
+    space_to_json,
 )
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
@@ -536,20 +537,11 @@ class HierarchicalPolicy:
 
 
 def _space_to_json(space: spaces.Space) -> Optional[dict[str, Any]]:
-    """The task observation spaces a flat layout can flatten, as JSON (others: ``None``)."""
-    if isinstance(space, spaces.Discrete):
-        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
-    if isinstance(space, spaces.MultiDiscrete):
-        return {"type": "MultiDiscrete", "nvec": space.nvec.tolist()}
-    if isinstance(space, spaces.Box):
-        return {"type": "Box", "low": space.low.tolist(), "high": space.high.tolist(), "dtype": str(space.dtype)}
-    if isinstance(space, (spaces.Dict, spaces.Tuple)):  # a goal env's: flattened by the flat layout
-        named = space.spaces.items() if isinstance(space, spaces.Dict) else enumerate(space.spaces)
-        parts = [[key, _space_to_json(sub)] for key, sub in named]
-        if any(part is None for _, part in parts):
-            return None
-        return {"type": type(space).__name__, "spaces": parts}
-    return None
+    """The task observation space as JSON (:func:`~sb3_hacl.save_util.space_to_json`), ``None`` for a kind no file holds."""
+    try:
+        return space_to_json(space)
+    except TypeError:
+        return None
 
 
 #: the members that may hold the executor: format 2's pickle-free parts, format 1's SB3 zip

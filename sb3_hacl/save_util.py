@@ -252,19 +252,7 @@ class _Encoder:
         raise _Unsaveable(f"a {type(value).__module__}.{type(value).__qualname__}")
 
     def _space(self, space: spaces.Space) -> dict[str, Any]:
-        if isinstance(space, spaces.Box):
-            return {"type": "Box", "low": self.encode(space.low), "high": self.encode(space.high), "dtype": str(space.dtype)}
-        if isinstance(space, spaces.Discrete):
-            return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
-        if isinstance(space, spaces.MultiDiscrete):
-            return {"type": "MultiDiscrete", "nvec": self.encode(space.nvec), "start": self.encode(space.start)}
-        if isinstance(space, spaces.MultiBinary):
-            return {"type": "MultiBinary", "n": self.encode(space.n)}
-        if isinstance(space, spaces.Dict):
-            return {"type": "Dict", "spaces": [[key, self._space(sub)] for key, sub in space.spaces.items()]}
-        if isinstance(space, spaces.Tuple):
-            return {"type": "Tuple", "spaces": [self._space(sub) for sub in space.spaces]}
-        raise _Unsaveable(f"the space {space}")
+        return space_to_json(space, self.encode)
 
 
 class _Decoder:
@@ -366,6 +354,31 @@ class _Decoder:
 
     def _space(self, value: dict[str, Any]) -> spaces.Space:
         return space_from_json(value, self.decode, self.path)
+
+
+def space_to_json(
+    space: spaces.Space, encode: Callable[[Any], Any] = lambda array: np.asarray(array).tolist()
+) -> dict[str, Any]:
+    """
+    A space as JSON, ``{"type": "Box", ...}``: the one space codec of the package's files (the
+    executor's parts, the policy file, the checkpoint), read back by :func:`space_from_json`.
+
+    :param encode: turns a bound, ``nvec``, ``start`` or ``n`` into JSON (default: nested lists)
+    :raises TypeError: for a kind of space no file holds (``Text``, ``Graph``, ...)
+    """
+    if isinstance(space, spaces.Box):
+        return {"type": "Box", "low": encode(space.low), "high": encode(space.high), "dtype": str(space.dtype)}
+    if isinstance(space, spaces.Discrete):
+        return {"type": "Discrete", "n": int(space.n), "start": int(space.start)}
+    if isinstance(space, spaces.MultiDiscrete):
+        return {"type": "MultiDiscrete", "nvec": encode(space.nvec), "start": encode(space.start)}
+    if isinstance(space, spaces.MultiBinary):
+        return {"type": "MultiBinary", "n": encode(space.n)}
+    if isinstance(space, spaces.Dict):
+        return {"type": "Dict", "spaces": [[key, space_to_json(sub, encode)] for key, sub in space.spaces.items()]}
+    if isinstance(space, spaces.Tuple):
+        return {"type": "Tuple", "spaces": [space_to_json(sub, encode) for sub in space.spaces]}
+    raise _Unsaveable(f"the space {space}")
 
 
 def space_from_json(value: Any, decode: Callable[[Any], Any] = lambda item: item, path: object = None) -> spaces.Space:

@@ -257,3 +257,24 @@ def test_a_format_1_checkpoint_is_refused_without_trust(tmp_path):
     write_zip(tmp_path / "old.zip", members)
     with pytest.raises(ValueError, match=r"old\.zip is an sb3-hacl checkpoint of format 1: .* pickled"):
         HACL.load_checkpoint(tmp_path / "old.zip")
+
+
+def test_one_space_codec_round_trips_every_kind_a_file_holds():
+    from gymnasium import spaces
+
+    from sb3_hacl.policy import _space_to_json
+    from sb3_hacl.save_util import space_from_json, space_to_json
+
+    kinds = [
+        spaces.Box(-1.0, 2.0, (3,), dtype=np.float32),
+        spaces.Discrete(5, start=-2),
+        spaces.MultiDiscrete([3, 4], start=[1, -1]),
+        spaces.MultiBinary([2, 3]),
+        spaces.Dict({"a": spaces.Discrete(2), "b": spaces.Tuple([spaces.MultiBinary(4), spaces.Box(0, 1, (2,))])}),
+    ]
+    for space in kinds:
+        assert space_from_json(space_to_json(space)) == space
+        assert space_from_json(_space_to_json(space)) == space  # the policy file's, the same codec
+    with pytest.raises(TypeError, match="the space Text"):
+        space_to_json(spaces.Text(5))
+    assert _space_to_json(spaces.Text(5)) is None  # the policy file leaves such a task space out
