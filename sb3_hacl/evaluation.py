@@ -153,7 +153,7 @@ class SolveChecks(BaseCallback):
 
     :param check: ``check() -> {"optimal": bool, ...}`` or ``None`` (nothing to check yet); a
         ``"solved"`` entry, where there is one, is what counts instead (MiniGrid's tasks are
-        solved by reaching the goal, :func:`~sb3_hacl.bench.methods.solves_by_goal`)
+        solved by reaching the goal, the benchmark's ``solves_by_goal``)
     :param frames_of: the run's frames so far (every environment step, seeding included)
     :param check_freq: timesteps between checks
     :param stays_solved: apply the stays-solved rule

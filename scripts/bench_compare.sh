@@ -8,7 +8,7 @@ source "$(dirname "$0")/_venv.sh"
 OUT="${OUT:-docs/results/bench}"
 BENCH=("$VENV/bin/sb3-hacl" bench run --out "$OUT" --max-parallel "${MAX_PARALLEL:-2}")
 SEEDS=(0 1 2 3 4 5 6 7 8 9)
-ROBUSTNESS=$("$VENV/bin/python" -c "from sb3_hacl.bench.tasks import TASKS; print(' '.join(t for t, s in TASKS.items() if s.robustness))")
+ROBUSTNESS=$("$VENV/bin/python" -c "from sb3_hacl_bench.tasks import TASKS; print(' '.join(t for t, s in TASKS.items() if s.robustness))")
 # headline: the mazes and the chain, 10 seeds, 2M frames
 "${BENCH[@]}" --tasks maze15 maze20 --methods hacl-plan ppo-count --seeds "${SEEDS[@]}" --budget 2000000
 "${BENCH[@]}" --tasks chain --methods hacl rppo-count --seeds "${SEEDS[@]}" --budget 2000000

@@ -29,7 +29,7 @@ KEEP_FREED_MEMORY = {"MALLOC_MMAP_THRESHOLD_": str(2**30), "MALLOC_TRIM_THRESHOL
 def one_run(steps: int, seed: int, env: dict[str, str]) -> dict[str, float]:
     """One bench run of plain PPO on Montezuma in a fresh process with ``env`` added to its environment."""
     with tempfile.TemporaryDirectory() as out:
-        command = [sys.executable, "-m", "sb3_hacl.bench.montezuma", "run", "--method", "ppo", "--seed", str(seed)]
+        command = [sys.executable, "-m", "sb3_hacl_bench.montezuma", "run", "--method", "ppo", "--seed", str(seed)]
         command += ["--frames", str(steps), "--threads", "1", "--out", out]
         # no pipe: wait4 (for the child's own rusage) would deadlock on a full one; errors go to stderr
         process = subprocess.Popen(command, env={**os.environ, "OMP_NUM_THREADS": "1", **env}, stdout=subprocess.DEVNULL)

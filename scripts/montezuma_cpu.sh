@@ -28,8 +28,8 @@ RUNS="${RUNS:-montezuma:random:0 montezuma:hacl:0 montezuma:hacl:1 montezuma:hac
     montezuma-count:ppo-count:0:$COUNT montezuma-count:ppo-count:1:$COUNT montezuma-count:ppo-count:2:$COUNT}"
 for run in $RUNS; do echo "$run"; done | xargs -P "${MAX_PARALLEL:-2}" -I{} sh -c \
     'f=$(echo {} | cut -d: -f1); m=$(echo {} | cut -d: -f2); s=$(echo {} | cut -d: -f3); p=$(echo {} | cut -s -d: -f4);
-     "$0" -m sb3_hacl.bench.montezuma run --method "$m" --seed "$s" --frames "$1" --threads 1 --out "$2/$f" \
+     "$0" -m sb3_hacl_bench.montezuma run --method "$m" --seed "$s" --frames "$1" --threads 1 --out "$2/$f" \
          --checkpoint-every "$3" ${p:+--param "$p"}' \
     "$PY" "$FRAMES" "$RESULTS" "$CHECKPOINT"
-"$PY" -m sb3_hacl.bench.montezuma report "$RESULTS/montezuma" "$RESULTS/montezuma-key" "$RESULTS/montezuma-bonus" \
+"$PY" -m sb3_hacl_bench.montezuma report "$RESULTS/montezuma" "$RESULTS/montezuma-key" "$RESULTS/montezuma-bonus" \
     "$RESULTS/montezuma-count" --img docs/img

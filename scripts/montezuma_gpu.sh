@@ -24,7 +24,7 @@ fi
 if [ "$METHOD" != "hacl" ]; then
     # the same PPO, image and life-loss episodes as HACL's executor, one JSON with the key-point curve
     start=$(date +%s)
-    "$PY" -m sb3_hacl.bench.montezuma run --method "$METHOD" --seed "$SEED" --frames "$FRAMES" \
+    "$PY" -m sb3_hacl_bench.montezuma run --method "$METHOD" --seed "$SEED" --frames "$FRAMES" \
         --n-envs 10 --record-every 100000 --checkpoint-every 500000 --out "$OUT-baselines"
     end=$(date +%s)
     "$PY" -c "import json, sys; r = json.load(open(sys.argv[1])); print(json.dumps({'method': r['method'], 'frames': r['frames'], 'wall_seconds': int(sys.argv[2]), 'agent_steps_per_second': r['agent_steps_per_second'], 'first_reached': r['first_reached'], 'best_score': r['best_score']}, indent=1))" \

@@ -14,8 +14,8 @@ FRAMES="${FRAMES:-250000}"
 SETTINGS="${SETTINGS:-ppo-count:beta=0.003 ppo-count:beta=0.01 ppo-count:beta=0.03 ppo-rnd:int_coef=0.5 ppo-rnd:int_coef=1.0 ppo-rnd:int_coef=2.0}"
 for setting in $SETTINGS; do echo "$setting"; done | xargs -P "${MAX_PARALLEL:-2}" -I{} sh -c \
     'm=$(echo {} | cut -d: -f1); p=$(echo {} | cut -d: -f2);
-     "$0" -m sb3_hacl.bench.montezuma run --method "$m" --seed 100 --frames "$1" --threads 1 \
+     "$0" -m sb3_hacl_bench.montezuma run --method "$m" --seed 100 --frames "$1" --threads 1 \
          --out "$2/$m@$p" --param "$p" --checkpoint-every 50000' \
     "$PY" "$FRAMES" "$OUT"
 # one table and plot of every setting (HACL's key-aware study on seed 100 included)
-"$PY" -m sb3_hacl.bench.montezuma report "$OUT"/*@* --md "$OUT/report.md" --img docs/img --png "$PNG"
+"$PY" -m sb3_hacl_bench.montezuma report "$OUT"/*@* --md "$OUT/report.md" --img docs/img --png "$PNG"

@@ -3,7 +3,7 @@ Do the benchmark's statistics from rliable agree with the scipy ones they replac
 
 For every (task, method) cell group of the committed benchmark (``docs/results/bench``), this
 computes the IQM of frames to solve and its 95% percentile-bootstrap interval both ways: with
-rliable (``sb3_hacl.bench.report``, what the report now uses) and with the scipy code the report
+rliable (``sb3_hacl_bench.report``, what the report now uses) and with the scipy code the report
 used before (``scipy.stats.trim_mean`` and ``scipy.stats.bootstrap``, 2,000 resamples, kept here as
 the reference). The IQMs must be equal. The intervals come from two bootstraps with different
 random streams, so they may differ by the bootstrap's own precision: that precision is measured as
@@ -72,9 +72,9 @@ def _overlap(first: list[float], second: list[float]) -> bool:
 
 
 def compare(folder: str) -> dict[str, Any]:
-    from sb3_hacl.bench.comparison import _frames
-    from sb3_hacl.bench.report import load_results
-    from sb3_hacl.bench.stats import interquartile_mean, iqm_interval
+    from sb3_hacl_bench.comparison import _frames
+    from sb3_hacl_bench.report import load_results
+    from sb3_hacl_bench.stats import interquartile_mean, iqm_interval
 
     cells = []
     for (task, method), results in sorted(load_results(folder).items()):

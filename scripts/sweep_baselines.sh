@@ -3,7 +3,7 @@
 # (100-102; 100-101 for the slower RND, HER and RecurrentPPO), with the benchmark's stays-solved
 # rule and a 2M budget (1M for the slower three). One folder per setting under
 # docs/results/sweeps/<task>/<method>@<name>=<value>/. Resumable like the grid. Then:
-# python -m sb3_hacl.bench.sweep docs/results/sweeps   (the table the defaults were chosen from)
+# python -m sb3_hacl_bench.sweep docs/results/sweeps   (the table the defaults were chosen from)
 set -euo pipefail
 source "$(dirname "$0")/_venv.sh"
 OUT="${OUT:-docs/results/sweeps}"

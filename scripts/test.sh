@@ -7,7 +7,7 @@ set -euo pipefail
 EXTRAS="${EXTRAS:-tests,zoo,bench,docs}"
 source "$(dirname "$0")/_venv.sh"
 "$PY" -m ruff check .
-"$PY" -m mypy sb3_hacl
+"$PY" -m mypy sb3_hacl benchmarks/sb3_hacl_bench
 "$PY" -m pytest "$@"
 # the documentation site, every warning an error (a broken reference fails here)
 if [ "$#" -eq 0 ]; then

@@ -14,9 +14,9 @@ import argparse
 import json
 import os
 
-from sb3_hacl.bench.cells import Cell, run_cell
 from sb3_hacl.config import PRESETS
 from sb3_hacl.hacl import EXECUTOR_DEFAULTS
+from sb3_hacl_bench.cells import Cell, run_cell
 
 
 def main() -> None:

@@ -15,8 +15,8 @@ import gymnasium as gym
 import torch
 
 import sb3_hacl
-from sb3_hacl.bench.cells import HACLRun, SolveChecks, machine_description
 from sb3_hacl.hacl import HACL
+from sb3_hacl_bench.cells import HACLRun, SolveChecks, machine_description
 
 
 def one_run(env_id: str, preset: str, seed: int, budget: int, overrides: dict, algo_kwargs: dict) -> dict:

@@ -16,8 +16,14 @@ if grep -qE "Warning|!!" "$scratch/build.log"; then  # setuptools' warnings (its
     exit 1
 fi
 "$PY" -m twine check --strict "$scratch"/dist/*
-if unzip -l "$scratch"/dist/*.whl | grep -q "sb3_hacl/envs/layouts/maze15.txt"; then :; else
-    echo "wheel check: the wheel lacks the shipped maze layouts" >&2
+for data in sb3_hacl/envs/layouts/maze15.txt sb3_hacl/presets/maze.json; do
+    if unzip -l "$scratch"/dist/*.whl | grep -q "$data"; then :; else
+        echo "wheel check: the wheel lacks $data" >&2
+        exit 1
+    fi
+done
+if unzip -l "$scratch"/dist/*.whl | grep -qE "sb3_hacl_bench|sb3_hacl/bench"; then
+    echo "wheel check: the wheel holds the benchmark, which lives beside the library (benchmarks/)" >&2
     exit 1
 fi
 "${PYTHON:-python3}" -m venv "$scratch/venv"

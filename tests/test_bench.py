@@ -10,10 +10,10 @@ import time
 
 import pytest
 
-from sb3_hacl.bench import Cell, make_cells, pending_cells, run_grid, write_report
-from sb3_hacl.bench import grid as grid_module
-from sb3_hacl.bench.tasks import task_supports
 from sb3_hacl.cli import main
+from sb3_hacl_bench import Cell, make_cells, pending_cells, run_grid, write_report
+from sb3_hacl_bench import grid as grid_module
+from sb3_hacl_bench.tasks import task_supports
 
 TINY = {"hacl_budget": 9000, "flat_budget": 4000, "check_freq": 3000}
 
@@ -72,7 +72,7 @@ def test_grid_runs_as_ray_tasks_on_a_local_ray(tmp_path):
 def test_a_local_ray_runs_its_workers_at_normal_priority(monkeypatch):
     # Ray's default niceness (15) starves the cells beside any other job on the machine
     ray = pytest.importorskip("ray")
-    from sb3_hacl.bench.grid import RAY_NICENESS, start_ray
+    from sb3_hacl_bench.grid import RAY_NICENESS, start_ray
 
     def niceness():  # local, so that Ray ships it by value (workers cannot import this file)
         return os.nice(0)
@@ -111,7 +111,7 @@ def test_grid_command_joins_a_cluster_started_with_ray_start(tmp_path):
             assert cluster.poll() is None and time.time() < deadline, "ray start --head did not come up"
             time.sleep(0.5)
         out = tmp_path / "bench"
-        command = [sys.executable, "-m", "sb3_hacl.bench", "run", "--out", str(out), "--tasks", "chain"]
+        command = [sys.executable, "-m", "sb3_hacl_bench", "run", "--out", str(out), "--tasks", "chain"]
         command += ["--methods", "ppo", "--flat-seeds", "0", "1", "--flat-budget", "3000", "--check-freq", "1500"]
         command += ["--rule", "first-optimal"]
         result = subprocess.run([*command, "--address", f"127.0.0.1:{port}"], capture_output=True, text=True, timeout=300)
@@ -146,7 +146,7 @@ def test_report_writes_the_table_plots_and_summary(tmp_path):
 def test_iqm_and_its_interval():
     import numpy as np
 
-    from sb3_hacl.bench.stats import interquartile_mean, iqm_interval
+    from sb3_hacl_bench.stats import interquartile_mean, iqm_interval
 
     values = np.array([1.0, 2.0, 3.0, 4.0, 100.0, np.inf, 5.0, 6.0])
     assert interquartile_mean(values) == pytest.approx(np.mean([3.0, 4.0, 5.0, 6.0]))
@@ -203,7 +203,7 @@ class _Clock:
 
 
 def _drive(flags, stays_solved=True, every=100_000, confirm_frames=200_000):
-    from sb3_hacl.bench.cells import SolveChecks
+    from sb3_hacl_bench.cells import SolveChecks
 
     answers = iter(flags)
     checks = SolveChecks(lambda: {"optimal": next(answers)}, lambda: clock.num_timesteps, every, stays_solved, confirm_frames)
@@ -242,7 +242,7 @@ def test_the_first_optimal_rule_of_the_reproduction_grid_stops_at_once():
     "task, method", [("maze15", "ppo-count"), ("maze15", "ppo-rnd"), ("maze15", "dqn-her"), ("chain", "rppo-count")]
 )
 def test_every_baseline_runs_as_a_cell_and_counts_its_frames(tmp_path, task, method):
-    from sb3_hacl.bench.cells import run_cell
+    from sb3_hacl_bench.cells import run_cell
 
     cell = Cell(task, method, 0, 6000, check_freq=3000, params=(("beta", 0.2),) if "count" in method else ())
     result = run_cell(cell, str(tmp_path))
@@ -256,7 +256,7 @@ def test_every_baseline_runs_as_a_cell_and_counts_its_frames(tmp_path, task, met
 
 
 def test_baseline_cells_refuse_unknown_settings_and_tasks_they_do_not_fit(tmp_path):
-    from sb3_hacl.bench.cells import run_cell
+    from sb3_hacl_bench.cells import run_cell
 
     with pytest.raises(ValueError, match="maze tasks only"):
         Cell("chain", "dqn-her", 0, 10)
@@ -281,7 +281,7 @@ def test_the_param_flag_parses_values_and_names_the_folder(tmp_path, capsys):
 
 def test_a_committed_cell_reruns_to_its_committed_numbers(tmp_path):
     """The reproduction grid's chain/hacl/seed1, rerun by today's code under its own rule: same curve, same solve."""
-    from sb3_hacl.bench.cells import run_cell
+    from sb3_hacl_bench.cells import run_cell
 
     path = os.path.join(os.path.dirname(__file__), "..", "docs/results/bench/chain/hacl/seed1.json")
     with open(path) as stream:
@@ -295,9 +295,9 @@ def test_a_committed_cell_reruns_to_its_committed_numbers(tmp_path):
 
 
 def test_the_robustness_layouts_are_fixed_generated_mazes_no_preset_saw(tmp_path):
-    from sb3_hacl.bench.cells import run_cell
-    from sb3_hacl.bench.tasks import ROBUSTNESS_SEEDS, TASKS
     from sb3_hacl.envs.maze_layout import SHIPPED, find_shipped_seed, generate_maze
+    from sb3_hacl_bench.cells import run_cell
+    from sb3_hacl_bench.tasks import ROBUSTNESS_SEEDS, TASKS
 
     shipped_seeds = {find_shipped_seed(name)[0] for name in SHIPPED}
     for size, seeds in ROBUSTNESS_SEEDS.items():
@@ -310,7 +310,7 @@ def test_the_robustness_layouts_are_fixed_generated_mazes_no_preset_saw(tmp_path
 
 
 def test_hacl_explore_is_the_planner_with_the_explorers_count_bonus(tmp_path):
-    from sb3_hacl.bench.cells import run_cell
+    from sb3_hacl_bench.cells import run_cell
 
     result = run_cell(Cell("maze15", "hacl-explore", 0, 3000, check_freq=1500), str(tmp_path))
     assert result["config"]["planning"] and result["config"]["explore_bonus"] == 0.1
@@ -369,7 +369,7 @@ def test_without_stop_on_solve_the_checks_go_on_after_the_solve():
 
 
 def test_a_running_cell_logs_each_check_and_drops_the_log_with_its_result(tmp_path, monkeypatch):
-    from sb3_hacl.bench import cells as cells_module
+    from sb3_hacl_bench import cells as cells_module
 
     cell = tiny_cells(methods=("ppo",))[0]
     real_write = cells_module.atomic_write_text
@@ -391,7 +391,7 @@ def test_a_running_cell_logs_each_check_and_drops_the_log_with_its_result(tmp_pa
 
 def test_frame_cells_tell_no_interval_from_never_solved():
     """A cell of one run has no IQM interval ("-"); an unsolved bound is "never"."""
-    from sb3_hacl.bench.comparison import _k
+    from sb3_hacl_bench.comparison import _k
 
     assert _k(float("nan")) == "-" and _k(float("inf")) == "never" and _k(84_000.0) == "84k"
 
@@ -400,8 +400,8 @@ def test_the_statistics_come_from_rliable_and_agree_with_a_direct_count():
     import numpy as np
     from rliable import metrics
 
-    from sb3_hacl.bench.comparison import run_profile
-    from sb3_hacl.bench.stats import interquartile_mean, iqm_interval
+    from sb3_hacl_bench.comparison import run_profile
+    from sb3_hacl_bench.stats import interquartile_mean, iqm_interval
 
     frames = np.array([60_000.0, 68_500.0, np.inf, 40_000.0, 50_000.0, 70_000.0, 80_000.0, 65_000.0])
     finite = frames[np.isfinite(frames)]

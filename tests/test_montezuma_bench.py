@@ -9,8 +9,8 @@ import pytest
 pytest.importorskip("ale_py")
 pytest.importorskip("cv2")
 
-from sb3_hacl.bench import montezuma as bench
 from sb3_hacl.envs.montezuma import KEYPOINTS, MONTEZUMA_ROOMS
+from sb3_hacl_bench import montezuma as bench
 
 
 def test_runs_write_their_curves_and_the_report_reads_them(tmp_path):
@@ -39,7 +39,7 @@ def test_runs_write_their_curves_and_the_report_reads_them(tmp_path):
     report = (tmp_path / "runs" / "report.md").read_text()
     assert "| PPO, seed 1 | 768 (3,072) |" in report and "random play, seed 0" in report
     # docs/benchmarks.md takes the table and any hand-written findings beside it
-    from sb3_hacl.bench.report import montezuma_section
+    from sb3_hacl_bench.report import montezuma_section
 
     (tmp_path / "runs" / "analysis.md").write_text("Findings.")
     section = montezuma_section(out)
@@ -98,7 +98,7 @@ def test_a_killed_run_continues_from_its_last_checkpoint(tmp_path):
     import time
 
     out = str(tmp_path / "runs")
-    command = [sys.executable, "-m", "sb3_hacl.bench.montezuma", "run", "--method", "ppo-rnd", "--seed", "0"]
+    command = [sys.executable, "-m", "sb3_hacl_bench.montezuma", "run", "--method", "ppo-rnd", "--seed", "0"]
     command += ["--frames", "1536", "--n-envs", "2", "--record-every", "256", "--threads", "1", "--out", out]
     command += ["--checkpoint-every", "512", "--param", "warmup_steps=16"]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}

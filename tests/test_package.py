@@ -3,9 +3,11 @@
 import subprocess
 import sys
 
+import pytest
+
 
 def test_import_does_not_pull_in_plotting_or_the_benchmark():
-    heavy = "('matplotlib', 'scipy', 'ray', 'sb3_hacl.bench')"
+    heavy = "('matplotlib', 'scipy', 'ray', 'sb3_hacl_bench')"
     code = f"import sys, sb3_hacl; print(sorted(m for m in {heavy} if m in sys.modules))"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr[-2000:]
@@ -20,17 +22,19 @@ def test_moved_names_stay_importable_from_their_old_places():
 
 
 def _module_imports():
-    """Each sb3_hacl module -> the sb3_hacl modules it imports anywhere (module level, in functions, TYPE_CHECKING)."""
+    """Each module of the library and the benchmark -> those it imports (module level, in functions, TYPE_CHECKING)."""
     import ast
     import pathlib
 
     import sb3_hacl
+    import sb3_hacl_bench
 
-    root = pathlib.Path(sb3_hacl.__file__).parent
     names = {}
-    for path in root.rglob("*.py"):
-        parts = ("sb3_hacl", *path.relative_to(root).with_suffix("").parts)
-        names[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    for package in (sb3_hacl, sb3_hacl_bench):
+        root = pathlib.Path(package.__file__).parent
+        for path in root.rglob("*.py"):
+            parts = (package.__name__, *path.relative_to(root).with_suffix("").parts)
+            names[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
     graph = {}
     for name, path in names.items():
         found = set()
@@ -60,6 +64,17 @@ def test_no_module_imports_a_module_that_imports_it_back():
     assert cycles == []
 
 
+def test_the_library_imports_the_benchmark_only_where_sb3_hacl_bench_runs_it():
+    """The benchmark lives beside the library: only the CLI's ``bench`` command imports it (lazily)."""
+    graph = _module_imports()
+    users = sorted(
+        name
+        for name, found in graph.items()
+        if name.startswith("sb3_hacl.") and any(other.startswith("sb3_hacl_bench") for other in found)
+    )
+    assert users == ["sb3_hacl.cli"]
+
+
 def test_every_public_name_has_an_api_page_in_the_docs_site():
     import re
     from pathlib import Path
@@ -75,3 +90,12 @@ def test_every_public_name_has_an_api_page_in_the_docs_site():
         assert page.exists(), f"docs/api/{name}.md is missing"
         assert re.search(rf"\.\. auto(class|function):: sb3_hacl\.[\w.]+\.{name}$", page.read_text(), re.M), page
         assert re.search(rf"^{name}$", index, re.M), f"docs/api/index.md does not list {name}"
+
+
+def test_sb3_hacl_bench_without_the_benchmark_installed_says_how_in_one_line(monkeypatch):
+    from sb3_hacl.cli import main
+
+    monkeypatch.setitem(sys.modules, "sb3_hacl_bench", None)  # as in an environment with the wheel only
+    monkeypatch.setitem(sys.modules, "sb3_hacl_bench.commands", None)
+    with pytest.raises(SystemExit, match=r"the benchmark is not installed.*pip install -e benchmarks"):
+        main(["bench", "report", "nowhere"])

@@ -108,7 +108,7 @@ def test_the_cli_trains_sac_on_pointmaze15_and_evaluate_reports_a_success_rate(t
 
 
 def test_the_bench_runs_only_continuous_methods_on_pointmaze():
-    from sb3_hacl.bench.tasks import CONTINUOUS_METHODS, task_supports
+    from sb3_hacl_bench.tasks import CONTINUOUS_METHODS, task_supports
 
     for method in CONTINUOUS_METHODS:
         assert task_supports("pointmaze15", method) is None
@@ -117,7 +117,7 @@ def test_the_bench_runs_only_continuous_methods_on_pointmaze():
 
 
 def test_the_bench_sac_her_waits_for_every_env_to_finish_an_episode():
-    from sb3_hacl.bench.methods import make_baseline_run
+    from sb3_hacl_bench.methods import make_baseline_run
 
     run = make_baseline_run("sac-her", "HACL/PointMaze15-v0", n_envs=2, seed=0, params={})
     try:
@@ -131,8 +131,8 @@ def test_the_bench_sac_her_waits_for_every_env_to_finish_an_episode():
 def test_the_bench_tqc_methods_build_tqc_with_her_as_sac_her_and_as_hacl_executor(tmp_path):
     from sb3_contrib import TQC
 
-    from sb3_hacl.bench.cells import Cell, make_run
-    from sb3_hacl.bench.methods import make_baseline_run
+    from sb3_hacl_bench.cells import Cell, make_run
+    from sb3_hacl_bench.methods import make_baseline_run
 
     run = make_baseline_run("tqc-her", "HACL/PointMazeMedium-v0", n_envs=2, seed=0, params={})
     try:
@@ -150,8 +150,8 @@ def test_the_bench_tqc_methods_build_tqc_with_her_as_sac_her_and_as_hacl_executo
 
 
 def test_a_flat_continuous_policy_acts_with_arrays_and_its_check_records_success():
-    from sb3_hacl.bench.methods import as_env_action, check_point, make_flat_run
     from sb3_hacl.envs.pointmaze import SuccessResult
+    from sb3_hacl_bench.methods import as_env_action, check_point, make_flat_run
 
     box = gym.spaces.Box(-1.0, 1.0, shape=(2,))
     assert as_env_action(np.array([[0.5, -0.5]]), box).shape == (2,)
@@ -185,7 +185,7 @@ def test_the_stock_medium_maze_is_registered_with_a_fixed_start_and_goal():
 
 
 def test_the_report_tabulates_success_rates_and_paths_of_the_pointmaze_cells():
-    from sb3_hacl.bench.comparison import pointmaze_rows, pointmaze_table
+    from sb3_hacl_bench.comparison import pointmaze_rows, pointmaze_table
 
     def cell(seed, solved, rates):
         curve = [

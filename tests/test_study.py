@@ -1,11 +1,11 @@
-"""The per-target study of a run's cumulative tallies (sb3_hacl.bench.study)."""
+"""The per-target study of a run's cumulative tallies (sb3_hacl_bench.study)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from sb3_hacl.bench.study import plot_study, study_markdown, study_rows, target_windows
+from sb3_hacl_bench.study import plot_study, study_markdown, study_rows, target_windows
 
 
 def _run():
@@ -77,7 +77,7 @@ def test_curves_without_cumulative_tallies_are_refused():
 def test_the_montezuma_cli_studies_a_run_file(tmp_path, capsys):
     pytest.importorskip("ale_py")
     pytest.importorskip("cv2")
-    from sb3_hacl.bench import montezuma
+    from sb3_hacl_bench import montezuma
 
     path = tmp_path / "seed1.json"
     path.write_text(json.dumps(_run()))

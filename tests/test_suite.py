@@ -1,8 +1,8 @@
 """The generalisation suite: fixed tasks nobody tuned on, and a verdict that can fail."""
 
-from sb3_hacl.bench.suite import suite_section, verdict
-from sb3_hacl.bench.tasks import SUITE_TASKS, TASKS, suite_budget, suite_methods
 from sb3_hacl.envs.maze_layout import generate_rooms
+from sb3_hacl_bench.suite import suite_section, verdict
+from sb3_hacl_bench.tasks import SUITE_TASKS, TASKS, suite_budget, suite_methods
 
 
 def _cells(task, method, frames):

@@ -5,8 +5,8 @@ import pytest
 import torch
 from conftest import small_hacl
 
-from sb3_hacl.bench.tasks import MOVED_GOAL, TASKS, moved_goal_layout, task_supports
 from sb3_hacl.envs.maze_layout import parse_layout
+from sb3_hacl_bench.tasks import MOVED_GOAL, TASKS, moved_goal_layout, task_supports
 
 
 @pytest.fixture(scope="module")

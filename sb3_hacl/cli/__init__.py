@@ -377,8 +377,15 @@ def _run(args: argparse.Namespace) -> int:
         args.vec_env = args.vec_env or "auto"
         args.checkpoint_freq = 50_000 if args.checkpoint_freq is None else args.checkpoint_freq
     if args.command == "bench":
-        from sb3_hacl.bench.commands import bench_command
-
+        try:
+            from sb3_hacl_bench.commands import bench_command
+        except ModuleNotFoundError as missing:
+            if (missing.name or "").split(".")[0] != "sb3_hacl_bench":
+                raise
+            raise SystemExit(
+                "sb3-hacl bench: the benchmark is not installed; it lives beside the library in the repository: "
+                "pip install -e '.[bench]' && pip install -e benchmarks"
+            ) from None
         return bench_command(args)
     if args.command == "train":
         from sb3_hacl.cli.train import train_command

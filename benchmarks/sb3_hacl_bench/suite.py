@@ -1,5 +1,5 @@
 """
-The generalisation suite's part of the report (:data:`~sb3_hacl.bench.tasks.SUITE_TASKS`): every
+The generalisation suite's part of the report (:data:`~sb3_hacl_bench.tasks.SUITE_TASKS`): every
 method at its own default on tasks nobody tuned for, per family and per instance, and the verdict
 against the targets HACL's ``auto`` has to meet.
 """
@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_hacl.bench.stats import METHOD_LABELS
-from sb3_hacl.bench.tasks import (
+from sb3_hacl_bench.stats import METHOD_LABELS
+from sb3_hacl_bench.tasks import (
     SUITE_BIG_BUDGET,
     SUITE_BUDGET,
     SUITE_CHAIN_STATES,
@@ -169,7 +169,7 @@ def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[l
     lines = [
         "## Generalisation suite: tasks nobody tuned for",
         "",
-        "Fixed on 2026-12-22 before any run of `auto` (`sb3_hacl.bench.tasks.SUITE_TASKS`), and never tuned on:",
+        "Fixed on 2026-12-22 before any run of `auto` (`sb3_hacl_bench.tasks.SUITE_TASKS`), and never tuned on:",
         f"generated mazes ({', '.join(f'{size}x{size}: seeds {list(seeds)}' for size, seeds in SUITE_MAZE_SEEDS.items())}),",
         f"rooms-and-doors mazes (4x4 rooms of 4x4 cells, `generate_rooms` seeds {list(SUITE_ROOMS_SEEDS)}), chains of",
         f"{', '.join(map(str, SUITE_CHAIN_STATES))} states, and the five MiniGrid tasks on layout seeds "

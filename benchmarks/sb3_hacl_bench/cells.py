@@ -17,14 +17,14 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl
-from sb3_hacl.bench.methods import BASELINE_METHODS, MethodRun, check_point, make_baseline_run, make_flat_run
-from sb3_hacl.bench.tasks import TASKS, task_supports
 from sb3_hacl.config import apply_ablation, get_preset
 from sb3_hacl.envs import adapter_for
 from sb3_hacl.evaluation import SolveChecks, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl_bench.methods import BASELINE_METHODS, MethodRun, check_point, make_baseline_run, make_flat_run
+from sb3_hacl_bench.tasks import TASKS, task_supports
 
 #: method -> what it runs; HACL methods use PPO as the executor, but those of :data:`CONTINUOUS_EXECUTORS`
 HACL_METHODS = (
@@ -73,7 +73,7 @@ def native_rule(method: str) -> str:
 @dataclass(frozen=True)
 class Cell:
     """
-    :param task: a key of :data:`~sb3_hacl.bench.tasks.TASKS`
+    :param task: a key of :data:`~sb3_hacl_bench.tasks.TASKS`
     :param method: a value of :data:`METHODS`
     :param seed: the run's seed
     :param budget: frames (environment steps, graph seeding included)
@@ -306,7 +306,7 @@ def make_run(cell: Cell, out: str, task_env: gym.Env) -> MethodRun:
 
 def _her_executor() -> dict[str, Any]:
     """``hacl-sac-her``'s executor: SAC's defaults with ``HerReplayBuffer`` over the subgoals (as ``sac-her``'s)."""
-    from sb3_hacl.bench.methods import BASELINE_DEFAULTS, her_replay_kwargs
+    from sb3_hacl_bench.methods import BASELINE_DEFAULTS, her_replay_kwargs
 
     return her_replay_kwargs(BASELINE_DEFAULTS["sac-her"]["n_sampled_goal"])
 

@@ -1,4 +1,4 @@
-"""``python -m sb3_hacl.bench ...`` is ``sb3-hacl bench ...``."""
+"""``python -m sb3_hacl_bench ...`` is ``sb3-hacl bench ...``."""
 
 import sys
 

@@ -1,13 +1,13 @@
 """
 The executor's success per target over a run, from the cumulative tallies of its curve points.
 
-A Montezuma run's curve (:class:`~sb3_hacl.bench.montezuma.KeyPointCurve`) records, at every
+A Montezuma run's curve (:class:`~sb3_hacl_bench.montezuma.KeyPointCurve`) records, at every
 point, HACL's per-target tallies ``[attempts, reached]`` since the start: HC-explore's attempts at
 each target and how many reached it. Their differences between points are the executor's success
 rate at each target in each window, which shows what a run learned, when a target joined the set,
 and what it unlearned (a high window rate that later falls).
 
-    python -m sb3_hacl.bench.montezuma study docs/results/montezuma/hacl/seed1.json --img study.png
+    python -m sb3_hacl_bench.montezuma study docs/results/montezuma/hacl/seed1.json --img study.png
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 The comparison part of the benchmark report: HACL against the exploration baselines under the
 stays-solved rule, on the headline tasks, the robustness layouts and the bigger mazes, with
 performance profiles and the scaling figure. The reproduction of the paper's Table 1 (the cells
-run under the first-optimal rule) stays in :mod:`sb3_hacl.bench.report`.
+run under the first-optimal rule) stays in :mod:`sb3_hacl_bench.report`.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from typing import Any, Optional
 import gymnasium as gym
 import numpy as np
 
-from sb3_hacl.bench.stats import METHOD_LABELS, interquartile_mean, iqm_interval, rliable_seeded
-from sb3_hacl.bench.suite import suite_section
-from sb3_hacl.bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
+from sb3_hacl_bench.stats import METHOD_LABELS, interquartile_mean, iqm_interval, rliable_seeded
+from sb3_hacl_bench.suite import suite_section
+from sb3_hacl_bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
 
 #: the comparison's methods, in the order of the tables
 COMPARED = (
@@ -198,7 +198,7 @@ def run_profile(frames: np.ndarray, grid: np.ndarray, seed: int = 0) -> tuple[np
     rliable's performance profile of one cell over runs (``library.score_distributions``): the
     fraction of runs solved within each frame count of ``grid``, and its 95% bootstrap band
     (``library.get_interval_estimates``, 2,000 resamples, seeded by
-    :func:`~sb3_hacl.bench.stats.rliable_seeded`; ``create_performance_profile`` takes no seed).
+    :func:`~sb3_hacl_bench.stats.rliable_seeded`; ``create_performance_profile`` takes no seed).
     rliable counts scores above a threshold, so the score is minus the frames to solve (never
     solved: -1e150, below every threshold).
     """
@@ -347,7 +347,7 @@ def comparison_section(
             "### A moved goal: a warm start against learning from scratch",
             "",
             "Maze15 with its goal moved to the far dead end of the top right (36 steps from the start, 59 from",
-            "the old goal; `sb3_hacl.bench.tasks.MOVED_GOAL`). `hacl-warm` starts from the agent that the same",
+            "the old goal; `sb3_hacl_bench.tasks.MOVED_GOAL`). `hacl-warm` starts from the agent that the same",
             "preset and seed trained for 400,000 frames on Maze15 itself (`HACL.transfer_from`: its graph,",
             "targets, conductors and executor; the reward forgotten); those frames are not counted. The",
             "others learn from scratch. See [reuse.md](reuse.md).",
@@ -400,7 +400,7 @@ MINIGRID_METHODS = ("hacl-explore", "hacl-plan", "hacl", "ppo-count", "ppo")
 
 def minigrid_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
     """Per (MiniGrid task, method): the comparison row, with the greedy lengths at the end against the fewest steps."""
-    from sb3_hacl.bench.tasks import MINIGRID_TASKS
+    from sb3_hacl_bench.tasks import MINIGRID_TASKS
 
     rows = []
     for task in MINIGRID_TASKS:
@@ -427,7 +427,7 @@ def minigrid_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[
 
 def pointmaze_rows(grouped: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
     """Per (PointMaze task, method): the comparison row, with the greedy success rates and path lengths."""
-    from sb3_hacl.bench.tasks import CONTINUOUS_METHODS, POINTMAZE_TASKS
+    from sb3_hacl_bench.tasks import CONTINUOUS_METHODS, POINTMAZE_TASKS
 
     rows = []
     for task in POINTMAZE_TASKS:

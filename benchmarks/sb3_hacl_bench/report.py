@@ -13,11 +13,11 @@ from typing import Any, Optional
 
 import numpy as np
 
-from sb3_hacl.bench.cells import METHODS, load_cell_result
-from sb3_hacl.bench.comparison import comparison_section, rule_of
-from sb3_hacl.bench.stats import METHOD_LABELS, censored_frames, interquartile_mean, iqm_interval
-from sb3_hacl.bench.tasks import TASKS
 from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl_bench.cells import METHODS, load_cell_result
+from sb3_hacl_bench.comparison import comparison_section, rule_of
+from sb3_hacl_bench.stats import METHOD_LABELS, censored_frames, interquartile_mean, iqm_interval
+from sb3_hacl_bench.tasks import TASKS
 
 #: the paper's Table 1 (frames to the optimal policy, mean of 5 runs), or its text where the table has no
 #: figure (Maze20 NoAbs: "fails in Maze20", Section 4.4.1); None: not reported
@@ -233,7 +233,7 @@ def write_report(
     Write the markdown page (and its plots) from the cells under ``out``; returns the page.
 
     :param throughput: result files of ``scripts/throughput.py`` to show (default: none)
-    :param montezuma: folder of the Montezuma benchmark (:mod:`sb3_hacl.bench.montezuma`), whose
+    :param montezuma: folder of the Montezuma benchmark (:mod:`sb3_hacl_bench.montezuma`), whose
         ``report.md`` and hand-written ``analysis.md`` become the page's last section, if it has a
         report (default: none)
     """

@@ -6,8 +6,8 @@ import argparse
 import os
 from typing import Any
 
-from sb3_hacl.bench.grid import make_cells, pending_cells, run_grid
-from sb3_hacl.bench.report import write_report
+from sb3_hacl_bench.grid import make_cells, pending_cells, run_grid
+from sb3_hacl_bench.report import write_report
 
 
 def bench_command(args: argparse.Namespace) -> int:

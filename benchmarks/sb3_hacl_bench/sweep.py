@@ -2,11 +2,11 @@
 The baselines' tuning sweeps: which setting of each baseline solves fastest, read from the cells
 that ``scripts/sweep_baselines.sh`` writes (one folder per setting, ``method@name=value``).
 
-    python -m sb3_hacl.bench.sweep docs/results/sweeps     # writes summary.md and summary.json there
+    python -m sb3_hacl_bench.sweep docs/results/sweeps     # writes summary.md and summary.json there
 
 A setting's score is the median over all its runs (every task, every tuning seed) of the frames
 to a solve that stayed solved, unsolved runs counting as never; the best setting of a method has
-the lowest score, then the most solved runs. Those settings are :data:`~sb3_hacl.bench.methods.BASELINE_DEFAULTS`.
+the lowest score, then the most solved runs. Those settings are :data:`~sb3_hacl_bench.methods.BASELINE_DEFAULTS`.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_hacl.bench.cells import load_cell_result
 from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl_bench.cells import load_cell_result
 
 
 def load_sweep(folder: str) -> dict[tuple[str, str], list[dict[str, Any]]]:

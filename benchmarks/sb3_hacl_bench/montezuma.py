@@ -3,9 +3,9 @@ The CPU benchmark of Montezuma's Revenge: HACL+PPO against plain PPO, PPO with a
 HACL's cells, PPO with RND and random play over a fixed budget, recording the four key points of
 the paper's Fig. 5 over training, as one JSON per run.
 
-    python -m sb3_hacl.bench.montezuma run --method hacl --seed 0 --frames 1000000 --out DIR
-    python -m sb3_hacl.bench.montezuma report DIR [DIR ...] --img docs/img
-    python -m sb3_hacl.bench.montezuma study DIR/hacl/seed0.json --img study.png
+    python -m sb3_hacl_bench.montezuma run --method hacl --seed 0 --frames 1000000 --out DIR
+    python -m sb3_hacl_bench.montezuma report DIR [DIR ...] --img docs/img
+    python -m sb3_hacl_bench.montezuma study DIR/hacl/seed0.json --img study.png
 
 Frames are agent steps (one ``env.step`` of ``ALE/MontezumaRevenge-v5``, i.e. 4 emulator frames);
 every one is counted, HACL's graph seeding and RND's warm-up included, and no method takes hidden
@@ -47,8 +47,6 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, unwrap_vec_wrapper
 
-from sb3_hacl.bench.cells import _versions, machine_description
-from sb3_hacl.bench.methods import baseline_params
 from sb3_hacl.config import get_preset
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.montezuma import (
@@ -66,6 +64,8 @@ from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.validation import check_float
 from sb3_hacl.wrappers.position import AgentPositionWrapper
+from sb3_hacl_bench.cells import _versions, machine_description
+from sb3_hacl_bench.methods import baseline_params
 
 ENV_ID = "ALE/MontezumaRevenge-v5"
 #: ``random``: uniform random actions on the same env, the reference for what play finds by chance
@@ -569,7 +569,7 @@ def run_montezuma(
         wall = progress["wall_seconds"]
     curve.curve.append(curve.point())
     command = (
-        f"python -m sb3_hacl.bench.montezuma run --method {method} --seed {seed} --frames {frames} "
+        f"python -m sb3_hacl_bench.montezuma run --method {method} --seed {seed} --frames {frames} "
         f"--n-envs {n_envs} --record-every {record_every}" + (f" --threads {threads}" if threads else "")
     )
     command += "".join(f" --param {name}={value}" for name, value in (params or {}).items())
@@ -778,7 +778,7 @@ def report_markdown(runs: Sequence[dict[str, Any]], image: str) -> str:
 
 
 def _study(path: str, image: Optional[str], min_attempts: int) -> int:
-    from sb3_hacl.bench.study import plot_study, study_markdown
+    from sb3_hacl_bench.study import plot_study, study_markdown
 
     if min_attempts < 1:
         raise SystemExit(f"--min-attempts must be at least 1, got {min_attempts}")
@@ -798,7 +798,7 @@ def _study(path: str, image: Optional[str], min_attempts: int) -> int:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     from sb3_hacl.cli import _param
 
-    parser = argparse.ArgumentParser(prog="python -m sb3_hacl.bench.montezuma", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m sb3_hacl_bench.montezuma", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
     run = commands.add_parser("run", help="one run (skipped if its JSON exists)")
     run.add_argument("--method", choices=METHODS, required=True)

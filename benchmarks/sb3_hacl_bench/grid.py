@@ -18,8 +18,8 @@ import os
 from collections.abc import Callable, Sequence
 from typing import Any, Optional
 
-from sb3_hacl.bench.cells import FLAT_METHODS, Cell, load_cell_result, nocl_source, run_cell
-from sb3_hacl.bench.tasks import task_supports
+from sb3_hacl_bench.cells import FLAT_METHODS, Cell, load_cell_result, nocl_source, run_cell
+from sb3_hacl_bench.tasks import task_supports
 
 # Ray's own spelling: the raylet that ray.init starts reads its workers' niceness from it
 RAY_NICENESS = "RAY_worker_niceness"
@@ -76,7 +76,7 @@ def run_grid(
 ) -> list[dict[str, Any]]:
     """
     Run the cells that have no result yet under ``out``; HACL-NoCL cells wait until the ``hacl``
-    cells of their task have finished (they take HACL*'s graph, see :func:`~sb3_hacl.bench.cells.nocl_source`).
+    cells of their task have finished (they take HACL*'s graph, see :func:`~sb3_hacl_bench.cells.nocl_source`).
 
     :param use_ray: ``None``: Ray if it is installed; ``True``: Ray (an error without it); ``False``: in-process
     :param address: an existing Ray cluster (``ray start --head`` prints it); ``None``: a local Ray
