@@ -254,3 +254,18 @@ def test_the_cli_with_no_preset_configures_a_users_env(tmp_path):
     assert summary["auto"]["chosen"]["delta"] == pytest.approx(math.sqrt(2))
     assert summary["auto"]["measurements"]["step_limit"] == 60
     assert summary["config"]["planning"] is True
+
+
+def test_an_unknown_env_id_is_one_line_that_names_the_module_id_form(tmp_path):
+    with pytest.raises(gym.error.NameNotFound, match=r"module:id form, e\.g\. 'my_package\.envs:MyEnv-v0'"):
+        HACL("NoSuchEnv-v0")
+    sb3_hacl = os.path.join(os.path.dirname(sys.executable), "sb3-hacl")
+    done = subprocess.run(
+        [sb3_hacl, "train", "--env", "NoSuchEnv-v0", "--out", str(tmp_path / "run")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode != 0 and len(lines) == 1, done.stderr
+    assert lines[0].startswith("sb3-hacl: Environment `NoSuchEnv` doesn't exist") and "module:id form" in lines[0]

@@ -353,7 +353,10 @@ _WHAT_WENT_WRONG = {
 def one_line(error: BaseException) -> str:
     """The error as one line: what it says, its kind where that helps, a hint for an unknown env id."""
     text = " ".join(str(error).split()) or type(error).__name__
-    if isinstance(error, gym_error()) and type(error).__name__ in ("NameNotFound", "NamespaceNotFound", "VersionNotFound"):
+    unknown_id = type(error).__name__ in ("NameNotFound", "NamespaceNotFound", "VersionNotFound")
+    if isinstance(error, gym_error()) and unknown_id:
+        if "module:id" in text:  # make_task_env's own pointer
+            return text
         return (
             f"{text} An env of your own package is named in gymnasium's module:id form, "
             "e.g. --env my_package.envs:MyEnv-v0, which imports my_package.envs first"

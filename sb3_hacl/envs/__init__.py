@@ -61,12 +61,20 @@ def make_task_env(env_id: str, **kwargs: Any) -> gym.Env:
     step limit it is given.
 
     :raises ValueError: for a ``max_episode_steps`` that is not an integer >= 1 (or ``None``)
+    :raises gymnasium.error.NameNotFound: (and gymnasium's other unknown-id errors) for an id no
+        package registered, with a pointer to gymnasium's ``module:id`` form
     """
     limit = kwargs.get("max_episode_steps")
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise ValueError(f"max_episode_steps must be an integer >= 1 (or null for none), got {limit!r}")
     register_family_ids(env_id)
-    return gym.make(env_id, **kwargs)
+    try:
+        return gym.make(env_id, **kwargs)
+    except (gym.error.NameNotFound, gym.error.NamespaceNotFound, gym.error.VersionNotFound) as unknown:
+        raise type(unknown)(
+            f"{unknown} An env of your own package is named in gymnasium's module:id form, e.g. "
+            "'my_package.envs:MyEnv-v0', which imports my_package.envs first"
+        ) from None
 
 
 def register_envs() -> None:
