@@ -321,6 +321,39 @@ def load_presets(folder: Any = None) -> tuple[dict[str, HACLConfig], dict[str, s
     return {name: presets[name] for name in raw}, tasks, source
 
 
+#: the file format of an executor defaults file (``sb3_hacl/presets/executors/<algo>.json``)
+EXECUTOR_FORMAT = "sb3-hacl/executor"
+
+
+def load_executor_defaults(folder: Any = None) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+    """
+    The executors' default hyperparameters, read from data: one JSON file per algorithm in
+    ``sb3_hacl/presets/executors/``, with ``"flat"`` (the small tasks' vector inputs) and, where
+    tuned for it, ``"image"`` (SB3's NatureCNN on frames).
+
+    :param folder: where the files are (default: the package's)
+    :returns: ``(flat defaults by algorithm, image defaults by algorithm)``
+    :raises ValueError: naming the file, for one that is not an executor defaults file
+    """
+    import importlib.resources
+    import json
+
+    folder = importlib.resources.files("sb3_hacl") / "presets" / "executors" if folder is None else folder
+    flat: dict[str, dict[str, Any]] = {}
+    image: dict[str, dict[str, Any]] = {}
+    for entry in sorted(folder.iterdir(), key=lambda item: item.name):
+        if not entry.name.endswith(".json"):
+            continue
+        data = json.loads(entry.read_text())
+        if not isinstance(data, dict) or data.get("format") != EXECUTOR_FORMAT or not isinstance(data.get("flat"), dict):
+            raise ValueError(f"executor defaults file {entry.name}: not a {EXECUTOR_FORMAT} file with a 'flat' object")
+        algo = entry.name[: -len(".json")]
+        flat[algo] = data["flat"]
+        if isinstance(data.get("image"), dict):
+            image[algo] = data["image"]
+    return flat, image
+
+
 #: Every preset by name, from ``sb3_hacl/presets/*.json``: Table B.4 as published (``*-paper``)
 #: and ours (docs/presets.md holds why each is what it is, and the tuning history)
 PRESETS, TASK_PRESETS, _PRESET_FILES = load_presets()

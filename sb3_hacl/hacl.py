@@ -34,7 +34,7 @@ from sb3_hacl.checkpoint import (
     restore_rng,
     write_checkpoint,
 )
-from sb3_hacl.config import HACLConfig, auto_overrides, resolve_config
+from sb3_hacl.config import HACLConfig, auto_overrides, load_executor_defaults, resolve_config
 from sb3_hacl.envs.adapter import adapter_for_id
 from sb3_hacl.envs.user_wrappers import (
     ResolvedWrapper,
@@ -95,70 +95,11 @@ def algorithm_class(name: str) -> type[BaseAlgorithm]:
         raise ValueError(f"algo {name!r}: the installed {module.replace('_', '-')} has no {class_name}; upgrade it") from None
 
 
-#: Executor hyperparameters for the paper's small tasks (one-hot cell plus subgoal input); anything
-#: passed as ``algo_kwargs`` overrides them. Chosen by short runs on Maze15 (docs/hierarchy.md).
-EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
-    "ppo": {
-        "n_steps": 128,
-        "batch_size": 256,
-        "n_epochs": 4,
-        "learning_rate": 1e-3,
-        "ent_coef": 0.01,
-        "policy_kwargs": {"net_arch": [64, 64]},
-    },
-    "a2c": {"n_steps": 8, "learning_rate": 1e-3, "ent_coef": 0.01, "policy_kwargs": {"net_arch": [64, 64]}},
-    "dqn": {
-        "learning_rate": 5e-4,
-        "buffer_size": 100_000,
-        "learning_starts": 5_000,
-        "batch_size": 128,
-        "train_freq": 4,
-        "target_update_interval": 2_000,
-        "exploration_fraction": 0.2,
-        "exploration_final_eps": 0.05,
-        "policy_kwargs": {"net_arch": [64, 64]},
-    },
-}
-#: Continuous control (PointMaze): cheaper frames than SB3's defaults (1 gradient step per env step,
-#: 256x256 networks, one env), which ran at 38 env steps/s here; 4 gradient steps per 4 vectorised
-#: steps with [64, 64] networks ran at 428 with 4 envs (docs/results/pointmaze/sac-speed.json).
-#: Chosen for speed; not yet tuned for learning.
-_CONTINUOUS: dict[str, Any] = {
-    "learning_starts": 1_000,
-    "batch_size": 128,
-    "train_freq": 4,
-    "gradient_steps": 4,
-    "policy_kwargs": {"net_arch": [64, 64]},
-}
-EXECUTOR_DEFAULTS.update({name: copy.deepcopy(_CONTINUOUS) for name in ("sac", "td3", "ddpg", "tqc")})
-EXECUTOR_DEFAULTS["crossq"] = {key: value for key, value in _CONTINUOUS.items() if key != "policy_kwargs"}
-
-
-#: Executor hyperparameters for image tasks (Montezuma's Revenge): rl-zoo3's tuned Atari values, with
-#: SB3's NatureCNN. The small tasks' learning rate (1e-3) suits a one-hot input, not a CNN; Table
-#: B.4's 5e-6 was for the paper's A3C, updated asynchronously by every worker (docs/montezuma.md).
-IMAGE_EXECUTOR_DEFAULTS: dict[str, dict[str, Any]] = {
-    "ppo": {
-        "n_steps": 128,
-        "batch_size": 256,
-        "n_epochs": 4,
-        "learning_rate": 2.5e-4,
-        "clip_range": 0.1,
-        "ent_coef": 0.01,
-        "vf_coef": 0.5,
-    },
-    "a2c": {"ent_coef": 0.01, "vf_coef": 0.25},
-    "dqn": {
-        "buffer_size": 100_000,
-        "learning_rate": 1e-4,
-        "batch_size": 32,
-        "learning_starts": 100_000,
-        "target_update_interval": 1_000,
-        "train_freq": 4,
-        "exploration_fraction": 0.1,
-        "exploration_final_eps": 0.01,
-    },
-}
+#: Executor hyperparameters by algorithm, from ``sb3_hacl/presets/executors/<algo>.json`` (why each
+#: is what it is: docs/presets.md): for the small tasks' flat inputs (``EXECUTOR_DEFAULTS``) and for
+#: image tasks with SB3's NatureCNN (``IMAGE_EXECUTOR_DEFAULTS``, Montezuma's Revenge). Anything
+#: passed as ``algo_kwargs`` overrides them; ``zoo_configs/`` holds the same values (tested).
+EXECUTOR_DEFAULTS, IMAGE_EXECUTOR_DEFAULTS = load_executor_defaults()
 
 
 class HACL:

@@ -209,6 +209,47 @@ def test_the_zoo_wrapper_records_its_yaml_arguments_in_the_spec():
     assert spec.kwargs == {"config": "maze15", "position_fn": None, "seed": None, "seed_episodes": 5}
 
 
+#: the entries whose executor settings are the package's: the paper's tasks and PointMaze (flat
+#: inputs, EXECUTOR_DEFAULTS) and Montezuma (frames, IMAGE_EXECUTOR_DEFAULTS)
+FLAT_ENTRIES = (
+    "HACL/StochasticChain-v0",
+    "HACL/Maze15-v0",
+    "HACL/Maze20-v0",
+    "HACL/PointMaze15-v0",
+    "HACL/PointMazeMedium-v0",
+)
+IMAGE_ENTRIES = ("ALE/MontezumaRevenge-v5",)
+#: an entry's keys that are not executor hyperparameters
+ZOO_KEYS = {"env_wrapper", "callback", "n_envs", "n_timesteps", "policy"}
+
+
+def _as_yaml_value(name, value):
+    """A default as the zoo file writes it: policy_kwargs is the Python expression rl-zoo3 evaluates."""
+    if name == "policy_kwargs":
+        return "dict(" + ", ".join(f"{key}={item!r}" for key, item in value.items()) + ")"
+    return value
+
+
+@pytest.mark.parametrize("algo", sorted(name[:-4] for name in os.listdir(CONFIGS) if name.endswith(".yml")))
+def test_the_zoo_files_hold_the_packages_executor_settings(algo):
+    """One source: sb3_hacl/presets/executors/<algo>.json; every zoo entry on those tasks agrees field by field."""
+    from sb3_hacl.hacl import EXECUTOR_DEFAULTS, IMAGE_EXECUTOR_DEFAULTS
+
+    if algo not in EXECUTOR_DEFAULTS:
+        pytest.skip(f"{algo}: the package has no defaults for it (sb3-hacl train takes the library's own)")
+    config = load_config(algo)
+    checked = 0
+    for entries, table in ((FLAT_ENTRIES, EXECUTOR_DEFAULTS), (IMAGE_ENTRIES, IMAGE_EXECUTOR_DEFAULTS)):
+        for env_id in entries:
+            if env_id not in config:
+                continue
+            expected = {name: _as_yaml_value(name, value) for name, value in table.get(algo, {}).items()}
+            given = {name: value for name, value in config[env_id].items() if name not in ZOO_KEYS}
+            assert given == expected, f"{algo}.yml {env_id} disagrees with sb3_hacl/presets/executors/{algo}.json"
+            checked += 1
+    assert checked
+
+
 CONTINUOUS_ALGOS = ("sac", "td3", "tqc")
 CONTINUOUS_ENTRIES = ("HACL/PointMaze15-v0", "HACL/PointMazeMedium-v0")
 

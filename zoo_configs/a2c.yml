@@ -82,7 +82,5 @@ ALE/MontezumaRevenge-v5:
   n_envs: 10
   n_timesteps: !!float 4e6
   policy: MultiInputPolicy
-  n_steps: 5
-  learning_rate: !!float 5e-6
   vf_coef: 0.25
   ent_coef: 0.01

@@ -94,7 +94,6 @@ ALE/MontezumaRevenge-v5:
   learning_starts: 100000
   batch_size: 32
   train_freq: 4
-  gradient_steps: 1
   target_update_interval: 1000
   exploration_fraction: 0.1
   exploration_final_eps: 0.01

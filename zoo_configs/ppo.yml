@@ -87,7 +87,7 @@ ALE/MontezumaRevenge-v5:
   n_steps: 128
   n_epochs: 4
   batch_size: 256
-  learning_rate: !!float 5e-6
+  learning_rate: !!float 2.5e-4  # the package's image default; Table B.4's 5e-6 was for its A3C (docs/montezuma.md)
   clip_range: 0.1
   vf_coef: 0.5
   ent_coef: 0.01

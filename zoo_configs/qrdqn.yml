@@ -4,7 +4,8 @@
 # reads them from the envs at training start. n_timesteps counts executor steps; the graph's
 # random-walk seeding (seed_episodes) comes on top. See docs/zoo.md.
 
-# The paper's tasks: the executor settings of `sb3-hacl train` (sb3_hacl.hacl.EXECUTOR_DEFAULTS).
+# The paper's tasks: the DQN file's executor settings. The package has no QR-DQN defaults, so
+# `sb3-hacl train --algo qrdqn` takes sb3-contrib's own unless --algo-kwargs says otherwise.
 HACL/StochasticChain-v0: &hacl-task
   env_wrapper:
     - sb3_hacl.zoo.HACLZooWrapper:
