@@ -41,6 +41,7 @@ def test_the_verdict_says_where_auto_loses():
     assert not judged["presets"]["maze15"]["met"] and judged["presets"]["maze15"]["ratio"] > 1.4
     text = "\n".join(lines)
     assert "**not met**" in text and "Not run yet" in text
+    assert f"{task}/ppo-rnd (0 seeds)" in text  # a method missing where others ran is said
     assert verdict([], [], {})["median_share"] is None
 
 

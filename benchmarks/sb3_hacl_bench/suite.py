@@ -19,6 +19,7 @@ from sb3_hacl_bench.tasks import (
     SUITE_MAZE_SEEDS,
     SUITE_MINIGRID_SEEDS,
     SUITE_ROOMS_SEEDS,
+    SUITE_SEEDS,
     SUITE_TASKS,
     TASKS,
     suite_methods,
@@ -150,6 +151,18 @@ def verdict(
     }
 
 
+def incomplete(instances: list[dict[str, Any]]) -> list[str]:
+    """``task/method`` of each suite method with fewer than the suite's seeds on an instance that has runs."""
+    runs = {(row["task"], row["method"]): row["runs"] for row in instances}
+    tasks = dict.fromkeys(row["task"] for row in instances)
+    return [
+        f"{task}/{method} ({runs.get((task, method), 0)} seeds)"
+        for task in tasks
+        for method in suite_methods(task)
+        if runs.get((task, method), 0) < len(SUITE_SEEDS)
+    ]
+
+
 def _k(value: float) -> str:
     if np.isinf(value):
         return "never"
@@ -208,6 +221,12 @@ def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[l
         )
     if missing:
         lines.append(f"- Not run yet: {', '.join(missing)}.")
+    short = incomplete(instances)
+    if short:
+        lines.append(
+            f"- Run on fewer than {len(SUITE_SEEDS)} seeds (or not at all) on instances that have runs, so the "
+            f"verdict above compares only what ran: {', '.join(short)}."
+        )
     lines += [
         "",
         "#### Per instance",
