@@ -24,6 +24,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import METRICS_KEY
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
+from sb3_hacl.rollout import continue_rollout_from
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
@@ -137,10 +138,7 @@ class HACLCallback(BaseCallback):
         if seeded or self.model.num_timesteps == 0:
             # The envs were reset before the target set existed: restart them so that the first
             # options have subgoals (and, after seeding, the task envs start fresh).
-            self.model._last_obs = self.training_env.reset()  # type: ignore[assignment]
-            self.model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
-            if self.model._vec_normalize_env is not None:
-                self.model._last_original_obs = self.model._vec_normalize_env.get_original_obs()
+            continue_rollout_from(self.model, self.training_env.reset(), np.ones(self.training_env.num_envs, dtype=bool))
 
     def _hand_learner_to_evaluation_envs(self) -> None:
         """

@@ -37,6 +37,7 @@ from stable_baselines3.common.preprocessing import is_image_space, is_image_spac
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from torch import nn
 
+from sb3_hacl.rollout import continue_rollout_from
 from sb3_hacl.validation import check_float, check_int
 
 
@@ -284,8 +285,7 @@ class RNDCallback(BaseCallback):
             batch.append(self._next_features(new_obs, dones, infos))
         self.obs_rms.update(np.concatenate(batch))
         self.warmup_frames = self.warmup_steps * env.num_envs
-        self.model._last_obs = new_obs  # type: ignore[assignment]
-        self.model._last_episode_starts = dones  # type: ignore[assignment]
+        continue_rollout_from(self.model, new_obs, dones)
 
     # --- per step: remember each transition's next observation ----------------------------------------------
     def _next_features(self, new_obs: Any, dones: np.ndarray, infos: list[dict[str, Any]]) -> np.ndarray:
