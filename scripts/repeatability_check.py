@@ -4,10 +4,12 @@ compare them with their committed summaries (docs/results/repeatability/): the f
 first optimal check and the whole curriculum history (every stage's targets, decisions, attempts,
 success rate and frames) must be identical.
 
-    .venv/bin/python scripts/repeatability_check.py            # Maze15 seed 0 (484,000) and chain seed 13 (96,394)
+    .venv/bin/python scripts/repeatability_check.py            # Maze15 seed 0, maze15-plan (38,500), and chain seed 13 (96,394)
     .venv/bin/python scripts/repeatability_check.py chain      # only the runs whose name has "chain"
 
-Exit status 0 if every run matches. About 3 minutes on 2 cores.
+Exit status 0 if every run matches. About a minute on 2 cores. The library versions the
+summaries were checked with are in docs/results/repeatability/environment.json: a run repeats
+bit for bit on one set of versions, and another set can send it down another path.
 """
 
 from __future__ import annotations
@@ -21,10 +23,11 @@ import tempfile
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 COMMITTED = os.path.join(ROOT, "docs", "results", "repeatability")
-#: name -> the train arguments of the committed run (docs/results.md, "Repeatable")
+#: name -> the train arguments of the committed run (docs/results.md, "Repeatable"); each names the
+#: preset its summary records, since with no --preset train now uses auto
 RUNS = {
-    "maze15-seed0": ["--env", "HACL/Maze15-v0", "--seed", "0"],
-    "chain-seed13": ["--env", "HACL/StochasticChain-v0", "--seed", "13", "--eval-episodes", "1000"],
+    "maze15-plan-seed0": ["--env", "HACL/Maze15-v0", "--preset", "maze15-plan", "--seed", "0"],
+    "chain-seed13": ["--env", "HACL/StochasticChain-v0", "--preset", "chain", "--seed", "13", "--eval-episodes", "1000"],
 }
 COMMON = ["--timesteps", "2000000", "--stop-on-solve", "--rule", "first-optimal", "--threads", "1"]
 
@@ -47,6 +50,8 @@ def check(name: str, args: list[str]) -> bool:
         subprocess.run(command, cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
         with open(os.path.join(out, "summary.json")) as handle:
             rerun = json.load(handle)
+    if rerun.get("preset") != committed.get("preset"):
+        raise SystemExit(f"{name}: rerun with preset {rerun.get('preset')!r}, committed with {committed.get('preset')!r}")
     keys = ("solved_at_frames", "seed_frames", "curriculum")
     different = [key for key in keys if not _same(committed[key], rerun[key])]
     verdict = "SAME" if not different else "DIFFERENT " + ", ".join(different)
