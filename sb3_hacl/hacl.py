@@ -102,6 +102,14 @@ def algorithm_class(name: str) -> type[BaseAlgorithm]:
 EXECUTOR_DEFAULTS, IMAGE_EXECUTOR_DEFAULTS = load_executor_defaults()
 
 
+def executor_defaults(algo: str, image: bool = False) -> dict[str, Any]:
+    """
+    A fresh deep copy of one algorithm's defaults (empty for one without), to pass to its
+    constructor: SB3 writes into ``policy_kwargs`` (SAC adds ``use_sde``), which must not reach the table.
+    """
+    return copy.deepcopy((IMAGE_EXECUTOR_DEFAULTS if image else EXECUTOR_DEFAULTS).get(algo, {}))
+
+
 class HACL:
     """
     Train HACL with any SB3 algorithm as the executor.

@@ -4,7 +4,7 @@ compare them with their committed summaries (docs/results/repeatability/): the f
 first optimal check and the whole curriculum history (every stage's targets, decisions, attempts,
 success rate and frames) must be identical.
 
-    .venv/bin/python scripts/repeatability_check.py            # Maze15 seed 0, maze15-plan (38,500), and chain seed 13 (96,394)
+    .venv/bin/python scripts/repeatability_check.py            # Maze15 seed 0, maze15-plan (38,500); chain seed 13 (96,394)
     .venv/bin/python scripts/repeatability_check.py chain      # only the runs whose name has "chain"
 
 Exit status 0 if every run matches. About a minute on 2 cores. The library versions the

@@ -241,3 +241,17 @@ def test_hacl_with_sac_relabels_its_subgoals_through_her_and_the_saved_agent_pla
     obs, _ = env.reset(seed=0)
     assert np.allclose(loaded.predict(obs, deterministic=True)[0], agent.policy().predict(obs, deterministic=True)[0])
     agent.close()
+
+
+def test_building_a_baseline_leaves_the_executor_defaults_as_their_file_says():
+    import copy
+
+    from sb3_hacl.config import load_executor_defaults
+    from sb3_hacl.hacl import EXECUTOR_DEFAULTS, executor_defaults
+    from sb3_hacl_bench.methods import make_flat_run
+
+    before = copy.deepcopy(EXECUTOR_DEFAULTS)
+    run = make_flat_run("sac", "HACL/PointMazeMedium-v0", n_envs=1, seed=0)  # SAC writes use_sde into policy_kwargs
+    assert "use_sde" in run.model.policy_kwargs
+    assert EXECUTOR_DEFAULTS == before == load_executor_defaults()[0]
+    assert executor_defaults("sac") is not EXECUTOR_DEFAULTS["sac"] and executor_defaults("qrdqn") == {}

@@ -41,7 +41,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from sb3_hacl.envs import StochasticChainEnv, adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult, sample_chain_policy
 from sb3_hacl.exploration import GoalPositionEnv, RNDCallback, make_count_bonus_env
-from sb3_hacl.hacl import EXECUTOR_DEFAULTS
+from sb3_hacl.hacl import executor_defaults
 from sb3_hacl.type_aliases import PolicyStep
 
 #: the baselines' settings; ``--param key=value`` overrides them (the sweeps do)
@@ -221,26 +221,26 @@ def make_flat_run(method: str, env_id: str, n_envs: int, seed: int, env_kwargs: 
     """A plain SB3 agent (``ppo``, ``a2c``, ``dqn``, ``sac``) with the executor's settings."""
     algo: Any = {"ppo": PPO, "a2c": A2C, "dqn": DQN, "sac": SAC}[method]
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs)
-    return MethodRun(algo(_policy_name(venv), venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS[method]))
+    return MethodRun(algo(_policy_name(venv), venv, seed=seed, verbose=0, **executor_defaults(method)))
 
 
 def _ppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
     venv = make_count_bonus_env(
         env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed, env_kwargs=env_kwargs or None
     )
-    return MethodRun(PPO("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["ppo"]))
+    return MethodRun(PPO("MlpPolicy", venv, seed=seed, verbose=0, **executor_defaults("ppo")))
 
 
 def _ppo_rnd(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
-    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["ppo"])
+    model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **executor_defaults("ppo"))
     return RNDRun(model, RNDCallback(settings["int_coef"], settings["ext_coef"], warmup_steps=settings["warmup_steps"]))
 
 
 def _dqn_her(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, wrapper_class=GoalPositionEnv, env_kwargs=env_kwargs or None)
     her = her_replay_kwargs(settings["n_sampled_goal"])
-    return HERRun(DQN("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **EXECUTOR_DEFAULTS["dqn"]))
+    return HERRun(DQN("MultiInputPolicy", venv, seed=seed, verbose=0, **her, **executor_defaults("dqn")))
 
 
 def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], env_kwargs: dict[str, Any]) -> MethodRun:
@@ -249,7 +249,7 @@ def _rppo_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], e
     venv = make_count_bonus_env(
         env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed, env_kwargs=env_kwargs or None
     )
-    kwargs = dict(EXECUTOR_DEFAULTS["ppo"])
+    kwargs = executor_defaults("ppo")
     # one small LSTM shared by actor and critic: one bit of memory is what the chain needs, and
     # the default pair of 256-unit LSTMs runs at a seventh of the speed here
     kwargs["policy_kwargs"] = {
@@ -266,7 +266,7 @@ def _off_policy_her(
 ) -> MethodRun:
     """SAC or TQC (``algo_class``) with ``HerReplayBuffer`` on the task's own goals."""
     venv = make_vec_env(env_id, n_envs=n_envs, seed=seed, env_kwargs=env_kwargs or None)
-    kwargs = dict(EXECUTOR_DEFAULTS[algo_class.__name__.lower()])
+    kwargs = executor_defaults(algo_class.__name__.lower())
     # HER samples only from finished episodes: the random start lasts until every env has ended one
     limit = venv.get_attr("spec")[0].max_episode_steps
     kwargs["learning_starts"] = max(kwargs["learning_starts"], n_envs * (limit or 0) + n_envs)
@@ -288,7 +288,7 @@ def _sac_count(env_id: str, n_envs: int, seed: int, settings: dict[str, Any], en
     venv = make_count_bonus_env(
         env_id, n_envs, settings["beta"], settings["cell_size"], seed=seed, env_kwargs=env_kwargs or None
     )
-    return MethodRun(SAC(_policy_name(venv), venv, seed=seed, verbose=0, **EXECUTOR_DEFAULTS["sac"]))
+    return MethodRun(SAC(_policy_name(venv), venv, seed=seed, verbose=0, **executor_defaults("sac")))
 
 
 _BUILDERS: dict[str, Callable[[str, int, int, dict[str, Any], dict[str, Any]], MethodRun]] = {

@@ -60,7 +60,7 @@ from sb3_hacl.envs.montezuma import (
     montezuma_position_with_key,
 )
 from sb3_hacl.exploration import RNDCallback, VecCountBonus
-from sb3_hacl.hacl import HACL, IMAGE_EXECUTOR_DEFAULTS
+from sb3_hacl.hacl import HACL, executor_defaults
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.validation import check_float
 from sb3_hacl.wrappers.position import AgentPositionWrapper
@@ -300,7 +300,7 @@ class MontezumaRun:
             return
         env = self._env()
         if folder is None:
-            self.model = PPO("CnnPolicy", env, seed=seed, verbose=0, **IMAGE_EXECUTOR_DEFAULTS["ppo"])
+            self.model = PPO("CnnPolicy", env, seed=seed, verbose=0, **executor_defaults("ppo", image=True))
         else:
             if isinstance(env, VecCountBonus):
                 with open(os.path.join(folder, "counts.json")) as stream:
@@ -562,7 +562,7 @@ def run_montezuma(
         curve = _random_play(seed, frames, record_every)
         done_frames, wall, progress = frames, time.time() - start, None
     else:
-        executor_kwargs = {**IMAGE_EXECUTOR_DEFAULTS["ppo"]}
+        executor_kwargs = executor_defaults("ppo", image=True)
         curve, done_frames, extra, progress = _train(
             method, seed, frames, out, n_envs, record_every, settings, checkpoint_every
         )
