@@ -391,7 +391,7 @@ def test_a_running_cell_logs_each_check_and_drops_the_log_with_its_result(tmp_pa
 
 def test_frame_cells_tell_no_interval_from_never_solved():
     """A cell of one run has no IQM interval ("-"); an unsolved bound is "never"."""
-    from sb3_hacl_bench.comparison import _k
+    from sb3_hacl_bench.stats import frames_text as _k
 
     assert _k(float("nan")) == "-" and _k(float("inf")) == "never" and _k(84_000.0) == "84k"
 

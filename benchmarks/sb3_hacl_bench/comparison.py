@@ -14,7 +14,7 @@ from typing import Any, Optional
 import gymnasium as gym
 import numpy as np
 
-from sb3_hacl_bench.stats import METHOD_LABELS, interquartile_mean, iqm_interval, rliable_seeded
+from sb3_hacl_bench.stats import METHOD_LABELS, frames_text, interquartile_mean, iqm_interval, rliable_seeded
 from sb3_hacl_bench.suite import suite_section
 from sb3_hacl_bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
 
@@ -119,17 +119,9 @@ def _row_tail(results: list[dict[str, Any]]) -> dict[str, Any]:
 def _frame_cells(row: dict[str, Any]) -> str:
     """A table's solved, median [IQR] and IQM [CI] cells of a row."""
     return (
-        f"{row['solved']}/{row['runs']} | {_k(row['median'])} [{_k(row['q1'])}, {_k(row['q3'])}] | "
-        f"{_k(row['iqm'])} [{_k(row['iqm_ci'][0])}, {_k(row['iqm_ci'][1])}]"
+        f"{row['solved']}/{row['runs']} | {frames_text(row['median'])} [{frames_text(row['q1'])}, {frames_text(row['q3'])}] | "
+        f"{frames_text(row['iqm'])} [{frames_text(row['iqm_ci'][0])}, {frames_text(row['iqm_ci'][1])}]"
     )
-
-
-def _k(value: float) -> str:
-    if np.isnan(value):  # no interval from fewer than two runs
-        return "-"
-    if np.isinf(value):
-        return "never"
-    return f"{value / 1e6:.2f}M" if value >= 1e6 else f"{value / 1e3:.0f}k"
 
 
 def comparison_table(rows: list[dict[str, Any]]) -> str:
@@ -182,7 +174,7 @@ def robustness_table(rows: list[dict[str, Any]]) -> str:
     for row in rows:
         lines.append(
             f"| {row['size']}x{row['size']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
-            f"{_k(row['median'])} | {row['budget'] / 1e6:g}M |"
+            f"{frames_text(row['median'])} | {row['budget'] / 1e6:g}M |"
         )
     seeds = "; ".join(f"{size}x{size}: {seeds[0]}-{seeds[-1]}" for size, seeds in ROBUSTNESS_SEEDS.items())
     return "\n".join(lines) + f"\n\nLayouts: `generate_maze(size, seed)` with the seeds {seeds} (one run each, seed 0)."
@@ -302,7 +294,7 @@ def scale_table(rows: list[dict[str, Any]]) -> str:
     for row in sorted(rows, key=lambda r: (r["path"], COMPARED.index(r["method"]))):
         lines.append(
             f"| {row['task']} | {row['path']} | {METHOD_LABELS[row['method']]} | {row['solved']}/{row['runs']} | "
-            f"{_k(row['median'])} | {row['budget'] / 1e6:g}M |"
+            f"{frames_text(row['median'])} | {row['budget'] / 1e6:g}M |"
         )
     return "\n".join(lines)
 

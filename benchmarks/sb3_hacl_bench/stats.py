@@ -99,3 +99,12 @@ def iqm_interval(values: np.ndarray, seed: int = 0, resamples: int = 2000) -> tu
     low, high = (float(bound) for bound in intervals["cell"][:, 0])
     cap = _NEVER / (2 * len(values))  # an IQM with any never-solved run in it
     return (np.inf if low > cap else low, np.inf if high > cap else high)
+
+
+def frames_text(value: float) -> str:
+    """Frames as the report's tables write them: ``62k``, ``1.25M``, ``never`` (unsolved), ``-`` (no value)."""
+    if np.isnan(value):  # no interval from fewer than two runs
+        return "-"
+    if np.isinf(value):
+        return "never"
+    return f"{value / 1e6:.2f}M" if value >= 1e6 else f"{value / 1e3:.0f}k"

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_hacl_bench.stats import METHOD_LABELS
+from sb3_hacl_bench.stats import METHOD_LABELS, censored_frames, frames_text
 from sb3_hacl_bench.tasks import (
     SUITE_BIG_BUDGET,
     SUITE_BUDGET,
@@ -35,10 +35,6 @@ PRESET_RATIO = 1.25
 MEDIAN_SHARE = 0.75
 
 
-def _frames(results: list[dict[str, Any]]) -> np.ndarray:
-    return np.array([np.inf if r.get("frames_to_solve") is None else float(r["frames_to_solve"]) for r in results])
-
-
 def instance_rows(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
     """Per (suite task, method) with runs: solved runs, the median and IQR of frames to solve (unsolved: never)."""
     rows = []
@@ -47,7 +43,7 @@ def instance_rows(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[di
             results = cells.get((task, method))
             if not results:
                 continue
-            frames = _frames(results)
+            frames = censored_frames(results)
             rows.append(
                 {
                     "section": "suite-instance",
@@ -75,7 +71,7 @@ def family_rows(instances: list[dict[str, Any]], cells: dict[tuple[str, str], li
     for family in FAMILIES:
         for method in dict.fromkeys(m for (f, m) in pooled if f == family):
             group = pooled[(family, method)]
-            frames = np.concatenate([_frames(cells[(row["task"], method)]) for row in group])
+            frames = np.concatenate([censored_frames(cells[(row["task"], method)]) for row in group])
             rows.append(
                 {
                     "section": "suite-family",
@@ -133,10 +129,10 @@ def verdict(
     for task in ("maze15", "maze20"):
         auto, tuned = cells.get((task, AUTO)), cells.get((task, PRESET_METHOD))
         if auto and tuned:
-            ratio = float(np.median(_frames(auto)) / np.median(_frames(tuned)))
+            ratio = float(np.median(censored_frames(auto)) / np.median(censored_frames(tuned)))
             presets[task] = {
-                "auto_median": float(np.median(_frames(auto))),
-                "preset_median": float(np.median(_frames(tuned))),
+                "auto_median": float(np.median(censored_frames(auto))),
+                "preset_median": float(np.median(censored_frames(tuned))),
                 "ratio": ratio,
                 "met": ratio <= PRESET_RATIO,
             }
@@ -161,12 +157,6 @@ def incomplete(instances: list[dict[str, Any]]) -> list[str]:
         for method in suite_methods(task)
         if runs.get((task, method), 0) < len(SUITE_SEEDS)
     ]
-
-
-def _k(value: float) -> str:
-    if np.isinf(value):
-        return "never"
-    return f"{value / 1e6:.2f}M" if value >= 1e6 else f"{value / 1e3:.0f}k"
 
 
 def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[list[str], list[dict[str, Any]]]:
@@ -197,7 +187,7 @@ def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[l
     for row in families:
         lines.append(
             f"| {row['family']} | {METHOD_LABELS.get(row['method'], row['method'])} | {len(row['instances'])} | "
-            f"{row['solved']}/{row['runs']} | {_k(row['median'])} |"
+            f"{row['solved']}/{row['runs']} | {frames_text(row['median'])} |"
         )
     lines += ["", "### Verdict", ""]
     for family, result in judged["fractions"].items():
@@ -216,8 +206,8 @@ def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[l
     for task, result in judged["presets"].items():
         word = "met" if result["met"] else "**not met**"
         lines.append(
-            f"- {task}: `auto`'s median {_k(result['auto_median'])} against the tuned `{task}-plan` preset's "
-            f"{_k(result['preset_median'])}, {result['ratio']:.2f}x (target: at most {PRESET_RATIO}x): {word}."
+            f"- {task}: `auto`'s median {frames_text(result['auto_median'])} against the tuned `{task}-plan` preset's "
+            f"{frames_text(result['preset_median'])}, {result['ratio']:.2f}x (target: at most {PRESET_RATIO}x): {word}."
         )
     if missing:
         lines.append(f"- Not run yet: {', '.join(missing)}.")
@@ -237,7 +227,8 @@ def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[l
     for row in instances:
         lines.append(
             f"| {row['task']} | {METHOD_LABELS.get(row['method'], row['method'])} | {row['seeds']} | "
-            f"{row['solved']}/{row['runs']} | {_k(row['median'])} [{_k(row['q1'])}, {_k(row['q3'])}] | "
+            f"{row['solved']}/{row['runs']} | {frames_text(row['median'])} "
+            f"[{frames_text(row['q1'])}, {frames_text(row['q3'])}] | "
             f"{row['budget'] / 1e6:g}M |"
         )
     lines.append("")
