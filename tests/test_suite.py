@@ -58,3 +58,56 @@ def test_auto_chooses_the_grid_delta_on_every_suite_task():
         config = choose_config(measure_env(gym.make(spec.env_id, **spec.env_kwargs))[0]).config
         expected = 0.0 if spec.suite == "chain" else math.sqrt(2)
         assert config.delta == expected and config.option_steps == 40, name
+
+
+def test_the_long_horizon_cell_is_fixed_apart_from_its_tuning_layouts():
+    """Issue 40's cell: 5 + 5 unseen generated layouts, two chains, two corridors of 150+ steps."""
+    import numpy as np
+
+    from sb3_hacl.envs.maze_layout import parse_layout
+    from sb3_hacl_bench.tasks import LONG_TASKS, LONG_TUNING_TASKS
+
+    families = {}
+    for name in LONG_TASKS:
+        families.setdefault(TASKS[name].horizon, []).append(name)
+    assert {family: len(names) for family, names in families.items()} == {"maze30": 5, "maze40": 5, "chain": 2, "corridor": 2}
+    assert sorted(TASKS[name].env_kwargs["n_states"] for name in families["chain"]) == [40, 60]
+    assert "gen-chain40" in families["chain"]  # shared with the generalisation suite
+    assert suite_budget("long-maze40-s9000") == 5_000_000 and suite_budget("long-maze30-s8000") == 2_000_000
+    layouts = {}
+    for name in (*LONG_TASKS, *LONG_TUNING_TASKS):
+        kwargs = TASKS[name].env_kwargs
+        if "layout" in kwargs:
+            layouts[name] = kwargs["layout"]
+            layout = parse_layout(kwargs["layout"])
+            assert kwargs["max_episode_steps"] > 3 * layout.shortest_path_length(), name
+    # the cell's layouts are none of the tuning ones nor of any other benchmark task
+    others = {spec.env_kwargs.get("layout") for name, spec in TASKS.items() if name not in layouts}
+    assert len(set(layouts.values())) == len(layouts) and not others & set(layouts.values())
+    for name in families["corridor"]:
+        layout = parse_layout(layouts[name])
+        free = ~layout.walls
+        assert layout.shortest_path_length() >= 150 and free.sum() == layout.shortest_path_length() + 1, name
+        around = sum(np.roll(free, shift, axis) for shift in (1, -1) for axis in (0, 1))
+        assert (around[free] <= 2).all(), name  # one corridor, no branch
+
+
+def test_the_corridor_generators_give_one_corridor_at_every_side():
+    import numpy as np
+
+    from sb3_hacl.envs.maze_layout import generate_spiral, generate_zigzag
+
+    for side in range(5, 32):
+        for generate in (generate_spiral, generate_zigzag):
+            layout = generate(side)
+            free = ~layout.walls
+            around = sum(np.roll(free, shift, axis) for shift in (1, -1) for axis in (0, 1))
+            assert (around[free] <= 2).all() and free.sum() == layout.shortest_path_length() + 1, (generate, side)
+    assert generate_spiral(21).shortest_path_length() == 198  # the issue's spiral: a 198-step path
+    for generate in (generate_spiral, generate_zigzag):
+        try:
+            generate(4)
+        except ValueError as error:
+            assert "size must be >= 5" in str(error)
+        else:
+            raise AssertionError(f"{generate.__name__}(4) did not refuse")

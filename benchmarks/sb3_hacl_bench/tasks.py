@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any, Optional
 
-from sb3_hacl.envs.maze_layout import generate_maze, generate_rooms
+from sb3_hacl.envs.maze_layout import generate_maze, generate_rooms, generate_spiral, generate_zigzag
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,9 @@ class BenchTask:
     :param env_kwargs: keyword arguments of ``gym.make`` (a generated layout)
     :param robustness: one of the robustness layouts
     :param source: the task whose trained agent ``hacl-warm`` starts from (the same maze, another goal)
-    :param suite: the generalisation-suite family the task belongs to (:data:`SUITE`), if any
+    :param suite: the generalisation-suite family the task belongs to (:data:`SUITE_TASKS`), if any
+    :param horizon: the long-horizon cell's family the task belongs to (:data:`LONG_TASKS`), or
+        ``"tuning"`` for the layouts that cell's changes are tuned on (:data:`LONG_TUNING_TASKS`)
     """
 
     env_id: str
@@ -38,6 +40,7 @@ class BenchTask:
     robustness: bool = False
     source: Optional[str] = None
     suite: Optional[str] = None
+    horizon: Optional[str] = None
 
 
 #: maze side -> generator seeds of its robustness layouts
@@ -117,6 +120,20 @@ SUITE_METHODS = ("hacl-auto", "ppo-count", "ppo-rnd")
 SUITE_CHAIN_METHODS = (*SUITE_METHODS, "rppo-count")
 SUITE_SEEDS = (0, 1, 2)
 
+#: The long-horizon cell (issue 40), fixed on 2026-12-22 before any run on it and never tuned on:
+#: 5 generated layouts at 30 x 30 (generator seeds 8000+) and at 40 x 40 (9000+), seeds used nowhere
+#: before; chains of 40 (the suite's own) and 60 states; one spiral and one zigzag corridor of 25 x 25
+#: (286-step paths). Changes for long horizons are tuned on :data:`LONG_TUNING_TASKS` only.
+LONG_MAZE_SEEDS: dict[int, tuple[int, ...]] = {30: tuple(range(8000, 8005)), 40: tuple(range(9000, 9005))}
+LONG_CHAIN_STATES = (40, 60)
+LONG_CORRIDOR_SIDE = 25
+#: the registered step limits of the shipped mazes of these sides, and the corridors' (about 5x the path)
+LONG_STEP_LIMITS = {30: 2000, 40: 4000, "corridor": 1500}
+#: the tuning layouts of the long-horizon work: generator seeds 100-103 at 30 x 30 (the tuning seeds'
+#: range), the 21 x 21 spiral of the issue (198 steps) and a 21 x 21 zigzag
+LONG_TUNING_MAZE_SEEDS = (100, 101, 102, 103)
+LONG_TUNING_CORRIDOR_SIDE = 21
+
 
 @cache
 def rooms_layout(seed: int) -> str:
@@ -139,7 +156,10 @@ def _suite_tasks() -> dict[str, BenchTask]:
         tasks[f"gen-rooms-s{seed}"] = BenchTask("HACL/Maze20-v0", "maze20", None, "maze", kwargs, suite="rooms")
     for n_states in SUITE_CHAIN_STATES:
         kwargs = {"n_states": n_states}
-        tasks[f"gen-chain{n_states}"] = BenchTask("HACL/StochasticChain-v0", "chain", None, "chain", kwargs, suite="chain")
+        horizon = "chain" if n_states in LONG_CHAIN_STATES else None  # the long-horizon cell shares it
+        tasks[f"gen-chain{n_states}"] = BenchTask(
+            "HACL/StochasticChain-v0", "chain", None, "chain", kwargs, suite="chain", horizon=horizon
+        )
     for name, env_id in (
         ("fourrooms", "HACL/MiniGrid-FourRooms-v0"),
         ("multiroom4", "HACL/MiniGrid-MultiRoom-N4-S5-v1"),
@@ -155,9 +175,35 @@ def _suite_tasks() -> dict[str, BenchTask]:
 
 
 def suite_budget(task: str) -> int:
-    """A suite task's frame budget."""
+    """A suite task's frame budget (the long-horizon cell's too)."""
     spec = TASKS[task]
-    return SUITE_BIG_BUDGET if spec.suite == "maze30" else SUITE_BUDGET
+    return SUITE_BIG_BUDGET if spec.suite == "maze30" or spec.horizon == "maze40" else SUITE_BUDGET
+
+
+def _long_tasks() -> dict[str, BenchTask]:
+    tasks: dict[str, BenchTask] = {}
+    for size, seeds in LONG_MAZE_SEEDS.items():
+        for seed in seeds:
+            kwargs = {"layout": robustness_layout(size, seed), "max_episode_steps": LONG_STEP_LIMITS[size]}
+            tasks[f"long-maze{size}-s{seed}"] = BenchTask(
+                f"HACL/Maze{size}-v0", f"maze{size}", None, "maze", kwargs, horizon=f"maze{size}"
+            )
+    for n_states in LONG_CHAIN_STATES:
+        if f"gen-chain{n_states}" not in TASKS:
+            tasks[f"long-chain{n_states}"] = BenchTask(
+                "HACL/StochasticChain-v0", "chain", None, "chain", {"n_states": n_states}, horizon="chain"
+            )
+    for name, side, horizon in (
+        *((kind, LONG_CORRIDOR_SIDE, "corridor") for kind in ("spiral", "zigzag")),
+        *((f"tune-{kind}", LONG_TUNING_CORRIDOR_SIDE, "tuning") for kind in ("spiral", "zigzag")),
+    ):
+        generator = generate_spiral if name.endswith("spiral") else generate_zigzag
+        kwargs = {"layout": generator(side).to_ascii(), "max_episode_steps": LONG_STEP_LIMITS["corridor"]}
+        tasks[f"{name}{side}"] = BenchTask("HACL/Maze20-v0", "maze20", None, "maze", kwargs, horizon=horizon)
+    for seed in LONG_TUNING_MAZE_SEEDS:
+        kwargs = {"layout": robustness_layout(30, seed), "max_episode_steps": LONG_STEP_LIMITS[30]}
+        tasks[f"tune-maze30-s{seed}"] = BenchTask("HACL/Maze30-v0", "maze30", None, "maze", kwargs, horizon="tuning")
+    return tasks
 
 
 def suite_methods(task: str) -> tuple[str, ...]:
@@ -166,8 +212,12 @@ def suite_methods(task: str) -> tuple[str, ...]:
 
 
 TASKS.update(_suite_tasks())
+TASKS.update(_long_tasks())
 #: the suite's tasks, in the order they are run (cheapest families first)
 SUITE_TASKS = tuple(name for name, spec in TASKS.items() if spec.suite is not None)
+#: the long-horizon cell's tasks and its tuning layouts
+LONG_TASKS = tuple(name for name, spec in TASKS.items() if spec.horizon not in (None, "tuning"))
+LONG_TUNING_TASKS = tuple(name for name, spec in TASKS.items() if spec.horizon == "tuning")
 MINIGRID_TASKS = ("fourrooms", "multiroom4", "multiroom6", "doorkey8", "keycorridor")
 POINTMAZE_TASKS = ("pointmaze15", "pointmaze-medium")
 HEADLINE_TASKS = ("chain", "maze15", "maze20")

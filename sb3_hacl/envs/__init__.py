@@ -34,7 +34,15 @@ from sb3_hacl.envs.adapter import (
 )
 from sb3_hacl.envs.chain import StochasticChainEnv
 from sb3_hacl.envs.maze import GridMazeEnv
-from sb3_hacl.envs.maze_layout import MazeLayout, generate_maze, load_shipped_layout, parse_layout
+from sb3_hacl.envs.maze_layout import (
+    MazeLayout,
+    generate_maze,
+    generate_rooms,
+    generate_spiral,
+    generate_zigzag,
+    load_shipped_layout,
+    parse_layout,
+)
 from sb3_hacl.envs.optimality import (
     OptimalityResult,
     chain_canonical_policy_return,
@@ -106,6 +114,9 @@ __all__ = [
     "chain_optimal_return",
     "chain_optimal_return_infinite_horizon",
     "generate_maze",
+    "generate_rooms",
+    "generate_spiral",
+    "generate_zigzag",
     "get_adapter",
     "is_optimal_chain_policy",
     "is_optimal_maze_policy",

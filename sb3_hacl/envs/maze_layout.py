@@ -218,6 +218,70 @@ def generate_rooms(rooms: int, room_size: int, seed: int) -> MazeLayout:
     return MazeLayout(walls, start, goal)  # type: ignore[arg-type]
 
 
+def generate_spiral(size: int) -> MazeLayout:
+    """
+    One corridor winding inwards: from the top-left cell clockwise around the grid, one wall cell
+    between its turns, to the goal at its inner end. No branch: the only way is the whole path.
+
+    :param size: grid side including the outer wall (>= 5)
+    """
+    return _single_corridor(size, size, _spiral_cells(size))
+
+
+def generate_zigzag(size: int) -> MazeLayout:
+    """
+    One corridor in rows (a serpentine): the odd rows are corridors, joined alternately at the
+    right and the left end; the start is the top-left cell, the goal the end of the last row.
+
+    :param size: grid side including the outer wall (>= 5; an even side leaves one row of wall
+        above the outer wall)
+    """
+    if size < 5:
+        raise ValueError(f"size must be >= 5, got {size}")
+    cells: list[tuple[int, int]] = []
+    rows = list(range(1, size - 1, 2))
+    for index, row in enumerate(rows):
+        columns = range(1, size - 1) if index % 2 == 0 else range(size - 2, 0, -1)
+        cells.extend((row, column) for column in columns)
+        if index + 1 < len(rows):  # the joint down to the next row, at this row's end
+            cells.append((row + 1, size - 2 if index % 2 == 0 else 1))
+    return _single_corridor(size, size, cells)
+
+
+def _spiral_cells(size: int) -> list[tuple[int, int]]:
+    if size < 5:
+        raise ValueError(f"size must be >= 5, got {size}")
+    carved = np.zeros((size, size), dtype=bool)
+
+    def open_ahead(cell: tuple[int, int], direction: tuple[int, int]) -> bool:
+        r, c = cell[0] + direction[0], cell[1] + direction[1]
+        if not (1 <= r < size - 1 and 1 <= c < size - 1) or carved[r, c]:
+            return False
+        # a wall cell between the new cell and every part of the corridor but the cell it comes from
+        around = ((r + dr, c + dc) for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)))
+        return not any(carved[other] for other in around if other != cell)
+
+    directions = [(0, 1), (1, 0), (0, -1), (-1, 0)]  # clockwise from "right"
+    cell, heading = (1, 1), 0
+    carved[cell] = True
+    cells = [cell]
+    while True:
+        if not open_ahead(cell, directions[heading]):
+            heading = (heading + 1) % 4
+            if not open_ahead(cell, directions[heading]):
+                return cells
+        cell = (cell[0] + directions[heading][0], cell[1] + directions[heading][1])
+        carved[cell] = True
+        cells.append(cell)
+
+
+def _single_corridor(height: int, width: int, cells: list[tuple[int, int]]) -> MazeLayout:
+    walls = np.ones((height, width), dtype=bool)
+    for cell in cells:
+        walls[cell] = False
+    return MazeLayout(walls, cells[0], cells[-1])
+
+
 def find_shipped_seed(name: str, max_seed: int = 10_000) -> tuple[int, MazeLayout]:
     """The first seed whose generated maze satisfies the path bounds of ``SHIPPED[name]``."""
     size, low, high = SHIPPED[name]
