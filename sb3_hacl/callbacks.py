@@ -264,7 +264,7 @@ class HACLCallback(BaseCallback):
         if self._shared:
             return
         if force or self._dirty:
-            self.training_env.env_method("hacl_sync", self.learner.snapshot())
+            self.training_env.env_method("hacl_sync", self.learner.live_state_dict())
             self._dirty = False
             self._steps_since_sync = 0
 

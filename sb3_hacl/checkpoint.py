@@ -139,9 +139,8 @@ def checkpoint_policy(
     except ValueError as error:
         raise ValueError(f"{path}: agent.zip: {error}") from None
     if "option_stats" in meta:  # checkpoints written before the policy file held the learner's statistics
-        policy.learner.load_statistics_state(
-            {"option_stats": meta["option_stats"], "capacity_warned": meta["capacity_warned"]}
-        )
+        statistics = {"option_stats": meta["option_stats"], "capacity_warned": meta["capacity_warned"]}
+        policy.learner.load_state_dict({**policy.learner.state_dict(), "statistics": statistics})
     return policy
 
 
@@ -191,7 +190,7 @@ def read_checkpoint(
     return meta, checkpoint_policy(meta, members, path, None, trust, custom_classes), members
 
 
-def capture_rng(env: VecEnv) -> dict[str, Any]:
+def rng_state(env: VecEnv) -> dict[str, Any]:
     """The states of the random generators a run draws from: Python's, numpy's, torch's and each env's."""
     return {
         "python": _encode(random.getstate()),
@@ -201,9 +200,9 @@ def capture_rng(env: VecEnv) -> dict[str, Any]:
     }
 
 
-def restore_rng(state: dict[str, Any], env: VecEnv) -> None:
+def load_rng_state(state: dict[str, Any], env: VecEnv) -> None:
     """
-    Put back the generator states :func:`capture_rng` took (the first ``env.num_envs`` envs').
+    Put back the generator states :func:`rng_state` took (the first ``env.num_envs`` envs').
     Every state is decoded and checked before any generator is set.
 
     :raises ValueError: saying which generator's state is invalid
@@ -227,15 +226,15 @@ def restore_rng(state: dict[str, Any], env: VecEnv) -> None:
     np.random.set_state(decoded["numpy"])
     torch.set_rng_state(decoded["torch"])
     for index, env_state in enumerate(envs[: env.num_envs]):
-        env.env_method("hacl_set_rng_state", env_state, indices=[index])
+        env.env_method("hacl_load_rng_state", env_state, indices=[index])
 
 
-def capture_global_rng() -> dict[str, Any]:
+def global_rng_state() -> dict[str, Any]:
     """Python's, numpy's and torch's global generator states (restored when a resume fails)."""
     return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
 
 
-def restore_global_rng(state: dict[str, Any]) -> None:
+def load_global_rng_state(state: dict[str, Any]) -> None:
     random.setstate(state["python"])
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])

@@ -128,7 +128,7 @@ class TabularConductor:
         self.updates += 1
 
     # --- snapshots for other processes -------------------------------------------------------------
-    def live_state(self, n_live: int) -> dict[str, Any]:
+    def live_state_dict(self, n_live: int) -> dict[str, Any]:
         """The part of the tables the first ``n_live`` slots use (for pushing to worker envs)."""
         rows = np.r_[0:n_live, self.start]
         targets = min(n_live, self.n_target_contexts)
@@ -138,7 +138,7 @@ class TabularConductor:
             "values": self.values[:targets][:, rows].astype(np.float32),
         }
 
-    def load_live_state(self, state: dict[str, Any]) -> None:
+    def load_live_state_dict(self, state: dict[str, Any]) -> None:
         n_live = int(state["n_live"])
         rows = np.r_[0:n_live, self.start]
         targets = state["logits"].shape[0]

@@ -54,6 +54,8 @@ class StateGraph:
         self._cache_n = -1
         self._version = 0  # changes whenever a macro-state or an edge is added
         self._hops: dict[int, tuple[int, np.ndarray]] = {}
+        #: changes when :meth:`load_state_dict` replaces the content (a macro-state never moves otherwise)
+        self.generation = 0
 
     # --- read access ---------------------------------------------------------------------------
     @property
@@ -282,7 +284,24 @@ class StateGraph:
 
     @classmethod
     def from_state_dict(cls, state: dict[str, Any]) -> StateGraph:
-        """Rebuild a graph from :meth:`state_dict`; validates everything."""
+        """A graph rebuilt from :meth:`state_dict` (its delta, clip length and capacity included); validates everything."""
+        return cls._validated(state)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """
+        Replace this graph's content by :meth:`state_dict`'s (delta, clip length and capacity
+        included); everything is checked before anything is set, and :attr:`generation` moves on
+        (what caches macro-state positions by graph must look at it).
+
+        :raises ValueError: naming what in ``state`` is invalid
+        """
+        loaded = self._validated(state)
+        generation, version = self.generation + 1, self._version + 1
+        self.__dict__.update(loaded.__dict__)
+        self.generation, self._version = generation, version
+
+    @classmethod
+    def _validated(cls, state: dict[str, Any]) -> StateGraph:
         fmt = str(state.get("format", ""))
         if fmt != cls.FORMAT:
             raise ValueError(f"not an sb3-hacl state graph (format {fmt!r}, expected {cls.FORMAT!r})")

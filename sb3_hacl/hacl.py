@@ -24,14 +24,14 @@ from sb3_hacl.auto import AutoChoice, auto_configure
 from sb3_hacl.callbacks import HACLCallback
 from sb3_hacl.checkpoint import (
     HACLCheckpointCallback,
-    capture_global_rng,
-    capture_rng,
     checkpoint_policy,
+    global_rng_state,
     jsonable_init_args,
+    load_global_rng_state,
     load_replay_buffer,
+    load_rng_state,
     open_checkpoint,
-    restore_global_rng,
-    restore_rng,
+    rng_state,
     write_checkpoint,
 )
 from sb3_hacl.config import HACLConfig, auto_overrides, load_executor_defaults, resolve_config
@@ -387,7 +387,7 @@ class HACL:
             "init_args": jsonable_init_args(self.init_args),
             "config": self.config.to_dict(),
             "callback": self.callback.state_dict(),
-            "rng": capture_rng(self.env),
+            "rng": rng_state(self.env),
             "explore_bonus": self.env.state_dict() if isinstance(self.env, VecCountBonus) else None,
             "auto": self.auto_record,
             "extra": extra or {},
@@ -431,7 +431,7 @@ class HACL:
             raise ValueError(
                 f"{path}: checkpoint.json's auto must be an object (what auto chose) or null, got {type(auto).__name__}"
             )
-        saved_rng = capture_global_rng()
+        saved_rng = global_rng_state()
         agent: Optional[HACL] = None
         try:
             agent = cls(args.pop("env"), config=config, **args)
@@ -440,7 +440,7 @@ class HACL:
         except BaseException:
             if agent is not None:
                 agent.close()
-            restore_global_rng(saved_rng)
+            load_global_rng_state(saved_rng)
             raise
         return agent, dict(meta.get("extra") or {})
 
@@ -477,7 +477,7 @@ class HACL:
         self.callback = HACLCallback(learner=self.learner, seed=self.seed, verbose=self.verbose)
         try:
             self.callback.load_state_dict(meta.get("callback") or {"returns": meta.get("returns", [])})
-            restore_rng(meta["rng"], self.env)
+            load_rng_state(meta["rng"], self.env)
             if isinstance(self.env, VecCountBonus):
                 self.env.load_state_dict(meta["explore_bonus"])
         except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError) as error:

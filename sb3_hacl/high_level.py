@@ -252,35 +252,35 @@ class HighLevel:
         return float(np.mean(reached)), float(np.mean(steps))
 
     # --- snapshots ----------------------------------------------------------------------------------------
-    def snapshot(self) -> dict[str, Any]:
+    def live_state_dict(self) -> dict[str, Any]:
         """What a worker env needs to act: graph, targets, and the live part of the conductors."""
         n_live = self.n_live
         return {
             "graph": self.graph.state_dict(),
             "targets": list(self.targets.targets),
-            "conductors": {role: c.live_state(n_live) for role, c in self.conductors.items()},
-            "reward": self.reward_state(),
+            "conductors": {role: c.live_state_dict(n_live) for role, c in self.conductors.items()},
+            "reward": self._reward_state_dict(),
             "arrivals": self.arrivals[:n_live].tolist(),
         }
 
-    def load_snapshot(self, snapshot: dict[str, Any]) -> None:
+    def load_live_state_dict(self, snapshot: dict[str, Any]) -> None:
         """Replace this replica's state by the owner's snapshot."""
         self.graph = StateGraph.from_state_dict(snapshot["graph"])
         self.targets.targets = list(snapshot["targets"])
         for role, state in snapshot["conductors"].items():
-            self.conductors[role].load_live_state(state)
-        self.load_reward_state(snapshot.get("reward"))
+            self.conductors[role].load_live_state_dict(state)
+        self._load_reward_state_dict(snapshot.get("reward"))
         arrivals = snapshot.get("arrivals", [])
         self.arrivals[:] = 0
         self.arrivals[: len(arrivals)] = arrivals
 
-    def reward_state(self) -> dict[str, Any]:
+    def _reward_state_dict(self) -> dict[str, Any]:
         """The best reward seen and where, as JSON-able values."""
         position = None if self.best_reward_position is None else [float(v) for v in self.best_reward_position]
         return {"value": self.best_reward, "position": position}
 
-    def load_reward_state(self, state: Optional[dict[str, Any]]) -> None:
-        """Restore :meth:`reward_state` (``None``: files written before it existed, no reward known)."""
+    def _load_reward_state_dict(self, state: Optional[dict[str, Any]]) -> None:
+        """Restore :meth:`_reward_state_dict` (``None``: files written before it existed, no reward known)."""
         if state is None or state.get("position") is None:
             self.best_reward, self.best_reward_position = 0.0, None
             return
@@ -302,15 +302,15 @@ class HighLevel:
                     digest.update(np.ascontiguousarray(table, dtype=float).tobytes())
         return digest.hexdigest()[:16]
 
-    def statistics_state(self) -> dict[str, Any]:
+    def _statistics_state_dict(self) -> dict[str, Any]:
         """The running statistics (the last options' outcomes, the capacity warning), as JSON values."""
         return {
             "option_stats": [[bool(reached), int(steps)] for reached, steps in self._option_stats],
             "capacity_warned": bool(self._capacity_warned),
         }
 
-    def load_statistics_state(self, state: Optional[dict[str, Any]]) -> None:
-        """Restore :meth:`statistics_state` (``None``: files written before it existed; nothing is known)."""
+    def _load_statistics_state_dict(self, state: Optional[dict[str, Any]]) -> None:
+        """Restore :meth:`_statistics_state_dict` (``None``: files written before it existed; nothing is known)."""
         if state is None:
             return
         self._option_stats.clear()
@@ -320,37 +320,51 @@ class HighLevel:
     def state_dict(self) -> dict[str, Any]:
         """Everything, for saving (graph and tables in full)."""
         return {
-            "statistics": self.statistics_state(),
+            "statistics": self._statistics_state_dict(),
             "config": self.config.to_dict(),
             "graph": self.graph.state_dict(),
             "targets": self.targets.state_dict(),
             "conductors": {role: c.state_dict() for role, c in self.conductors.items()},
             "seed_frames": self.seed_frames,
-            "reward": self.reward_state(),
+            "reward": self._reward_state_dict(),
             "arrivals": self.arrivals.tolist(),
         }
 
-    @classmethod
-    def from_state_dict(cls, state: dict[str, Any]) -> HighLevel:
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """
+        Restore :meth:`state_dict` into this learner: its config, graph, target set, conductors and
+        statistics; everything is checked before use.
+
+        :raises ValueError: naming the part of ``state`` that is invalid or does not fit
+        """
         config = HACLConfig.from_dict(state["config"])
-        learner = cls(config.replace(fixed_targets=None, fixed_graph=None), StateGraph.from_state_dict(state["graph"]))
-        learner.config = config
-        learner.fixed_targets = config.fixed_targets is not None
-        learner.targets.load_state_dict(state["targets"])
-        targets = learner.targets.targets
-        n_macros = learner.graph.n_macros
+        if config.max_targets != self.config.max_targets:
+            raise ValueError(f"saved max_targets={config.max_targets} differs from this learner's {self.config.max_targets}")
+        self.config = config
+        self.fixed_targets = config.fixed_targets is not None
+        self.graph = StateGraph.from_state_dict(state["graph"])
+        self.targets.load_state_dict(state["targets"])
+        targets = self.targets.targets
+        n_macros = self.graph.n_macros
         if len(targets) > config.max_targets or len(set(targets)) != len(targets):
             raise ValueError(f"saved targets {targets} must be at most max_targets={config.max_targets} distinct macro-states")
         if any(not 0 <= target < n_macros for target in targets):
             raise ValueError(f"saved targets {targets} name macro-states the {n_macros}-macro graph does not have")
         for role, conductor_state in state["conductors"].items():
-            learner.conductors[role].load_state_dict(conductor_state)
-        learner.seed_frames = int(state["seed_frames"])
-        learner.load_reward_state(state.get("reward"))
-        learner.load_statistics_state(state.get("statistics"))
+            self.conductors[role].load_state_dict(conductor_state)
+        self.seed_frames = int(state["seed_frames"])
+        self._load_reward_state_dict(state.get("reward"))
+        self._load_statistics_state_dict(state.get("statistics"))
         arrivals = state.get("arrivals")
         if arrivals is not None:
             if len(arrivals) != config.max_targets or min(arrivals, default=0) < 0:
                 raise ValueError(f"saved arrivals must be {config.max_targets} counts >= 0, got {len(arrivals)} values")
-            learner.arrivals = np.asarray(arrivals, dtype=np.int64)
+            self.arrivals = np.asarray(arrivals, dtype=np.int64)
+
+    @classmethod
+    def from_state_dict(cls, state: dict[str, Any]) -> HighLevel:
+        """A learner built from the config in ``state``, then :meth:`load_state_dict`."""
+        config = HACLConfig.from_dict(state["config"])
+        learner = cls(config.replace(fixed_targets=None, fixed_graph=None))
+        learner.load_state_dict(state)
         return learner

@@ -294,3 +294,21 @@ def test_wrong_format_or_version_is_rejected(tmp_path):
 def test_missing_file_raises_file_not_found(tmp_path):
     with pytest.raises(FileNotFoundError):
         StateGraph.load(tmp_path / "nope.npz")
+
+
+def test_load_state_dict_replaces_a_graph_in_place_and_moves_its_generation():
+    source = StateGraph(1.0, max_macros=50)
+    source.update(np.array([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]]))
+    target = StateGraph(2.0, max_macros=10)
+    target.update(np.array([[5.0, 5.0], [7.0, 5.0]]))
+    before = target.generation
+    target.load_state_dict(source.state_dict())
+    assert target.generation == before + 1
+    assert target.delta == 1.0 and target.max_macros == 50 and target.n_macros == 3
+    np.testing.assert_array_equal(target.positions, source.positions)
+    assert target.edges().tolist() == source.edges().tolist()
+    assert target.nearest_index(np.array([4.1, 0.0])) == 2  # no stale cache of the old content
+    broken = {**source.state_dict(), "edges": np.array([[0, 9]])}
+    with pytest.raises(ValueError, match="missing macro-states"):
+        target.load_state_dict(broken)
+    assert target.n_macros == 3  # nothing was set

@@ -322,3 +322,19 @@ def test_with_a_goal_a_long_greedy_option_samples_the_executor_instead():
     policy.unstick_steps = None
     action, _ = policy.predict(at_start, state, goal=goal)
     assert int(action) == 0
+
+
+def test_a_learner_loads_another_ones_state_in_place_and_refuses_another_shape():
+    from sb3_hacl.config import HACLConfig
+    from sb3_hacl.high_level import HighLevel as Learner
+
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], target_sampling="count")
+    learner.targets.initialize(learner.graph)
+    learner.best_reward, learner.best_reward_position = 2.0, (5.0, 0.0)
+    other = Learner(learner.config)
+    other.load_state_dict(learner.state_dict())
+    assert other.fingerprint() == learner.fingerprint() and other.best_reward_position == (5.0, 0.0)
+    assert other.state_dict()["statistics"] == learner.state_dict()["statistics"]
+    narrow = Learner(HACLConfig(max_targets=learner.config.max_targets + 1))
+    with pytest.raises(ValueError, match="max_targets"):
+        narrow.load_state_dict(learner.state_dict())

@@ -115,10 +115,10 @@ def test_each_owner_saves_and_restores_its_own_state(tmp_path):
     """The learner's statistics travel in the policy file, the callback's in the checkpoint; both come back whole."""
     agent = small_run()
     agent.learn(agent.seed_graph() + 1800)  # past the 500-step limit in each of the 3 envs
-    statistics = agent.learner.statistics_state()
+    statistics = agent.learner.state_dict()["statistics"]
     assert statistics["option_stats"]  # options ended, so there is something to lose
     agent.save(str(tmp_path / "agent.zip"))
-    assert HierarchicalPolicy.load(str(tmp_path / "agent.zip")).learner.statistics_state() == statistics
+    assert HierarchicalPolicy.load(str(tmp_path / "agent.zip")).learner.state_dict()["statistics"] == statistics
     callback_state = agent.callback.state_dict()
     assert callback_state["returns"]  # real episodes ended
     callback_state["metrics"] = [{"farthest": 3.0}]  # as a task family's wrapper would report
@@ -126,7 +126,7 @@ def test_each_owner_saves_and_restores_its_own_state(tmp_path):
     agent.save_checkpoint(tmp_path / "c.zip")
     resumed, extra = HACL.load_checkpoint(tmp_path / "c.zip")
     assert extra == {} and resumed.callback.state_dict() == callback_state
-    assert resumed.learner.statistics_state() == statistics
+    assert resumed.learner.state_dict()["statistics"] == statistics
     assert resumed.learner.option_statistics() == agent.learner.option_statistics()
     agent.close()
     resumed.close()

@@ -154,6 +154,7 @@ class GoalEncoder:
         self.scale = scale
         self._goal_graph: Optional[StateGraph] = None
         self._goal_macro = -1
+        self._goal_generation = -1
         self._goal: list[float] = []
 
     def spaces(self) -> tuple[spaces.Box, spaces.Box]:
@@ -220,10 +221,11 @@ class GoalEncoder:
 
     def _goal_position(self, learner: HighLevel, macro: int) -> list[float]:
         # The subgoal changes once per option, the agent every step: remember the last goal's
-        # position. A macro-state never moves, so (graph object, macro index) identifies it.
+        # position. A macro-state never moves but by a graph's load_state_dict, so (graph object, its
+        # generation, macro index) identifies it.
         graph = learner.graph
-        if graph is not self._goal_graph or macro != self._goal_macro:
-            self._goal_graph, self._goal_macro = graph, macro
+        if graph is not self._goal_graph or macro != self._goal_macro or graph.generation != self._goal_generation:
+            self._goal_graph, self._goal_macro, self._goal_generation = graph, macro, graph.generation
             self._goal = graph.position_of(macro).tolist()
         return self._goal
 

@@ -261,7 +261,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         if self.owns_learner:
             self.learner = HighLevel(self.config)
             self.owns_learner = False
-        self.learner.load_snapshot(snapshot)
+        self.learner.load_live_state_dict(snapshot)
 
     def hacl_set_role(self, role: str) -> None:
         if role not in ROLES:
@@ -283,7 +283,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         """The subgoal sampler's state and the task env's ``np_random`` state (for checkpoints)."""
         return {"subgoals": self._rng.bit_generator.state, "task": self.unwrapped.np_random.bit_generator.state}
 
-    def hacl_set_rng_state(self, state: dict[str, Any]) -> None:
+    def hacl_load_rng_state(self, state: dict[str, Any]) -> None:
         self._rng.bit_generator.state = state["subgoals"]
         self.unwrapped.np_random.bit_generator.state = state["task"]
 
