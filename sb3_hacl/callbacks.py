@@ -6,6 +6,9 @@ Every step it applies the envs' reports (``info["hacl_trajectory"]`` chunks to t
 view of the learner current: in-process envs share the callback's learner object; envs in
 other processes get snapshots (``env_method("hacl_sync", ...)``) whenever it changed, at most
 every ``sync_interval`` steps.
+
+Also :class:`EveryNTimestepsOnGrid`, SB3's ``EveryNTimesteps`` on fixed multiples, the trigger of
+the solve checks, the checkpoints and the benchmark's curves.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from collections import deque
 from typing import Any, Optional, Union
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EventCallback
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EventCallback, EveryNTimesteps
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
@@ -28,6 +31,34 @@ from sb3_hacl.rollout import continue_rollout_from
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
+
+
+class EveryNTimestepsOnGrid(EveryNTimesteps):
+    """
+    SB3's :class:`~stable_baselines3.common.callbacks.EveryNTimesteps` on a fixed grid: the event
+    fires at the first step at or past each multiple of ``n_steps`` (``model.num_timesteps``, over
+    all envs). SB3's counts each period from the step that fired, so it drifts by the overshoot
+    when the number of envs does not divide ``n_steps``; on the grid, checks stay comparable
+    across runs with different ``n_envs`` and a resumed run keeps its schedule. Subclass it and
+    override ``_on_event``, or pass the ``callback`` to trigger, as with SB3's.
+
+    :param n_steps: timesteps between two events (>= 1)
+    :param callback: the callback to trigger (``None``: a subclass's ``_on_event``)
+    """
+
+    def __init__(self, n_steps: int, callback: Optional[BaseCallback] = None) -> None:
+        super().__init__(check_int("n_steps", n_steps, minimum=1), callback)  # type: ignore[arg-type]
+
+    @property
+    def next_trigger(self) -> int:
+        """The timestep at or after which the next event fires."""
+        return self.last_time_trigger + self.n_steps
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self.last_time_trigger >= self.n_steps:
+            self.last_time_trigger = self.num_timesteps - self.num_timesteps % self.n_steps
+            return self._on_event()
+        return True
 
 
 class HACLCallback(BaseCallback):

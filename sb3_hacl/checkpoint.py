@@ -36,7 +36,7 @@ from typing import Any, Optional
 
 import numpy as np
 import torch
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import EveryNTimesteps
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_hacl._version import package_version
@@ -247,10 +247,11 @@ def save_checkpoint(
     agent.save_checkpoint(path, include_replay_buffer=include_replay_buffer, extra=extra)
 
 
-class HACLCheckpointCallback(BaseCallback):
+class HACLCheckpointCallback(EveryNTimesteps):
     """
     Checkpoint a :class:`~sb3_hacl.hacl.HACL` run every ``checkpoint_freq`` executor steps and at
-    training end (see :meth:`HACL.save_checkpoint <sb3_hacl.hacl.HACL.save_checkpoint>`).
+    training end (see :meth:`HACL.save_checkpoint <sb3_hacl.hacl.HACL.save_checkpoint>`): SB3's
+    ``EveryNTimesteps``, counting from the start of this ``learn`` (a resumed run's too).
 
     :param agent: the run
     :param path: the checkpoint file, rewritten each time
@@ -267,21 +268,19 @@ class HACLCheckpointCallback(BaseCallback):
         include_replay_buffer: bool = False,
         extra: Optional[Any] = None,
     ) -> None:
-        super().__init__()
+        super().__init__(check_int("checkpoint_freq", checkpoint_freq, minimum=1), None)  # type: ignore[arg-type]
         self.agent = agent
         self.path = path
-        self.checkpoint_freq = check_int("checkpoint_freq", checkpoint_freq, minimum=1)
+        self.checkpoint_freq = checkpoint_freq
         self.include_replay_buffer = include_replay_buffer
         self.extra = extra
-        self._last = 0
         self.saved = 0
 
     def _on_training_start(self) -> None:
-        self._last = self.num_timesteps
+        self.last_time_trigger = self.num_timesteps
 
-    def _on_step(self) -> bool:
-        if self.num_timesteps - self._last >= self.checkpoint_freq:
-            self._save()
+    def _on_event(self) -> bool:
+        self._save()
         return True
 
     def _on_training_end(self) -> None:
@@ -290,7 +289,7 @@ class HACLCheckpointCallback(BaseCallback):
     def _save(self) -> None:
         extra = self.extra() if callable(self.extra) else self.extra
         self.agent.save_checkpoint(self.path, self.include_replay_buffer, extra)
-        self._last = self.num_timesteps
+        self.last_time_trigger = self.num_timesteps
         self.saved += 1
 
 

@@ -10,9 +10,9 @@ from typing import Any, Optional, Union
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 
+from sb3_hacl.callbacks import EveryNTimestepsOnGrid
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult
@@ -140,10 +140,11 @@ def evaluate_goal(
     }
 
 
-class SolveChecks(BaseCallback):
+class SolveChecks(EveryNTimestepsOnGrid):
     """
-    Every ``check_freq`` timesteps (``model.num_timesteps``, over all envs): is the greedy policy
-    exactly optimal? The one solved check of the CLI and the benchmark.
+    Every ``check_freq`` timesteps (``model.num_timesteps``, over all envs, at the first step at or
+    past each multiple): is the greedy policy exactly optimal? The one solved check of the CLI and
+    the benchmark.
 
     With ``stays_solved`` (the default), a run is solved at frames ``F`` only if it is optimal at a
     check at ``F`` *and* at the first check after a further ``max(confirm_frames,
@@ -172,9 +173,9 @@ class SolveChecks(BaseCallback):
         confirm_fraction: float = 0.5,
         stop_on_solve: bool = True,
     ) -> None:
-        super().__init__()
+        super().__init__(check_int("check_freq", check_freq, minimum=1))
         self.check, self.frames_of = check, frames_of
-        self.check_freq = check_int("check_freq", check_freq, minimum=1)
+        self.check_freq = check_freq
         self.stays_solved, self.stop_on_solve = bool(stays_solved), bool(stop_on_solve)
         self.confirm_frames = check_int("confirm_frames", confirm_frames, minimum=0)
         self.confirm_fraction = check_float("confirm_fraction", confirm_fraction, minimum=0.0)
@@ -185,7 +186,6 @@ class SolveChecks(BaseCallback):
         self.solved_at: Optional[int] = None
         self.confirmed_at: Optional[int] = None
         self.lost: list[int] = []
-        self._next = check_freq
 
     @property
     def pending(self) -> bool:
@@ -197,11 +197,7 @@ class SolveChecks(BaseCallback):
         """``(frames, optimal)`` of every check so far."""
         return [(int(point["frames"]), bool(point.get("solved", point["optimal"]))) for point in self.curve]
 
-    def _on_step(self) -> bool:
-        if self.num_timesteps < self._next:
-            return True
-        while self._next <= self.num_timesteps:
-            self._next += self.check_freq
+    def _on_event(self) -> bool:
         point = self.check()
         if point is None:
             return True
@@ -232,7 +228,7 @@ class SolveChecks(BaseCallback):
     def state_dict(self) -> dict[str, Any]:
         """What a checkpoint keeps of the checks (JSON-able)."""
         fields = ("curve", "first_optimal", "candidate", "confirm_at", "solved_at", "confirmed_at", "lost")
-        return {"next": self._next, **{name: getattr(self, name) for name in fields}}
+        return {"next": self.next_trigger, **{name: getattr(self, name) for name in fields}}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore :meth:`state_dict` (or the older ``{"solved_at", "checks"}`` of CLI checkpoints)."""
@@ -246,7 +242,7 @@ class SolveChecks(BaseCallback):
         self.curve = [dict(point) for point in state.get("curve", [])]
         self.lost = [int(frames) for frames in state.get("lost", [])]
         if "next" in state:
-            self._next = int(state["next"])
+            self.last_time_trigger = int(state["next"]) - self.n_steps
 
 
 class SolvedCallback(SolveChecks):

@@ -413,3 +413,35 @@ def test_the_statistics_come_from_rliable_and_agree_with_a_direct_count():
     profile, band = run_profile(frames, grid)
     assert profile.tolist() == [(frames <= x).mean() for x in grid]  # solved at or before each count
     assert band.shape == (2, len(grid)) and np.all(band[0] <= profile + 1e-12) and np.all(profile <= band[1] + 1e-12)
+
+
+def test_the_checks_fire_on_a_fixed_grid_where_sb3s_every_n_timesteps_drifts():
+    """Six envs and a period of 500: the checks stay at the first step past 500, 1000, 1500..."""
+    from stable_baselines3.common.callbacks import EveryNTimesteps
+
+    from sb3_hacl.callbacks import EveryNTimestepsOnGrid
+
+    fired: dict[str, list[int]] = {"grid": [], "sb3": []}
+
+    class _Record(EveryNTimestepsOnGrid):
+        def _on_event(self):
+            fired["grid"].append(self.num_timesteps)
+            return True
+
+    class _RecordSB3(EveryNTimesteps):
+        def _on_event(self):
+            fired["sb3"].append(self.num_timesteps)
+            return True
+
+    clock = _Clock()
+    grid, sb3 = _Record(500), _RecordSB3(500, None)
+    grid.model = sb3.model = clock
+    for step in range(1, 501):
+        clock.num_timesteps = 6 * step
+        grid.on_step()
+        sb3.on_step()
+    assert fired["grid"][:4] == [504, 1002, 1500, 2004] and len(fired["grid"]) == 3000 // 500
+    assert fired["sb3"][:3] == [504, 1008, 1512] and len(fired["sb3"]) < len(fired["grid"])
+    assert grid.next_trigger == 3500
+    with pytest.raises(ValueError, match="n_steps"):
+        EveryNTimestepsOnGrid(0)

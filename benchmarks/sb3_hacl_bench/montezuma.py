@@ -47,6 +47,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, unwrap_vec_wrapper
 
+from sb3_hacl.callbacks import EveryNTimestepsOnGrid
 from sb3_hacl.config import get_preset
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.montezuma import (
@@ -115,7 +116,7 @@ def method_params(method: str, params: Optional[dict[str, Any]] = None) -> dict[
     return baseline_params(method, dict(params or {}), BASELINE_DEFAULTS)
 
 
-class KeyPointCurve(BaseCallback):
+class KeyPointCurve(EveryNTimestepsOnGrid):
     """
     Every ``record_every`` agent steps, the key-point success rates over the last
     :data:`WINDOW` games, the games so far, rooms visited and (for HACL) the graph's size, the
@@ -129,7 +130,7 @@ class KeyPointCurve(BaseCallback):
     """
 
     def __init__(self, frames_of: Callable[[], int], record_every: int, learner: Any = None) -> None:
-        super().__init__()
+        super().__init__(record_every)
         self.frames_of, self.record_every, self.learner = frames_of, record_every, learner
         self.games: deque[dict[str, Any]] = deque(maxlen=WINDOW)
         self.n_games = 0
@@ -137,13 +138,13 @@ class KeyPointCurve(BaseCallback):
         self.most_rooms = 0
         self.best_score = 0.0
         self.curve: list[dict[str, Any]] = []
-        self._next = record_every
 
     def _on_step(self) -> bool:
         self.observe(self.locals["infos"])
-        if self.num_timesteps >= self._next:
-            self._next += self.record_every
-            self.curve.append(self.point())
+        return super()._on_step()
+
+    def _on_event(self) -> bool:
+        self.curve.append(self.point())
         return True
 
     def observe(self, infos: Sequence[dict[str, Any]]) -> None:
@@ -172,7 +173,7 @@ class KeyPointCurve(BaseCallback):
             "most_rooms": self.most_rooms,
             "best_score": self.best_score,
             "curve": self.curve,
-            "next": self._next,
+            "next": self.next_trigger,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -180,7 +181,7 @@ class KeyPointCurve(BaseCallback):
         self.games = deque(state["games"], maxlen=WINDOW)
         self.n_games, self.first = int(state["n_games"]), dict(state["first"])
         self.most_rooms, self.best_score = int(state["most_rooms"]), float(state["best_score"])
-        self.curve, self._next = list(state["curve"]), int(state["next"])
+        self.curve, self.last_time_trigger = list(state["curve"]), int(state["next"]) - self.n_steps
 
     def point(self) -> dict[str, Any]:
         games = list(self.games)
