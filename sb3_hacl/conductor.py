@@ -127,18 +127,33 @@ class TabularConductor:
             self.values[t, m] += self.learning_rate * advantage
         self.updates += 1
 
-    # --- snapshots for other processes -------------------------------------------------------------
-    def live_state_dict(self, n_live: int) -> dict[str, Any]:
-        """The part of the tables the first ``n_live`` slots use (for pushing to worker envs)."""
+    # --- the live block: snapshots for other processes, and what a file stores -----------------------
+    def live_block(self, n_live: int) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Copies of the part of the tables the first ``n_live`` slots use: the logits
+        ``(min(n_live, T_ctx), n_live + 1, n_live)`` and the values ``(min(n_live, T_ctx), n_live + 1)``,
+        whose last row is the START context. Every decision so far had at most ``n_live`` live
+        slots (the target set only grows), so nothing outside it ever left its initial zero.
+        """
         rows = np.r_[0:n_live, self.start]
         targets = min(n_live, self.n_target_contexts)
-        return {
-            "n_live": n_live,
-            "logits": self.logits[:targets][:, rows, :n_live].astype(np.float32),
-            "values": self.values[:targets][:, rows].astype(np.float32),
-        }
+        return self.logits[:targets][:, rows, :n_live], self.values[:targets][:, rows]
+
+    def block_is_whole(self, n_live: int) -> bool:
+        """Whether every non-zero entry of the tables lies in :meth:`live_block` (what a file may then store alone)."""
+        logits, values = self.live_block(n_live)
+        return bool(
+            np.count_nonzero(logits) == np.count_nonzero(self.logits)
+            and np.count_nonzero(values) == np.count_nonzero(self.values)
+        )
+
+    def live_state_dict(self, n_live: int) -> dict[str, Any]:
+        """The live block in float32 (for pushing to worker envs)."""
+        logits, values = self.live_block(n_live)
+        return {"n_live": n_live, "logits": logits.astype(np.float32), "values": values.astype(np.float32)}
 
     def load_live_state_dict(self, state: dict[str, Any]) -> None:
+        """Write a live block (:meth:`live_state_dict`, or a file's float64 one) into the tables."""
         n_live = int(state["n_live"])
         rows = np.r_[0:n_live, self.start]
         targets = state["logits"].shape[0]
@@ -166,6 +181,28 @@ class TabularConductor:
         self.updates = check_int("conductor updates", state.get("updates", 0), minimum=0)
         rms = state.get("advantage_rms", 1.0)
         self.advantage_rms = check_float("conductor advantage_rms", rms, minimum=0.0)
+
+
+def expand_live_block(
+    logits: np.ndarray, values: np.ndarray, n_live: int, n_target_contexts: int, max_targets: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Whole tables from a :meth:`TabularConductor.live_block` (zeros elsewhere, as they were).
+
+    :raises ValueError: if the block's shapes are not those of ``n_live`` live slots
+    """
+    targets = min(n_live, n_target_contexts)
+    if logits.shape != (targets, n_live + 1, n_live) or values.shape != (targets, n_live + 1):
+        raise ValueError(
+            f"a live block of {n_live} slots has shapes ({targets}, {n_live + 1}, {n_live}) and ({targets}, {n_live + 1}), "
+            f"got {logits.shape} and {values.shape}"
+        )
+    full_logits = np.zeros((n_target_contexts, max_targets + 1, max_targets))
+    full_values = np.zeros((n_target_contexts, max_targets + 1))
+    rows = np.r_[0:n_live, max_targets]
+    full_logits[:targets][:, rows, :n_live] = logits
+    full_values[:targets][:, rows] = values
+    return full_logits, full_values
 
 
 class RandomConductor(TabularConductor):

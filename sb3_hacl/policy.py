@@ -14,6 +14,7 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from sb3_hacl._version import package_version
+from sb3_hacl.conductor import expand_live_block
 from sb3_hacl.envs.adapter import PositionFn, get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, HighLevel
@@ -417,9 +418,14 @@ class HierarchicalPolicy:
             "graph_positions": state["graph"]["positions"],
             "graph_edges": state["graph"]["edges"],
         }
+        # the conductors' live block only, when nothing lies outside it (the tables are max_targets^3:
+        # 67 MB of zeros for 202 targets, which the zip had to deflate at every save)
+        conductors = self.learner.conductors
+        n_live = self.learner.n_live
+        block = all(conductor.block_is_whole(n_live) for conductor in conductors.values())
         for role, tables in state["conductors"].items():
-            arrays[f"{role}_logits"] = tables["logits"]
-            arrays[f"{role}_values"] = tables["values"]
+            logits, values = conductors[role].live_block(n_live) if block else (tables["logits"], tables["values"])
+            arrays[f"{role}_logits"], arrays[f"{role}_values"] = logits, values
         meta = {
             "format": FORMAT,
             "format_version": FORMAT_VERSION,
@@ -430,6 +436,11 @@ class HierarchicalPolicy:
             "targets": state["targets"],
             "conductor_updates": {role: tables["updates"] for role, tables in state["conductors"].items()},
             "conductor_advantage_rms": {role: tables["advantage_rms"] for role, tables in state["conductors"].items()},
+            "conductor_block": (
+                {"n_live": n_live, "contexts": {role: c.n_target_contexts for role, c in conductors.items()}}
+                if block
+                else None
+            ),
             "seed_frames": state["seed_frames"],
             "reward": state["reward"],
             "arrivals": state["arrivals"],
@@ -563,17 +574,26 @@ def _file_name(path: object) -> str:
 
 def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLevel:
     """The learner of a policy file; every missing or malformed entry is a ``ValueError`` naming the file."""
-    arrays = read_npz(tables, f"{name}: tables.npz", _table_shapes(meta, name))
+    block = _conductor_block(meta, name)
+    arrays = read_npz(tables, f"{name}: tables.npz", _table_shapes(meta, name, block))
     try:
         graph_state = dict(meta["graph"], positions=arrays["graph_positions"], edges=arrays["graph_edges"])
+        tables_of = {role: (arrays[f"{role}_logits"], arrays[f"{role}_values"]) for role in meta["conductor_updates"]}
+        if block is not None:
+            n_live, contexts = block
+            targets = int(meta["config"]["max_targets"])
+            tables_of = {
+                role: expand_live_block(logits, values, n_live, contexts[role], targets)
+                for role, (logits, values) in tables_of.items()
+            }
         state = {
             "config": meta["config"],
             "graph": graph_state,
             "targets": meta["targets"],
             "conductors": {
                 role: {
-                    "logits": arrays[f"{role}_logits"],
-                    "values": arrays[f"{role}_values"],
+                    "logits": tables_of[role][0],
+                    "values": tables_of[role][1],
                     "updates": updates,
                     "advantage_rms": meta.get("conductor_advantage_rms", {}).get(role, 1.0),
                 }
@@ -586,7 +606,7 @@ def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLe
         }
     except KeyError as error:
         raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks {error}") from None
-    except TypeError as error:
+    except (TypeError, ValueError) as error:
         raise ValueError(f"{name}: malformed hacl.json: {error}") from None
     try:
         return HighLevel.from_state_dict(state)
@@ -596,10 +616,39 @@ def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLe
         raise ValueError(f"{name}: invalid learner state: {error}") from None
 
 
-def _table_shapes(meta: dict[str, Any], name: str) -> ArrayCheck:
+def _conductor_block(meta: Any, name: str) -> Optional[tuple[int, dict[str, int]]]:
+    """
+    ``(n_live, {role: target contexts})`` of a file that stores the conductors' live block only
+    (``None``: the whole tables), checked against the config's ``max_targets``.
+    """
+    block = meta.get("conductor_block") if isinstance(meta, dict) else None
+    if block is None or not isinstance(meta.get("config"), dict):  # a missing config: the table check says so
+        return None
+    targets = meta["config"].get("max_targets")
+    n_live = block.get("n_live") if isinstance(block, dict) else None
+    contexts = block.get("contexts") if isinstance(block, dict) else None
+    if (
+        not isinstance(targets, int)
+        or isinstance(n_live, bool)
+        or not isinstance(n_live, int)
+        or not 0 <= n_live <= targets
+        or not isinstance(contexts, dict)
+        or not all(
+            isinstance(value, int) and not isinstance(value, bool) and value in (1, targets) for value in contexts.values()
+        )
+    ):
+        raise ValueError(
+            f"{name}: hacl.json's conductor_block must be {{'n_live': 0..max_targets, "
+            f"'contexts': {{role: 1 or max_targets}}}}, got {block!r}"
+        )
+    return n_live, dict(contexts)
+
+
+def _table_shapes(meta: dict[str, Any], name: str, block: Optional[tuple[int, dict[str, int]]] = None) -> ArrayCheck:
     """
     The check of ``tables.npz``'s arrays against the sizes ``hacl.json`` gives (``max_macros``,
-    ``max_targets``), made from their headers before their data is read.
+    ``max_targets``, and the live block's ``n_live`` where the file stores the block only), made
+    from their headers before their data is read.
     """
     if not isinstance(meta, dict) or "config" not in meta:
         raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks 'config'")
@@ -617,6 +666,14 @@ def _table_shapes(meta: dict[str, Any], name: str) -> ArrayCheck:
             fits = len(shape) == 2 and shape[0] <= macros
         elif key == "graph_edges":
             fits = len(shape) == 2 and shape[1] == 2 and shape[0] <= macros * (macros - 1) // 2
+        elif key.endswith(("_logits", "_values")) and block is not None:
+            n_live, contexts = block
+            role = key.rsplit("_", 1)[0]
+            if role not in contexts:
+                return "hacl.json's conductor_block names no such conductor"
+            rows = min(n_live, contexts[role])
+            fits = shape == ((rows, n_live + 1, n_live) if key.endswith("_logits") else (rows, n_live + 1))
+            return None if fits else f"it does not fit a live block of n_live={n_live}"
         elif key.endswith("_logits"):
             fits = len(shape) == 3 and shape[0] in (1, targets) and shape[1:] == (targets + 1, targets)
         elif key.endswith("_values"):

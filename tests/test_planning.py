@@ -338,3 +338,67 @@ def test_a_learner_loads_another_ones_state_in_place_and_refuses_another_shape()
     narrow = Learner(HACLConfig(max_targets=learner.config.max_targets + 1))
     with pytest.raises(ValueError, match="max_targets"):
         narrow.load_state_dict(learner.state_dict())
+
+
+def _saved_policy(learner, tmp_path, name="agent.zip"):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
+    model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
+    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    path = tmp_path / name
+    policy.save(path)
+    return path
+
+
+def test_a_policy_file_keeps_the_conductors_live_block_only_and_loads_the_same_tables(tmp_path):
+    import io
+    import json
+    import zipfile
+
+    learner = corridor_learner()
+    n_live = learner.n_live
+    assert n_live >= 1
+    rng = np.random.default_rng(0)
+    for conductor in learner.conductors.values():
+        logits, values = conductor.live_block(n_live)
+        conductor.load_live_state_dict(
+            {"n_live": n_live, "logits": rng.normal(size=logits.shape), "values": rng.normal(size=values.shape)}
+        )
+    path = _saved_policy(learner, tmp_path)
+    with zipfile.ZipFile(path) as archive:
+        meta = json.loads(archive.read("hacl.json"))
+        stored = np.load(io.BytesIO(archive.read("tables.npz")))
+        shapes = {key: stored[key].shape for key in stored.files}
+    assert meta["conductor_block"]["n_live"] == n_live
+    assert shapes["explore_logits"] == (n_live, n_live + 1, n_live) and shapes["exploit_values"] == (1, n_live + 1)
+    loaded = HierarchicalPolicy.load(path).learner
+    for role, conductor in learner.conductors.items():
+        np.testing.assert_array_equal(loaded.conductors[role].logits, conductor.logits)
+        np.testing.assert_array_equal(loaded.conductors[role].values, conductor.values)
+    # a non-zero entry outside the block (a hand-edited learner): the whole tables are stored, nothing is lost
+    learner.conductors[EXPLOIT].logits[0, learner.config.max_targets - 1, learner.config.max_targets - 1] = 0.5
+    whole = HierarchicalPolicy.load(_saved_policy(learner, tmp_path, "whole.zip")).learner
+    np.testing.assert_array_equal(whole.conductors[EXPLOIT].logits, learner.conductors[EXPLOIT].logits)
+
+
+def test_a_policy_files_conductor_block_is_checked_before_use(tmp_path):
+    import json
+    import zipfile
+
+    path = _saved_policy(corridor_learner(), tmp_path)
+    with zipfile.ZipFile(path) as archive:
+        members = {name: archive.read(name) for name in archive.namelist()}
+    meta = json.loads(members["hacl.json"])
+    for block, message in (
+        ({"n_live": 10**6, "contexts": meta["conductor_block"]["contexts"]}, "conductor_block must be"),
+        ({"n_live": True, "contexts": {}}, "conductor_block must be"),
+        ({"n_live": meta["conductor_block"]["n_live"] + 1, "contexts": meta["conductor_block"]["contexts"]}, "live block"),
+    ):
+        edited = tmp_path / "edited.zip"
+        with zipfile.ZipFile(edited, "w") as archive:
+            for name, data in members.items():
+                archive.writestr(name, json.dumps({**meta, "conductor_block": block}) if name == "hacl.json" else data)
+        with pytest.raises(ValueError, match=message):
+            HierarchicalPolicy.load(edited)
