@@ -102,3 +102,22 @@ def test_every_documented_command_runs_as_written(document, tmp_path):
     output = done.stdout + done.stderr
     failed = done.returncode != 0 or "Traceback" in output
     assert not failed, f"{document} (exit {done.returncode}):\n{script}{output[-2500:]}"
+
+
+def test_a_smoke_run_cuts_the_evaluation_episodes_and_says_so(monkeypatch, capsys):
+    import gymnasium as gym
+
+    from sb3_hacl.cli.smoke import smoke_task
+
+    make = lambda: gym.make("HACL/Maze15-v0")  # noqa: E731
+    monkeypatch.delenv("SB3_HACL_SMOKE", raising=False)
+    assert smoke_task(make) is make
+    monkeypatch.setenv("SB3_HACL_SMOKE", "7")
+    env = smoke_task(make)()
+    assert "episodes cut at 7 steps" in capsys.readouterr().out
+    env.reset(seed=0)
+    steps, done = 0, False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(0)
+        steps, done = steps + 1, terminated or truncated
+    assert steps == 7

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from sb3_hacl.cli.smoke import SMOKE_EPISODES, smoke_count
+from sb3_hacl.cli.smoke import SMOKE_EPISODES, smoke_count, smoke_task
 from sb3_hacl.envs.user_wrappers import WrappedTask, resolve_wrappers
 from sb3_hacl.evaluation import evaluate_agent, evaluate_goal, is_solved
 from sb3_hacl.policy import HierarchicalPolicy
@@ -27,7 +27,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
     if env_kwargs is not None and not isinstance(env_kwargs, dict):
         raise SystemExit(f"sb3-hacl: {args.path}: its env_kwargs must be a JSON object, got {type(env_kwargs).__name__}")
     wrappers = resolve_wrappers(policy.metadata.get("env_wrappers") or [], trust=args.trust, path=args.path)
-    make_task = WrappedTask(env_id, env_kwargs or {}, wrappers)
+    make_task = smoke_task(WrappedTask(env_id, env_kwargs or {}, wrappers))
     if args.goal is not None:
         try:
             reached = evaluate_goal(policy, make_task, args.goal, args.episodes, not args.stochastic, args.seed)

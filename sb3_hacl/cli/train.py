@@ -14,7 +14,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
-from sb3_hacl.cli.smoke import SMOKE_EPISODES, SMOKE_VARIABLE, smoke_count, smoke_steps
+from sb3_hacl.cli.smoke import SMOKE_EPISODES, SMOKE_VARIABLE, smoke_count, smoke_steps, smoke_task
 from sb3_hacl.config import AUTO_PRESET, HACLConfig, ablation_overrides, apply_ablation, get_preset
 from sb3_hacl.delta import task_background
 from sb3_hacl.envs.user_wrappers import parse_wrapper
@@ -163,9 +163,10 @@ def _train(args: argparse.Namespace, out: str) -> int:
         title=f"{args.env}: {graph.n_macros} macro-states, {len(agent.learner.targets)} targets after {agent.frames} frames",
     )
     policy = agent.policy()
-    result = is_solved(policy, agent.make_task())
+    make_task = smoke_task(agent.make_task)
+    result = is_solved(policy, make_task())
     episodes = smoke_count(args.eval_episodes, SMOKE_EPISODES, "evaluation episodes")
-    evaluation = evaluate_agent(policy, agent.make_task, episodes=episodes, seed=args.seed)
+    evaluation = evaluate_agent(policy, make_task, episodes=episodes, seed=args.seed)
     summary = {
         "env": args.env,
         "algo": args.algo,
