@@ -21,8 +21,11 @@ settings.register_profile("dev", max_examples=200, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 # One torch thread, as every training command here runs: the tests' networks are small, and two
-# threads on two cores beside other work are far slower than one (SAC's updates by about 50x)
+# threads on two cores beside other work are far slower than one (SAC's updates by about 50x).
+# The commands the tests start as subprocesses read it from OMP_NUM_THREADS: without it, a 30,000-step
+# `sb3-hacl train` beside the other pytest worker took 115 s instead of 26 s.
 torch.set_num_threads(1)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 @pytest.fixture
