@@ -7,7 +7,8 @@ from sb3_hacl.config import HACLConfig, get_preset
 from sb3_hacl.curriculum import ExponentialBudget, TargetSet, expand_targets
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.hacl import HACL
-from sb3_hacl.policy import HierarchicalPolicy, OptionStates, make_eval_env
+from sb3_hacl.policy import HierarchicalPolicy, OptionStates
+from sb3_hacl.wrappers.evaluation import make_eval_env
 
 __version__ = package_version()
 

@@ -16,8 +16,9 @@ from sb3_hacl.callbacks import EveryNTimestepsOnGrid
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult
-from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.validation import check_float, check_int
+from sb3_hacl.wrappers.evaluation import make_eval_env
 
 
 def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityResult]:
@@ -40,7 +41,7 @@ def evaluate_agent(
     env_kwargs: Optional[dict[str, Any]] = None,
 ) -> dict[str, float]:
     """
-    SB3's ``evaluate_policy`` on real task episodes (an env from :func:`~sb3_hacl.policy.make_eval_env`);
+    SB3's ``evaluate_policy`` on real task episodes (an env from :func:`~sb3_hacl.wrappers.evaluation.make_eval_env`);
     success is the task's ``info["is_success"]`` at episode end.
 
     :param policy: the trained agent

@@ -24,7 +24,8 @@ import torch
 
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.io_utils import atomic_write_text
-from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.wrappers.evaluation import make_eval_env
 
 
 def reach(policy: HierarchicalPolicy, env: Any, goal: np.ndarray, max_steps: int) -> dict[str, Any]:

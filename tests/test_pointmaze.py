@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("gymnasium_robotics")
 
 import sb3_hacl  # noqa: F401  (registers HACL/PointMaze*)
-from sb3_hacl import HACL, HierarchicalPolicy
+from sb3_hacl import HACL, HierarchicalPolicy, make_eval_env
 from sb3_hacl.envs import adapter_for
 from sb3_hacl.envs.pointmaze import (
     maze_map_from_layout,
@@ -16,7 +16,6 @@ from sb3_hacl.envs.pointmaze import (
     shortest_path_cells,
 )
 from sb3_hacl.hacl import algorithm_class
-from sb3_hacl.policy import make_eval_env
 
 CORRIDOR = [[1, 1, 1, 1, 1], [1, "r", 0, "g", 1], [1, 1, 1, 1, 1]]
 

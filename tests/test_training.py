@@ -11,7 +11,8 @@ import sb3_hacl  # noqa: F401
 from sb3_hacl.cli import main
 from sb3_hacl.config import get_preset
 from sb3_hacl.hacl import HACL
-from sb3_hacl.policy import HierarchicalPolicy, make_eval_env
+from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.wrappers.evaluation import make_eval_env
 
 TINY_PPO = tiny_ppo(3)
 small_agent = small_hacl

@@ -109,7 +109,7 @@ def test_any_sb3_or_contrib_executor_by_name(name, tmp_path):
         pytest.importorskip("sb3_contrib")
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from sb3_hacl.policy import make_eval_env
+    from sb3_hacl import make_eval_env
 
     kwargs = {"qrdqn": {"learning_starts": 100, "buffer_size": 1000}, "trpo": {"n_steps": 64, "batch_size": 64}}
     kwargs["dqn"] = kwargs["qrdqn"]

@@ -27,9 +27,8 @@ from stable_baselines3.common.evaluation import evaluate_policy
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import warehouse  # registers the "warehouse" adapter and Warehouse-v0
 
-from sb3_hacl import HACL, HierarchicalPolicy
+from sb3_hacl import HACL, HierarchicalPolicy, make_eval_env
 from sb3_hacl.delta import choose_delta
-from sb3_hacl.policy import make_eval_env
 
 
 class ShorterShifts(gym.Wrapper):

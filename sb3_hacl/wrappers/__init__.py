@@ -3,7 +3,7 @@ The per-env half of HACL: gymnasium wrappers, each with one job, composable in t
 
 ``task -> Monitor -> AgentPositionWrapper -> GraphRecorder -> HACLOptionWrapper``
 
-:func:`make_hacl_env` builds that stack.
+:func:`make_hacl_env` builds that stack; :func:`make_eval_env` the one a trained agent plays on.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from sb3_hacl.config import HACLConfig, resolve_config
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.high_level import EXPLOIT
 from sb3_hacl.positions import PositionFn
+from sb3_hacl.wrappers.evaluation import PositionObservation, make_eval_env
 from sb3_hacl.wrappers.option import REPORT_KEY, HACLOptionWrapper
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY, GraphRecorder
@@ -70,5 +71,7 @@ __all__ = [
     "AgentPositionWrapper",
     "GraphRecorder",
     "HACLOptionWrapper",
+    "PositionObservation",
+    "make_eval_env",
     "make_hacl_env",
 ]
