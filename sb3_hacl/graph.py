@@ -54,6 +54,7 @@ class StateGraph:
         self._cache_n = -1
         self._version = 0  # changes whenever a macro-state or an edge is added
         self._hops: dict[int, tuple[int, np.ndarray]] = {}
+        self._steps: dict[int, tuple[int, dict[int, int]]] = {}  # destination -> (version, {macro: next macro})
         #: changes when :meth:`load_state_dict` replaces the content (a macro-state never moves otherwise)
         self.generation = 0
 
@@ -129,6 +130,30 @@ class StateGraph:
             self._hops = {}
         self._hops[destination] = (self._version, hops)
         return hops
+
+    def step_towards(self, current: int, destination: int) -> int:
+        """
+        The macro-state after ``current`` on a shortest path of transitions to ``destination``: among
+        the neighbours one hop closer (:meth:`hops_to`), the nearest to ``current`` (the lowest index
+        among equally near ones). Remembered per destination until the graph changes: a planner walks
+        the same paths at every decision.
+
+        :raises ValueError: if ``current`` is ``destination`` or no path joins them
+        """
+        cached = self._steps.get(destination)
+        if cached is None or cached[0] != self._version:
+            if len(self._steps) > 64:
+                self._steps = {}
+            cached = self._steps[destination] = (self._version, {})
+        step = cached[1].get(current)
+        if step is None:
+            hops = self.hops_to(destination)
+            if current == destination or hops[current] < 0:
+                raise ValueError(f"no step from macro-state {current} towards {destination}")
+            closer = np.flatnonzero(self.adjacency[current] & (hops == hops[current] - 1))
+            offsets = self.positions[closer] - self.positions[current]
+            step = cached[1][current] = int(closer[np.argmin(np.einsum("ij,ij->i", offsets, offsets))])
+        return step
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """

@@ -124,12 +124,9 @@ class HighLevel:
         if hops[start] < 0:
             return -1
         live = set(self.targets.targets[: self.n_live])
-        adjacency, positions = graph.adjacency, graph.positions
         current = start
         while current != destination:
-            closer = np.flatnonzero(adjacency[current] & (hops == hops[current] - 1))
-            offsets = positions[closer] - positions[current]
-            current = int(closer[np.argmin(np.einsum("ij,ij->i", offsets, offsets))])
+            current = graph.step_towards(current, destination)
             if current in live or first_hop:
                 return current
         return destination

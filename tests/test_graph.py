@@ -312,3 +312,18 @@ def test_load_state_dict_replaces_a_graph_in_place_and_moves_its_generation():
     with pytest.raises(ValueError, match="missing macro-states"):
         target.load_state_dict(broken)
     assert target.n_macros == 3  # nothing was set
+
+
+def test_step_towards_takes_the_nearest_closer_neighbour_and_forgets_when_the_graph_grows():
+    graph = StateGraph(0.5, max_macros=20)
+    # a square 0-1-2-3 around, 0 to 2 two ways: via 1 (1 away) or via 3 (2 away)
+    graph.update(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]]))
+    graph.update(np.array([[0.0, 0.0], [0.0, 2.0], [1.0, 2.0]]))
+    assert graph.n_macros == 4
+    assert graph.step_towards(0, 2) == 1  # both neighbours are one hop from 2; 1 is nearer
+    assert graph.step_towards(1, 2) == 2
+    with pytest.raises(ValueError, match="no step"):
+        graph.step_towards(2, 2)
+    # a shortcut from 0 straight to 2 appears: the remembered step is dropped
+    graph.update(np.array([[0.0, 0.0], [1.0, 2.0]]))
+    assert graph.step_towards(0, 2) == 2
