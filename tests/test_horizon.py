@@ -62,3 +62,35 @@ def test_a_tasks_layout_and_limit_come_from_the_benchmark():
     assert layout.shortest_path_length() == 198 and limit == 1500
     layout, limit = task_layout("maze15")
     assert limit == 500 and layout.shape == (15, 15)
+
+
+def test_the_long_horizon_verdict_can_fail_and_says_by_how_much(tmp_path):
+    from sb3_hacl_bench.horizon_cell import long_section
+
+    def cells(frames):
+        return [{"seed": seed, "frames_to_solve": f, "budget": 2_000_000} for seed, f in enumerate(frames)]
+
+    grouped = {
+        ("long-maze30-s8000", "hacl-auto"): cells([400_000, 900_000, None]),
+        ("long-maze30-s8000", "ppo-rnd"): cells([1_500_000, None, None]),
+        ("long-maze30-s8001", "hacl-auto"): cells([300_000, 500_000, 700_000]),
+        ("long-maze30-s8001", "ppo-rnd"): cells([None, None, None]),
+        ("spiral25", "hacl-auto"): cells([800_000, None, None]),
+        ("long-chain60", "hacl-auto"): cells([100_000, 200_000]),
+    }
+    lines, rows = long_section(grouped, str(tmp_path), "img")
+    judged = rows[-1]
+    maze30 = judged["mazes"]["maze30"]
+    assert maze30["runs"] == 6 and abs(maze30["within"] - 5 / 6) < 1e-9 and maze30["within_met"]  # 5 of 6 within 1M
+    assert maze30["best_baseline"] == "ppo-rnd" and maze30["best_median"] == float("inf") and maze30["factor_met"]
+    assert judged["each"]["spiral25"] == {"solved": 1, "runs": 3, "met": False}
+    text = "\n".join(lines)
+    assert "spiral25: HACL solved 1 of 3 seeds (target 2): **not met**" in text
+    assert "long-chain60/hacl-auto (2 seeds)" in text and "Not run yet" in text
+    spiral = next(row for row in rows if row.get("task") == "spiral25")
+    assert spiral["path"] == 286
+    assert (tmp_path / "bench_long.png").exists()
+    # a baseline that solves: HACL must be 3x faster
+    grouped[("long-maze30-s8001", "ppo-rnd")] = cells([600_000, 700_000, 800_000])
+    _, rows = long_section(grouped, str(tmp_path), "img")
+    assert rows[-1]["mazes"]["maze30"]["factor_met"] is False

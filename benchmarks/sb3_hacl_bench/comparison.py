@@ -14,6 +14,7 @@ from typing import Any, Optional
 import gymnasium as gym
 import numpy as np
 
+from sb3_hacl_bench.horizon_cell import long_section
 from sb3_hacl_bench.stats import METHOD_LABELS, frames_text, interquartile_mean, iqm_interval, rliable_seeded
 from sb3_hacl_bench.suite import suite_section
 from sb3_hacl_bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
@@ -378,11 +379,13 @@ def comparison_section(
         ]
     suite, suite_summary = suite_section(cells)
     lines += suite
+    long, long_summary = long_section(cells, img_dir, relative)
+    lines += long
     scale_path, scale_rows = scaling_plot(cells, img_dir)
     if any(row["task"] in ("maze30", "maze40") for row in scale_rows):
         lines += ["### Scale: bigger mazes", "", scale_table(scale_rows), ""]
         lines += [f"![frames against path length]({os.path.join(relative, os.path.basename(scale_path))})", ""]
-    return lines, headline + robust + transfer + minigrid + pointmaze + scale_rows + suite_summary
+    return lines, headline + robust + transfer + minigrid + pointmaze + scale_rows + suite_summary + long_summary
 
 
 #: the methods of the MiniGrid cells: HACL (planner preset, with and without the explorers' count
