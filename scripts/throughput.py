@@ -1,9 +1,10 @@
 """
-Training throughput: HACL with an SB3 executor (the default observation layout, "auto", which is
-flat with MlpPolicy on these tasks; and the Dict layout with MultiInputPolicy) against the same SB3
-algorithm on the raw task, same n_envs, network and PPO settings, measured one after the other in
-one process (repeated, alternating, to spread machine drift over all). Each repeat's ratio is taken
-against the plain run of the same repeat. Also the wrappers' per-step cost against the raw env.
+Training throughput: HACL with an SB3 executor against the same SB3 algorithm on the raw task,
+same n_envs, network and PPO settings, measured one after the other in one process (repeated,
+alternating, to spread machine drift over all). HACL runs with what a user gets: no config
+(``auto``, the default) and the task's tuned planner preset (``maze15-plan``; the chain's own
+preset, which has no planner). Each repeat's ratio is taken against the plain run of the same
+repeat. Also the wrappers' per-step cost against the raw env.
 
     .venv/bin/python scripts/throughput.py --env HACL/Maze15-v0 --steps 100000 --repeats 2
 """
@@ -15,6 +16,7 @@ import json
 import os
 import platform
 import time
+from typing import Optional
 
 import gymnasium as gym
 import numpy as np
@@ -30,9 +32,16 @@ from sb3_hacl.wrappers import make_hacl_env
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def time_hacl(env_id: str, steps: int, seed: int, layout: str) -> float:
-    preset = sb3_hacl.config.get_preset(sb3_hacl.config.TASK_PRESETS[env_id]).replace(observation_layout=layout)
-    agent = HACL(env_id, algo="ppo", config=preset, seed=seed)
+def task_configs(env_id: str) -> dict[str, Optional[str]]:
+    """``auto`` (no config) and the task's planner preset where it has one, else its own preset."""
+    preset = sb3_hacl.config.TASK_PRESETS[env_id]
+    if f"{preset}-plan" in sb3_hacl.config.PRESETS:
+        preset = f"{preset}-plan"
+    return {"auto": None, preset: preset}
+
+
+def time_hacl(env_id: str, steps: int, seed: int, config: Optional[str]) -> float:
+    agent = HACL(env_id, algo="ppo", config=config, seed=seed)
     agent.seed_graph()  # seeding is not training: time learn() only
     start = time.perf_counter()
     agent.model.learn(steps, callback=agent.callback)
@@ -80,12 +89,13 @@ def main() -> None:
     parser.add_argument("--out", default=os.path.join(ROOT, "docs", "results", "throughput.json"))
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    hacl: dict[str, list[float]] = {"auto": [], "dict": []}
+    configs = task_configs(args.env)
+    hacl: dict[str, list[float]] = {name: [] for name in configs}
     plain = []
     for repeat in range(args.repeats):  # alternate, so that machine drift hits all three alike
         plain.append(time_flat(args.env, args.steps, repeat))
-        for layout in hacl:
-            hacl[layout].append(time_hacl(args.env, args.steps, repeat, layout))
+        for name, config in configs.items():
+            hacl[name].append(time_hacl(args.env, args.steps, repeat, config))
     ratios = {layout: [h / p for h, p in zip(values, plain, strict=True)] for layout, values in hacl.items()}
     result = {
         "env": args.env,
