@@ -322,7 +322,7 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
 
 def _line_base() -> HACLConfig:
     """The conductors' settings for a line of states: the chain preset's (a target set that grows a state at a time)."""
-    from sb3_hacl.config import PRESETS
+    from sb3_hacl.presets import PRESETS
 
     return PRESETS["chain"]
 

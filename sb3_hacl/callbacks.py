@@ -24,9 +24,10 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList, Event
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper
 
-from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs.adapter import METRICS_KEY
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
+from sb3_hacl.presets import resolve_config
 from sb3_hacl.rollout import continue_rollout_from
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers.option import REPORT_KEY

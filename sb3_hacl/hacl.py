@@ -34,7 +34,7 @@ from sb3_hacl.checkpoint import (
     rng_state,
     write_checkpoint,
 )
-from sb3_hacl.config import HACLConfig, auto_overrides, load_executor_defaults, resolve_config
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs.adapter import adapter_for_id
 from sb3_hacl.envs.user_wrappers import (
     ResolvedWrapper,
@@ -50,6 +50,7 @@ from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import DEFAULT_LIMITS, PathLike, ReadLimits
 from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
+from sb3_hacl.presets import auto_overrides, load_executor_defaults, resolve_config
 from sb3_hacl.save_util import replay_buffer_to_parts, resolve_class, space_mismatch
 from sb3_hacl.validation import check_int
 from sb3_hacl.wrappers import make_hacl_env
@@ -126,7 +127,7 @@ class HACL:
     :param config: HACL hyperparameters: ``None`` or ``"auto"`` (the default: chosen from the env
         by a few random walks, which then seed the graph; :mod:`sb3_hacl.auto`, recorded in
         :attr:`auto`), ``{"preset": "auto", field: value, ...}`` (``auto`` with your fields), a
-        preset name (:data:`~sb3_hacl.config.PRESETS`, e.g. the tuned ``"maze15-plan"``), a
+        preset name (:data:`~sb3_hacl.presets.PRESETS`, e.g. the tuned ``"maze15-plan"``), a
         config, or a dict of fields (over the defaults, or over its ``"preset"``)
     :param n_envs: parallel envs (the paper's workers); ``config.n_explore`` of them run HC-explore
     :param vec_env: ``"dummy"`` (one process), ``"subproc"`` (one process per env), or ``"auto"``:

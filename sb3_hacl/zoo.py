@@ -26,9 +26,10 @@ from typing import Any, Optional
 
 import gymnasium as gym
 
-from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.high_level import EXPLOIT
+from sb3_hacl.presets import resolve_config
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 

@@ -222,7 +222,7 @@ def full_disk(folder: Path) -> dict[str, Any]:
 
 def _saved_files(folder: Path) -> None:
     from sb3_hacl import HACL
-    from sb3_hacl.config import get_preset
+    from sb3_hacl.presets import get_preset
 
     config = get_preset("maze15").replace(seed_episodes=10, n_explore=1)
     agent = HACL("HACL/Maze15-v0", config=config, n_envs=2, seed=0, algo_kwargs={"n_steps": 32, "batch_size": 64})

@@ -34,8 +34,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def task_configs(env_id: str) -> dict[str, Optional[str]]:
     """``auto`` (no config) and the task's planner preset where it has one, else its own preset."""
-    preset = sb3_hacl.config.TASK_PRESETS[env_id]
-    if f"{preset}-plan" in sb3_hacl.config.PRESETS:
+    preset = sb3_hacl.presets.TASK_PRESETS[env_id]
+    if f"{preset}-plan" in sb3_hacl.presets.PRESETS:
         preset = f"{preset}-plan"
     return {"auto": None, preset: preset}
 
@@ -73,7 +73,7 @@ def wrapper_step_cost(env_id: str, steps: int) -> dict[str, float]:
     """Microseconds per random step: the raw task env, and the whole HACL wrapper stack on it."""
     actions = np.random.default_rng(0).integers(4 if "Maze" in env_id else 2, size=steps)
     raw_time = _seconds_for_random_steps(gym.make(env_id), actions)
-    preset = sb3_hacl.config.get_preset(sb3_hacl.config.TASK_PRESETS[env_id]).replace(seed_episodes=20)
+    preset = sb3_hacl.presets.get_preset(sb3_hacl.presets.TASK_PRESETS[env_id]).replace(seed_episodes=20)
     wrapped = make_hacl_env(gym.make(env_id), preset)
     wrapped.seed_graph(seed=0)
     wrapped_time = _seconds_for_random_steps(wrapped, actions)

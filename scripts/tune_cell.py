@@ -14,8 +14,8 @@ import argparse
 import json
 import os
 
-from sb3_hacl.config import PRESETS
 from sb3_hacl.hacl import EXECUTOR_DEFAULTS
+from sb3_hacl.presets import PRESETS
 from sb3_hacl_bench.cells import Cell, run_cell
 
 

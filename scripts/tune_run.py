@@ -23,7 +23,7 @@ def main() -> None:
     env_id, frames, seed, name = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
     overrides = json.loads(sys.argv[5]) if len(sys.argv) > 5 else {}
     algo_kwargs = json.loads(sys.argv[6]) if len(sys.argv) > 6 else {}
-    preset = overrides.pop("preset", None) or sb3_hacl.config.TASK_PRESETS[env_id]
+    preset = overrides.pop("preset", None) or sb3_hacl.presets.TASK_PRESETS[env_id]
     config = sb3_hacl.get_preset(preset).replace(**overrides)
     agent = HACL(env_id, "ppo", config=config, seed=seed, algo_kwargs=algo_kwargs, verbose=0)
     agent.model.set_logger(configure(f"/tmp/exp/{name}", ["csv"]))

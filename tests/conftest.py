@@ -9,9 +9,10 @@ from hypothesis import HealthCheck, settings
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl import HACL, StateGraph
-from sb3_hacl.config import HACLConfig, get_preset
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs import GridMazeEnv
 from sb3_hacl.high_level import EXPLOIT, HighLevel
+from sb3_hacl.presets import get_preset
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 # "ci" (the default) draws the same examples every run, so a landing never depends on a lucky draw;

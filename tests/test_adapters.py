@@ -12,9 +12,9 @@ from stable_baselines3.common.monitor import Monitor
 
 import sb3_hacl
 from sb3_hacl import HACL, HierarchicalPolicy, make_eval_env
-from sb3_hacl.config import get_preset
 from sb3_hacl.envs import METRICS_KEY, TaskAdapter, adapter_for, get_adapter, register_adapter
 from sb3_hacl.envs.adapter import registered_adapters, unregister_adapter
+from sb3_hacl.presets import get_preset
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper, make_hacl_env
 
 

@@ -16,7 +16,7 @@ from gymnasium import spaces
 
 from sb3_hacl import HACL
 from sb3_hacl.auto import GRAPH_CEILING, WALK_MACROS, choose_config, measure_env
-from sb3_hacl.config import get_preset, resolve_config
+from sb3_hacl.presets import get_preset, resolve_config
 
 
 class Courtyard(gym.Env):

@@ -119,7 +119,7 @@ def test_normalised_advantage_step_by_hand():
 
 def test_without_seeding_walks_the_executors_first_trajectory_seeds_the_target_set():
     from sb3_hacl import expand_targets
-    from sb3_hacl.config import get_preset
+    from sb3_hacl.presets import get_preset
 
     walk = np.array([[1.0, 1.0], [2.0, 1.0], [3.0, 1.0], [4.0, 1.0], [5.0, 1.0]])
     learner = HighLevel(get_preset("maze15").replace(seed_episodes=0, initial_targets=2))

@@ -6,7 +6,8 @@ import pathlib
 import pytest
 
 import sb3_hacl
-from sb3_hacl.config import PRESETS, HACLConfig, apply_ablation, get_preset
+from sb3_hacl.config import HACLConfig, apply_ablation
+from sb3_hacl.presets import PRESETS, get_preset
 
 
 def test_presets_follow_table_b4():
@@ -67,7 +68,7 @@ def _preset_folder(tmp_path, **files):
     import json
     import shutil
 
-    from sb3_hacl.config import PRESET_FORMAT
+    from sb3_hacl.presets import PRESET_FORMAT
 
     shutil.copy(pathlib.Path(sb3_hacl.config.__file__).parent / "presets" / "groups.json", tmp_path / "groups.json")
     for name, presets in files.items():
@@ -76,7 +77,7 @@ def _preset_folder(tmp_path, **files):
 
 
 def test_the_presets_are_the_shipped_data_files_with_bases_and_groups():
-    from sb3_hacl.config import PAPER_PRESETS, TASK_PRESETS
+    from sb3_hacl.presets import PAPER_PRESETS, TASK_PRESETS
 
     assert sorted(PAPER_PRESETS) == ["chain-paper", "maze15-paper", "maze20-paper", "montezuma-paper"]
     assert PRESETS["maze20-paper"] == PAPER_PRESETS["maze15-paper"].replace(n_explore=3)
@@ -87,7 +88,7 @@ def test_the_presets_are_the_shipped_data_files_with_bases_and_groups():
 
 
 def test_a_preset_file_that_is_wrong_is_refused_naming_it(tmp_path):
-    from sb3_hacl.config import load_presets
+    from sb3_hacl.presets import load_presets
 
     presets, _, files = load_presets(_preset_folder(tmp_path, mine={"a": {"fields": {"delta": 3.0}}, "b": {"base": "a"}}))
     assert presets["b"].delta == 3.0 and files["b"] == "mine.json"

@@ -28,7 +28,7 @@ NOOP, RIGHT, LEFT = 0, 3, 4
 
 def small_montezuma_agent(n_steps):
     from sb3_hacl import HACL
-    from sb3_hacl.config import get_preset
+    from sb3_hacl.presets import get_preset
 
     config = get_preset("montezuma").replace(seed_episodes=10, n_explore=1)
     return HACL(
@@ -214,8 +214,8 @@ def test_the_hacl_stack_on_montezuma_passes_the_env_checkers_and_paints_the_subg
     from gymnasium.utils.env_checker import check_env as gym_check
     from stable_baselines3.common.env_checker import check_env as sb3_check
 
-    from sb3_hacl.config import get_preset
     from sb3_hacl.envs.montezuma import MontezumaExecutorObservation
+    from sb3_hacl.presets import get_preset
     from sb3_hacl.wrappers import make_hacl_env
 
     # the raw AtariEnv, without gym.make's spec: gymnasium's checker cannot rebuild a spec whose
@@ -303,7 +303,7 @@ def test_image_tasks_get_the_atari_executor_defaults():
 
 def test_atari_ids_run_their_envs_in_subprocesses_by_default():
     from sb3_hacl import HACL
-    from sb3_hacl.config import get_preset
+    from sb3_hacl.presets import get_preset
 
     agent = HACL("ALE/MontezumaRevenge-v5", config=get_preset("montezuma").replace(seed_episodes=2), n_envs=2, seed=0)
     assert isinstance(agent.env, SubprocVecEnv) and agent.vec_env == "subproc"

@@ -6,10 +6,11 @@ import pytest
 from conftest import corridor_env, corridor_learner, force_choice
 
 import sb3_hacl  # noqa: F401
-from sb3_hacl.config import HACLConfig, get_preset
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs import GridMazeEnv
 from sb3_hacl.envs.maze import DOWN, LEFT, RIGHT, UP
 from sb3_hacl.high_level import EXPLOIT, EXPLORE
+from sb3_hacl.presets import get_preset
 from sb3_hacl.type_aliases import OptionReport
 from sb3_hacl.wrappers import HACLOptionWrapper, make_hacl_env
 

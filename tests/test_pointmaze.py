@@ -221,7 +221,7 @@ def test_hacl_with_sac_relabels_its_subgoals_through_her_and_the_saved_agent_pla
     from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from sb3_hacl.config import get_preset
+    from sb3_hacl.presets import get_preset
 
     config = get_preset("pointmaze-her").replace(seed_episodes=1)
     assert config.goal_encoding == "absolute"
@@ -245,8 +245,8 @@ def test_hacl_with_sac_relabels_its_subgoals_through_her_and_the_saved_agent_pla
 def test_building_a_baseline_leaves_the_executor_defaults_as_their_file_says():
     import copy
 
-    from sb3_hacl.config import load_executor_defaults
     from sb3_hacl.hacl import EXECUTOR_DEFAULTS, executor_defaults
+    from sb3_hacl.presets import load_executor_defaults
     from sb3_hacl_bench.methods import make_flat_run
 
     before = copy.deepcopy(EXECUTOR_DEFAULTS)

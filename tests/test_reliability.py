@@ -17,8 +17,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 import sb3_hacl  # noqa: F401
 from sb3_hacl import HACL
 from sb3_hacl.checkpoint import read_checkpoint, save_checkpoint
-from sb3_hacl.config import get_preset
 from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.presets import get_preset
 from sb3_hacl.wrappers import make_hacl_env
 
 CLI = [sys.executable, "-c", "import sys; from sb3_hacl.cli import main; sys.exit(main())"]

@@ -9,9 +9,9 @@ from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_hacl  # noqa: F401
 from sb3_hacl.cli import main
-from sb3_hacl.config import get_preset
 from sb3_hacl.hacl import HACL
 from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.presets import get_preset
 from sb3_hacl.wrappers.evaluation import make_eval_env
 
 TINY_PPO = tiny_ppo(3)

@@ -9,10 +9,10 @@ from conftest import FAST, tiny_ppo
 import sb3_hacl.envs  # noqa: F401 - registers the HACL ids
 from sb3_hacl import HACL
 from sb3_hacl.cli import main
-from sb3_hacl.config import get_preset
 from sb3_hacl.envs.user_wrappers import parse_wrapper, resolve_wrappers, wrapper_specs
 from sb3_hacl.hacl import ALGORITHMS
 from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.presets import get_preset
 
 
 class ShortEpisodes(gym.Wrapper):

@@ -10,8 +10,9 @@ import yaml
 from stable_baselines3.common.monitor import Monitor
 
 import sb3_hacl  # noqa: F401
-from sb3_hacl.config import HACLConfig, get_preset
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.presets import get_preset
 from sb3_hacl.zoo import HACLZooWrapper
 
 rl_zoo3_train = pytest.importorskip("rl_zoo3.train")

@@ -17,12 +17,13 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl
-from sb3_hacl.config import apply_ablation, get_preset
+from sb3_hacl.config import apply_ablation
 from sb3_hacl.envs import adapter_for
 from sb3_hacl.evaluation import SolveChecks, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.policy import HierarchicalPolicy
+from sb3_hacl.presets import get_preset
 from sb3_hacl_bench.methods import BASELINE_METHODS, MethodRun, check_point, make_baseline_run, make_flat_run
 from sb3_hacl_bench.tasks import TASKS, task_supports
 

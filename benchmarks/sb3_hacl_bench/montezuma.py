@@ -48,7 +48,6 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, unwrap_vec_wrapper
 
 from sb3_hacl.callbacks import EveryNTimestepsOnGrid
-from sb3_hacl.config import get_preset
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.montezuma import (
     KEYPOINTS,
@@ -63,6 +62,7 @@ from sb3_hacl.envs.montezuma import (
 from sb3_hacl.exploration import RNDCallback, VecCountBonus
 from sb3_hacl.hacl import HACL, executor_defaults
 from sb3_hacl.io_utils import atomic_write_text
+from sb3_hacl.presets import get_preset
 from sb3_hacl.validation import check_float
 from sb3_hacl.wrappers.position import AgentPositionWrapper
 from sb3_hacl_bench.cells import _versions, machine_description

@@ -163,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--preset",
         default=None,
         help="HACL preset (default: auto, chosen from the env by a few random walks; "
-        "or a tuned one of sb3_hacl.config.PRESETS, e.g. maze15-plan)",
+        "or a tuned one of sb3_hacl.presets.PRESETS, e.g. maze15-plan)",
     )
     train.add_argument("--ablation", default="none", choices=["none", "noabs", "no2hl", "random"], help="paper ablation")
     train.add_argument(

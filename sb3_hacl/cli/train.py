@@ -15,13 +15,14 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 from sb3_hacl.checkpoint import HACLCheckpointCallback
 from sb3_hacl.cli.run_folder import FolderLocked, RunFolder, cut_metrics, new_run_id
 from sb3_hacl.cli.smoke import SMOKE_EPISODES, SMOKE_VARIABLE, smoke_count, smoke_steps, smoke_task
-from sb3_hacl.config import AUTO_PRESET, HACLConfig, ablation_overrides, apply_ablation, get_preset
+from sb3_hacl.config import HACLConfig, ablation_overrides, apply_ablation
 from sb3_hacl.delta import task_background
 from sb3_hacl.envs.user_wrappers import parse_wrapper
 from sb3_hacl.evaluation import SolvedCallback, evaluate_agent, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
 from sb3_hacl.plotting import plot_state_graph
+from sb3_hacl.presets import AUTO_PRESET, get_preset
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, Any]:

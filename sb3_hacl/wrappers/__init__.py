@@ -13,10 +13,11 @@ from typing import Any, Optional, Union
 import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.high_level import EXPLOIT
 from sb3_hacl.positions import PositionFn
+from sb3_hacl.presets import resolve_config
 from sb3_hacl.wrappers.evaluation import PositionObservation, make_eval_env
 from sb3_hacl.wrappers.option import REPORT_KEY, HACLOptionWrapper
 from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper

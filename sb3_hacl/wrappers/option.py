@@ -11,10 +11,11 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.monitor import Monitor
 
-from sb3_hacl.config import HACLConfig, resolve_config
+from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.options import OptionState, advance, decide, end_option, new_episode, subgoal_point
+from sb3_hacl.presets import resolve_config
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
 from sb3_hacl.type_aliases import OptionReport
