@@ -203,6 +203,10 @@ def _long_tasks() -> dict[str, BenchTask]:
     for seed in LONG_TUNING_MAZE_SEEDS:
         kwargs = {"layout": robustness_layout(30, seed), "max_episode_steps": LONG_STEP_LIMITS[30]}
         tasks[f"tune-maze30-s{seed}"] = BenchTask("HACL/Maze30-v0", "maze30", None, "maze", kwargs, horizon="tuning")
+    # the suite's rooms mazes have tuning twins too (generate_rooms seeds 100-103, never in the suite)
+    for seed in LONG_TUNING_MAZE_SEEDS:
+        kwargs = {"layout": rooms_layout(seed), "max_episode_steps": 500}
+        tasks[f"tune-rooms-s{seed}"] = BenchTask("HACL/Maze20-v0", "maze20", None, "maze", kwargs, horizon="tuning")
     return tasks
 
 
