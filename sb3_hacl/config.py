@@ -81,6 +81,9 @@ class HACLConfig:
         ``probe_steps`` steps (Go-Explore's "return, then explore"; a planner that only walks to
         known targets finds nothing new). 0 turns probes off; they need the relative encoding
     :param probe_distance: a probe's distance from the agent, in units of ``delta``
+    :param probe_widening: our extension against a stalled graph: after this many explorer
+        arrivals at their targets with no new macro-state, probes go twice as far and last twice
+        as long, again after as many more, up to 8x, back to 1x when the graph grows. 0: off
     :param wanderer_attempts: with ``planning``, count the target arrivals of HC-exploit envs that
         explore before any reward as HC-explore attempts too (they are then reported as HC-explore
         options), so that the curriculum's expansion rule sees every explorer
@@ -134,6 +137,7 @@ class HACLConfig:
     planning: bool = False
     probe_steps: int = 10
     probe_distance: float = 2.0
+    probe_widening: int = 0
     target_sampling: str = "window"
     wanderer_attempts: bool = False
     explore_bonus: float = 0.0
@@ -192,6 +196,7 @@ class HACLConfig:
                 raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         check_int("probe_steps", self.probe_steps, minimum=0)
         check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
+        check_int("probe_widening", self.probe_widening, minimum=0)
         if self.target_sampling not in TARGET_SAMPLING:
             raise ValueError(f"target_sampling must be one of {TARGET_SAMPLING}, got {self.target_sampling!r}")
         check_float("explore_bonus", self.explore_bonus, minimum=0.0)

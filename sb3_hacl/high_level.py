@@ -68,6 +68,9 @@ class HighLevel:
         self._pending: dict[tuple[int, str], list[Decision]] = {}  # by (env, role): a conductor trains on its own decisions
         self._option_stats: deque[tuple[bool, int]] = deque(maxlen=500)
         self._capacity_warned = False
+        #: how far probes reach, in units of ``probe_distance`` (``config.probe_widening``)
+        self.probe_scale = 1
+        self._arrivals_since_growth = 0
 
     # --- read access used by the wrappers ------------------------------------------------------------
     @property
@@ -156,6 +159,8 @@ class HighLevel:
         added = self.graph.update(positions, clip_length=clip_length)
         if self.config.seed_episodes == 0 and not self.ready and self.graph.n_macros > 0:
             self.targets.initialize(self.graph)
+        if added:
+            self.probe_scale, self._arrivals_since_growth = 1, 0
         return added
 
     def apply_option(self, env_index: int, report: OptionReport, frames: Optional[int] = None) -> tuple[int, ...]:
@@ -178,6 +183,10 @@ class HighLevel:
             return ()
         role = report.role
         added: tuple[int, ...] = ()
+        widening = self.config.probe_widening
+        if widening and report.target_reached:
+            self._arrivals_since_growth += 1
+            self.probe_scale = 2 ** min(self._arrivals_since_growth // widening, 3)
         if role == EXPLORE and report.target_reached:
             self.arrivals[report.target] += 1
         if role == EXPLORE and report.hl_end and not self.fixed_targets and report.target_macro >= 0:
@@ -258,6 +267,7 @@ class HighLevel:
             "conductors": {role: c.live_state_dict(n_live) for role, c in self.conductors.items()},
             "reward": self._reward_state_dict(),
             "arrivals": self.arrivals[:n_live].tolist(),
+            "probe_scale": self.probe_scale,
         }
 
     def load_live_state_dict(self, snapshot: dict[str, Any]) -> None:
@@ -267,6 +277,7 @@ class HighLevel:
         for role, state in snapshot["conductors"].items():
             self.conductors[role].load_live_state_dict(state)
         self._load_reward_state_dict(snapshot.get("reward"))
+        self.probe_scale = int(snapshot.get("probe_scale", 1))
         arrivals = snapshot.get("arrivals", [])
         self.arrivals[:] = 0
         self.arrivals[: len(arrivals)] = arrivals
@@ -304,6 +315,8 @@ class HighLevel:
         return {
             "option_stats": [[bool(reached), int(steps)] for reached, steps in self._option_stats],
             "capacity_warned": bool(self._capacity_warned),
+            "probe_scale": self.probe_scale,
+            "arrivals_since_growth": self._arrivals_since_growth,
         }
 
     def _load_statistics_state_dict(self, state: Optional[dict[str, Any]]) -> None:
@@ -313,6 +326,10 @@ class HighLevel:
         self._option_stats.clear()
         self._option_stats.extend((bool(reached), int(steps)) for reached, steps in state["option_stats"])
         self._capacity_warned = bool(state["capacity_warned"])
+        scale, since = state.get("probe_scale", 1), state.get("arrivals_since_growth", 0)
+        if scale not in (1, 2, 4, 8) or isinstance(since, bool) or not isinstance(since, int) or since < 0:
+            raise ValueError(f"the saved probe scale {scale!r} must be 1, 2, 4 or 8 and its arrival count >= 0")
+        self.probe_scale, self._arrivals_since_growth = int(scale), since
 
     def state_dict(self) -> dict[str, Any]:
         """Everything, for saving (graph and tables in full)."""

@@ -119,7 +119,7 @@ def _start_probe(learner: HighLevel, state: OptionState, rng: np.random.Generato
     if position is None or config.probe_steps == 0 or config.goal_encoding == "onehot":
         return False
     direction = rng.normal(size=len(position))
-    distance = config.probe_distance * config.delta
+    distance = config.probe_distance * config.delta * learner.probe_scale
     norm = max(float(np.linalg.norm(direction)), 1e-12)
     state.probe = np.asarray(position, dtype=float) + direction * (distance / norm)
     state.subgoal, state.subgoal_macro, state.planned = None, PROBE, True
@@ -173,7 +173,7 @@ def _point_subgoal(learner: HighLevel, state: OptionState) -> tuple[np.ndarray, 
     """``(point, reach radius, step limit)`` of a point subgoal."""
     config = learner.config
     if state.subgoal_macro == PROBE:
-        return state.probe, config.delta, config.probe_steps  # type: ignore[return-value]
+        return state.probe, config.delta, config.probe_steps * learner.probe_scale  # type: ignore[return-value]
     if state.subgoal_macro == GOAL:
         return state.probe, config.delta / 2, config.option_steps  # type: ignore[return-value]
     return np.asarray(learner.best_reward_position, dtype=float), config.delta / 2, config.option_steps

@@ -402,3 +402,37 @@ def test_a_policy_files_conductor_block_is_checked_before_use(tmp_path):
                 archive.writestr(name, json.dumps({**meta, "conductor_block": block}) if name == "hacl.json" else data)
         with pytest.raises(ValueError, match=message):
             HierarchicalPolicy.load(edited)
+
+
+def test_probes_widen_while_the_graph_stands_still_and_narrow_when_it_grows():
+    from sb3_hacl.options import _point_subgoal, _start_probe
+    from sb3_hacl.type_aliases import OptionReport
+
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], probe_widening=3, probe_steps=10, probe_distance=2.0)
+    learner.targets.initialize(learner.graph)
+    arrival = OptionReport(EXPLORE, 1, 2, 8, None, 4, 0.0, True, True, 3, True, True, 1, planned=True)
+    scales = []
+    for _ in range(12):
+        learner.apply_option(0, arrival)
+        scales.append(learner.probe_scale)
+    assert scales == [1, 1, 2, 2, 2, 4, 4, 4, 8, 8, 8, 8]  # doubles every 3 arrivals, at most 8x
+    state = OptionState(previous=8)
+    assert _start_probe(learner, state, np.random.default_rng(0), np.array([0.0, 0.0]))
+    assert np.linalg.norm(state.probe) == pytest.approx(2.0 * 1.0 * 8)  # probe_distance * delta * scale
+    assert _point_subgoal(learner, state)[2] == 80  # and 8x the steps
+    saved = learner.state_dict()["statistics"]
+    assert (saved["probe_scale"], saved["arrivals_since_growth"]) == (8, 12)
+    assert learner.apply_trajectory(np.array([[40.0, 0.0], [42.0, 0.0]]), 0) > 0  # the graph grows
+    assert learner.probe_scale == 1
+    restored = HighLevel(learner.config)
+    restored.load_state_dict({**learner.state_dict(), "statistics": saved})
+    assert restored.probe_scale == 8
+    with pytest.raises(ValueError, match="probe scale"):
+        restored.load_state_dict({**learner.state_dict(), "statistics": {**saved, "probe_scale": 3}})
+    off = planning_learner(chain_graph(6), [0, 2, 4, 5])
+    off.targets.initialize(off.graph)
+    for _ in range(50):
+        off.apply_option(0, arrival)
+    assert off.probe_scale == 1  # off by default: the committed runs are unchanged
+    with pytest.raises(ValueError, match="probe_widening"):
+        HACLConfig(probe_widening=-1)
