@@ -87,6 +87,8 @@ def test_the_long_horizon_verdict_can_fail_and_says_by_how_much(tmp_path):
     text = "\n".join(lines)
     assert "spiral25: HACL solved 1 of 3 seeds (target 2): **not met**" in text
     assert "long-chain60/hacl-auto (2 seeds)" in text and "Not run yet" in text
+    assert "long-maze30-s8000/ppo-count (0 seeds)" in text  # a baseline that has not run is said
+    assert "no baseline has run" not in text  # maze30 has RND runs
     spiral = next(row for row in rows if row.get("task") == "spiral25")
     assert spiral["path"] == 286
     assert (tmp_path / "bench_long.png").exists()

@@ -13,7 +13,15 @@ from typing import Any, Optional
 import numpy as np
 
 from sb3_hacl_bench.stats import METHOD_LABELS, censored_frames, frames_text
-from sb3_hacl_bench.tasks import LONG_MAZE_SEEDS, LONG_TASKS, SUITE_SEEDS, TASKS, suite_budget, suite_methods
+from sb3_hacl_bench.tasks import (
+    LONG_MAZE_SEEDS,
+    LONG_TASKS,
+    SUITE_CHAIN_METHODS,
+    SUITE_METHODS,
+    SUITE_SEEDS,
+    TASKS,
+    suite_budget,
+)
 
 #: the cell's families, in the report's order
 LONG_FAMILIES = ("maze30", "maze40", "chain", "corridor")
@@ -24,6 +32,11 @@ WITHIN = {"maze30": (1_000_000, 0.8), "maze40": (3_000_000, 0.6)}
 MEDIAN_FACTOR = 3.0
 #: seeds of 3 HACL must solve on each chain and corridor
 LEAST_SOLVED = 2
+
+
+def long_methods(task: str) -> tuple[str, ...]:
+    """The methods of a cell instance: the suite's, and on a chain its recurrent count-bonus agent too."""
+    return SUITE_CHAIN_METHODS if TASKS[task].family == "chain" else SUITE_METHODS
 
 
 def path_length(task: str) -> Optional[int]:
@@ -39,7 +52,7 @@ def long_rows(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[s
     rows = []
     for task in LONG_TASKS:
         family = TASKS[task].horizon
-        for method in suite_methods(task):
+        for method in long_methods(task):
             results = cells.get((task, method))
             if not results:
                 continue
@@ -173,7 +186,9 @@ def long_section(
             f"- {family}: HACL solved {result['within']:.0%} of {result['runs']} runs within "
             f"{result['within_frames'] / 1e6:g}M frames (target {result['share']:.0%}): {within_word}."
         )
-        if result["best_baseline"] is not None:
+        if result["best_baseline"] is None:
+            lines.append(f"- {family}: no baseline has run there yet, so the {MEDIAN_FACTOR:g}x target is not judged.")
+        else:
             factor_word = "met" if result["factor_met"] else "**not met**"
             lines.append(
                 f"- {family}: HACL's median {frames_text(result['median'])} against the best baseline's "
@@ -186,7 +201,13 @@ def long_section(
     missing = [task for task in LONG_TASKS if task not in ran]
     if missing:
         lines.append(f"- Not run yet: {', '.join(missing)}.")
-    short = [f"{row['task']}/{row['method']} ({row['runs']} seeds)" for row in rows if row["runs"] < len(SUITE_SEEDS)]
+    runs = {(row["task"], row["method"]): row["runs"] for row in rows}
+    short = [
+        f"{task}/{method} ({runs.get((task, method), 0)} seeds)"
+        for task in dict.fromkeys(row["task"] for row in rows)
+        for method in long_methods(task)
+        if runs.get((task, method), 0) < len(SUITE_SEEDS)
+    ]
     if short:
         lines.append(f"- Fewer than {len(SUITE_SEEDS)} seeds: {', '.join(short)}.")
     lines += [
