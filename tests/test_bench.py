@@ -445,3 +445,24 @@ def test_the_checks_fire_on_a_fixed_grid_where_sb3s_every_n_timesteps_drifts():
     assert grid.next_trigger == 3500
     with pytest.raises(ValueError, match="n_steps"):
         EveryNTimestepsOnGrid(0)
+
+
+def test_the_throughput_section_lists_every_run_the_file_measured(tmp_path):
+    from sb3_hacl_bench.report import throughput_section
+
+    measured = {
+        "env": "HACL/Maze15-v0",
+        "n_envs": 6,
+        "repeats": 2,
+        "command": "python scripts/throughput.py",
+        "date": "d",
+        "machine": "m",
+        "ratio_per_repeat": {"auto": [0.8, 0.9], "maze15-plan": [0.81, 0.84]},
+        "ratio_mean": {"auto": 0.85, "maze15-plan": 0.825},
+        "wrapper_cost": {"wrapped_us_per_step": 19.6, "raw_us_per_step": 2.9},
+    }
+    path = tmp_path / "throughput.json"
+    path.write_text(json.dumps(measured))
+    text = "\n".join(throughput_section([str(path), str(tmp_path / "missing.json")]))
+    assert "auto 0.80, 0.90 (mean 0.85)" in text and "maze15-plan 0.81, 0.84 (mean 0.82)" in text
+    assert "2 alternating repeats" in text and throughput_section([str(tmp_path / "missing.json")]) == []

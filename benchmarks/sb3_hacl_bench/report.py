@@ -189,10 +189,13 @@ def throughput_section(paths: list[str]) -> list[str]:
             continue
         found = True
         ratios = measured["ratio_per_repeat"]
+        runs = "; ".join(
+            f"{name} {', '.join(f'{r:.2f}' for r in values)} (mean {measured['ratio_mean'][name]:.2f})"
+            for name, values in ratios.items()
+        )
         lines.append(
             f"- {measured['env']}: HACL+PPO steps/s over plain PPO (same n_envs {measured['n_envs']}, network and settings), "
-            f"{len(ratios['auto'])} alternating repeats: default layout {', '.join(f'{r:.2f}' for r in ratios['auto'])} "
-            f"(mean {measured['ratio_mean']['auto']:.2f}); Dict layout mean {measured['ratio_mean']['dict']:.2f}. "
+            f"{measured['repeats']} alternating repeats: {runs}. "
             f"Wrapper stack alone: {measured['wrapper_cost']['wrapped_us_per_step']:.1f} µs per step against "
             f"{measured['wrapper_cost']['raw_us_per_step']:.1f} µs for the raw env. `{measured['command']}` "
             f"({measured['date']}, {measured['machine']}; raw `{path}`)."
