@@ -22,25 +22,24 @@ import json
 import os
 from typing import Any, Optional
 
+import gymnasium as gym
 import numpy as np
 
-from sb3_hacl.envs.maze_layout import MazeLayout, load_shipped_layout, parse_layout
+from sb3_hacl.envs.maze_layout import MazeLayout
 from sb3_hacl.graph import StateGraph
 from sb3_hacl_bench.tasks import TASKS
 
 
 def task_layout(task: str) -> tuple[MazeLayout, int]:
-    """A maze task's layout and step limit (a generated layout's, or the shipped one of its id)."""
+    """A maze task's layout and step limit, as its env has them (a generated layout's, or the shipped one)."""
     spec = TASKS[task]
     if spec.family != "maze":
         raise ValueError(f"{task!r} is not a maze task (its family is {spec.family!r})")
-    if "layout" in spec.env_kwargs:
-        layout = parse_layout(spec.env_kwargs["layout"])
-    else:
-        layout = load_shipped_layout(spec.env_id.split("/")[1].split("-")[0].lower())
-    from sb3_hacl.envs import REGISTRATIONS
-
-    limit = spec.env_kwargs.get("max_episode_steps", REGISTRATIONS[spec.env_id][1]["max_episode_steps"])
+    env = gym.make(spec.env_id, **spec.env_kwargs)
+    layout, limit = env.unwrapped.layout, env.spec.max_episode_steps  # type: ignore[attr-defined,union-attr]
+    env.close()
+    if limit is None:
+        raise ValueError(f"{task!r} has no step limit")
     return layout, int(limit)
 
 

@@ -41,10 +41,9 @@ def long_methods(task: str) -> tuple[str, ...]:
 
 def path_length(task: str) -> Optional[int]:
     """A maze instance's shortest path (``None`` for a chain)."""
-    from sb3_hacl.envs.maze_layout import parse_layout
+    from sb3_hacl_bench.horizon import task_layout
 
-    layout = TASKS[task].env_kwargs.get("layout")
-    return None if layout is None else parse_layout(layout).shortest_path_length()
+    return task_layout(task)[0].shortest_path_length() if TASKS[task].family == "maze" else None
 
 
 def long_rows(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
