@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_hacl_bench.horizon_cell import long_section
-from sb3_hacl_bench.stats import METHOD_LABELS, frames_text, interquartile_mean, iqm_interval, rliable_seeded
+from sb3_hacl_bench.stats import METHOD_LABELS, frames_text, interquartile_mean, iqm_interval, rliable_seeded, save_path_plot
 from sb3_hacl_bench.suite import suite_section
 from sb3_hacl_bench.tasks import HEADLINE_TASKS, ROBUSTNESS_SEEDS, SCALE_TASKS, TASKS
 
@@ -276,17 +276,8 @@ def scaling_plot(grouped: dict[tuple[str, str], list[dict[str, Any]]], img_dir: 
         for xi, yi, mi in zip(x, y, median, strict=True):
             if not np.isfinite(mi):
                 axis.annotate("unsolved", (xi, yi), fontsize=6, color=_COLOURS[method])
-    axis.set_yscale("log")
-    axis.set_xlabel("shortest path from start to goal (steps)")
-    axis.set_ylabel("frames to solve (median, IQR; unsolved at the budget)")
-    axis.set_title("How the cost grows with the maze")
-    axis.legend(fontsize=7)
-    figure.tight_layout()
-    os.makedirs(img_dir, exist_ok=True)
-    path = os.path.join(img_dir, "bench_scale.png")
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path, rows
+    ylabel = "frames to solve (median, IQR; unsolved at the budget)"
+    return save_path_plot(figure, axis, ylabel, "How the cost grows with the maze", img_dir, "bench_scale.png"), rows
 
 
 def scale_table(rows: list[dict[str, Any]]) -> str:

@@ -12,7 +12,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from sb3_hacl_bench.stats import METHOD_LABELS, censored_frames, frames_text
+from sb3_hacl_bench.stats import METHOD_LABELS, censored_frames, frames_text, save_path_plot
 from sb3_hacl_bench.tasks import (
     LONG_MAZE_SEEDS,
     LONG_TASKS,
@@ -144,17 +144,8 @@ def long_plot(rows: list[dict[str, Any]], img_dir: str) -> Optional[str]:
         for row, yi in zip(mine, y, strict=True):
             if not np.isfinite(row["median"]):
                 axis.annotate("unsolved", (row["path"], yi), fontsize=6)
-    axis.set_yscale("log")
-    axis.set_xlabel("shortest path from start to goal (steps)")
-    axis.set_ylabel("frames to solve (median; unsolved at the budget)")
-    axis.set_title("Long horizons out of sample")
-    axis.legend(fontsize=7)
-    figure.tight_layout()
-    os.makedirs(img_dir, exist_ok=True)
-    path = os.path.join(img_dir, "bench_long.png")
-    figure.savefig(path, dpi=110)
-    plt.close(figure)
-    return path
+    ylabel = "frames to solve (median; unsolved at the budget)"
+    return save_path_plot(figure, axis, ylabel, "Long horizons out of sample", img_dir, "bench_long.png")
 
 
 def long_section(

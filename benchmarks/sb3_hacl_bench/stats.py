@@ -108,3 +108,22 @@ def frames_text(value: float) -> str:
     if np.isinf(value):
         return "never"
     return f"{value / 1e6:.2f}M" if value >= 1e6 else f"{value / 1e3:.0f}k"
+
+
+def save_path_plot(figure: Any, axis: Any, ylabel: str, title: str, img_dir: str, name: str) -> str:
+    """Finish a frames-against-path-length plot (log frames, labels, legend) and write it as ``img_dir/name``."""
+    import os
+
+    import matplotlib.pyplot as plt
+
+    axis.set_yscale("log")
+    axis.set_xlabel("shortest path from start to goal (steps)")
+    axis.set_ylabel(ylabel)
+    axis.set_title(title)
+    axis.legend(fontsize=7)
+    figure.tight_layout()
+    os.makedirs(img_dir, exist_ok=True)
+    path = os.path.join(img_dir, name)
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return path
