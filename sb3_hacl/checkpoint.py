@@ -289,7 +289,6 @@ class HACLCheckpointCallback(EveryNTimesteps):
     def _save(self) -> None:
         extra = self.extra() if callable(self.extra) else self.extra
         self.agent.save_checkpoint(self.path, self.include_replay_buffer, extra)
-        self.last_time_trigger = self.num_timesteps
         self.saved += 1
 
 
