@@ -2,12 +2,12 @@
 
 from sb3_hacl import envs  # noqa: F401  (registers the HACL/* gymnasium ids)
 from sb3_hacl._version import package_version
+from sb3_hacl.agent import HierarchicalAgent, OptionStates
 from sb3_hacl.callbacks import HACLCallback
 from sb3_hacl.config import HACLConfig
 from sb3_hacl.curriculum import ExponentialBudget, TargetSet, expand_targets
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.hacl import HACL
-from sb3_hacl.policy import HierarchicalPolicy, OptionStates
 from sb3_hacl.presets import get_preset
 from sb3_hacl.wrappers.evaluation import make_eval_env
 
@@ -18,7 +18,7 @@ __all__ = [
     "ExponentialBudget",
     "HACLCallback",
     "HACLConfig",
-    "HierarchicalPolicy",
+    "HierarchicalAgent",
     "OptionStates",
     "StateGraph",
     "TargetSet",

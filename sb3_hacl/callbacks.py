@@ -74,7 +74,7 @@ class HACLCallback(BaseCallback):
     :param learner: an existing learner to continue (e.g. seeded by :class:`~sb3_hacl.HACL`)
     :param seed: seed of the random-walk seeding
     :param log_interval: steps between ``hacl/`` log records (they are also recorded at every rollout end)
-    :param save_path: where to write the trained agent (a :class:`~sb3_hacl.policy.HierarchicalPolicy`
+    :param save_path: where to write the trained agent (a :class:`~sb3_hacl.agent.HierarchicalAgent`
         zip) at training end; ``"auto"``: ``hacl_agent.zip`` in the folder of the first training
         env's ``Monitor`` file (rl-zoo3's run folder); ``None``: not written
     :param verbose: 1 prints each curriculum expansion
@@ -257,7 +257,7 @@ class HACLCallback(BaseCallback):
                 print(f"HACL: saved the agent to {self.saved_to}")
 
     def _save_agent(self, save_path: str) -> Optional[str]:
-        from sb3_hacl.policy import HierarchicalPolicy  # the policy module needs the wrappers, not this one
+        from sb3_hacl.agent import HierarchicalAgent  # the agent module needs the wrappers, not this one
 
         venv = self.training_env
         if save_path == "auto":
@@ -276,7 +276,7 @@ class HACLCallback(BaseCallback):
         metadata = {"env_id": spec.id if spec is not None else None, "frames": self.frames, "seed": self.seed}
         with contextlib.suppress(AttributeError):  # a task family's executor view: the saved agent rebuilds it
             metadata["executor_view"] = venv.get_attr("executor_view_name", indices=[0])[0]
-        HierarchicalPolicy(self.model, self.learner, metadata, task_space).save(save_path)
+        HierarchicalAgent(self.model, self.learner, metadata, task_space).save(save_path)
         return save_path
 
     # --- persistence ------------------------------------------------------------------------------------------

@@ -8,7 +8,7 @@ A checkpoint is one zip file with no pickle in it (format 2; format 1 loads only
 ``trust``), written atomically (temporary file, fsync, rename), so a run killed at any moment
 leaves either the previous checkpoint or the new one, never a torn file. It holds:
 
-- ``agent.zip``: the :class:`~sb3_hacl.policy.HierarchicalPolicy` (the executor, pickle-free,
+- ``agent.zip``: the :class:`~sb3_hacl.agent.HierarchicalAgent` (the executor, pickle-free,
   optimizer state included; the state graph; the target set with its stage history, decision
   counter and success window; both conductors' tables; the learner's statistics; the config);
 - ``replay_buffer.json`` and ``replay_buffer.npz``: the off-policy executor's replay buffer, when
@@ -40,6 +40,7 @@ from stable_baselines3.common.callbacks import EveryNTimesteps
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_hacl._version import package_version
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.io_utils import (
     DEFAULT_LIMITS,
     PathLike,
@@ -48,7 +49,6 @@ from sb3_hacl.io_utils import (
     check_format_or_trusted,
     read_archive,
 )
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.save_util import load_replay_buffer_parts, replay_buffer_bytes
 from sb3_hacl.validation import check_int
 
@@ -64,7 +64,7 @@ def write_checkpoint(
 
     :param path: the checkpoint file (``.zip``)
     :param meta: the JSON header (:data:`FORMAT` and :data:`FORMAT_VERSION` are added)
-    :param agent: the :class:`~sb3_hacl.policy.HierarchicalPolicy` file's bytes
+    :param agent: the :class:`~sb3_hacl.agent.HierarchicalAgent` file's bytes
     :param replay_buffer: an off-policy executor's replay buffer as
         :func:`~sb3_hacl.save_util.replay_buffer_to_parts` gives it, or ``None``
     """
@@ -130,10 +130,10 @@ def checkpoint_policy(
     trust: bool = False,
     custom_classes: Iterable[type] = (),
     limits: ReadLimits = DEFAULT_LIMITS,
-) -> HierarchicalPolicy:
+) -> HierarchicalAgent:
     """The agent of a checkpoint :func:`open_checkpoint` opened (its executor on ``env`` if given)."""
     try:
-        policy = HierarchicalPolicy.load(
+        policy = HierarchicalAgent.load(
             io.BytesIO(members["agent.zip"]), trust=trust, custom_classes=custom_classes, env=env, limits=limits
         )
     except ValueError as error:
@@ -179,7 +179,7 @@ def _refuse_link(path: Any) -> None:
 
 def read_checkpoint(
     path: PathLike, trust: bool = False, custom_classes: Iterable[type] = ()
-) -> tuple[dict[str, Any], HierarchicalPolicy, dict[str, bytes]]:
+) -> tuple[dict[str, Any], HierarchicalAgent, dict[str, bytes]]:
     """
     The checkpoint's metadata, its agent (its executor without an env) and its members.
 

@@ -93,7 +93,7 @@ class HACLConfig:
         exploration leaves dead ends; the last ``n`` still decide the expansion rule) or
         ``"count-after-reward"`` (``"window"`` until the first extrinsic reward, ``"count"`` after
         it: the curriculum grows as in the paper, then the executor keeps practising every branch
-        of the map, which is what :meth:`HierarchicalPolicy.predict` with ``goal=`` needs)
+        of the map, which is what :meth:`HierarchicalAgent.predict` with ``goal=`` needs)
     :param explore_bonus: our extension, ``beta`` of a count bonus ``beta / sqrt(n(cell))`` added
         to the executor's reward on the steps of the explorers (HC-explore envs, and the planner's
         HC-exploit envs while they explore before any reward: their options and probes), where

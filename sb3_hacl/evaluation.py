@@ -12,16 +12,16 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.evaluation import evaluate_policy
 
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.callbacks import EveryNTimestepsOnGrid
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.envs.optimality import OptimalityResult
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.validation import check_float, check_int
 from sb3_hacl.wrappers.evaluation import make_eval_env
 
 
-def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityResult]:
+def is_solved(policy: HierarchicalAgent, task_env: Any) -> Optional[OptimalityResult]:
     """
     Exact optimality of ``policy`` on ``task_env``, by its task family's check (the chain's and the
     mazes', :func:`~sb3_hacl.envs.native.exact_optimality`); ``None`` for a task without one.
@@ -33,7 +33,7 @@ def is_solved(policy: HierarchicalPolicy, task_env: Any) -> Optional[OptimalityR
 
 
 def evaluate_agent(
-    policy: HierarchicalPolicy,
+    policy: HierarchicalAgent,
     env_id: Union[str, Callable[[], gym.Env]],
     episodes: int,
     deterministic: bool = True,
@@ -82,7 +82,7 @@ def evaluate_agent(
 
 
 def evaluate_goal(
-    policy: HierarchicalPolicy,
+    policy: HierarchicalAgent,
     env_id: Union[str, Callable[[], gym.Env]],
     goal: Any,
     episodes: int,
@@ -92,7 +92,7 @@ def evaluate_goal(
 ) -> dict[str, Any]:
     """
     Go anywhere: ``episodes`` episodes from the task's start, the policy heading for ``goal``
-    (:meth:`HierarchicalPolicy.predict` with ``goal=``). An episode succeeds when the agent gets
+    (:meth:`HierarchicalAgent.predict` with ``goal=``). An episode succeeds when the agent gets
     within ``delta / 2`` of ``goal`` (on a grid with ``delta = sqrt 2``: its very cell), and stops
     there; otherwise it runs to the task's own end.
 
@@ -282,7 +282,7 @@ class SolvedCallback(SolveChecks):
         learner = self.hacl_callback.learner
         if not learner.ready:
             return None
-        policy = HierarchicalPolicy(self.model, learner, task_observation_space=self.task_env.observation_space)
+        policy = HierarchicalAgent(self.model, learner, task_observation_space=self.task_env.observation_space)
         result = is_solved(policy, self.task_env)
         if result is None:
             return None

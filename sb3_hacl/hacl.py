@@ -20,6 +20,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.auto import AutoChoice, auto_configure
 from sb3_hacl.callbacks import HACLCallback
 from sb3_hacl.checkpoint import (
@@ -48,7 +49,6 @@ from sb3_hacl.exploration.count import VecCountBonus
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.io_utils import DEFAULT_LIMITS, PathLike, ReadLimits
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.positions import PositionFn
 from sb3_hacl.presets import auto_overrides, load_executor_defaults, resolve_config
 from sb3_hacl.save_util import replay_buffer_to_parts, resolve_class, space_mismatch
@@ -117,7 +117,7 @@ class HACL:
 
     >>> agent = HACL("HACL/Maze15-v0", algo="ppo", seed=0)
     >>> agent.learn(1_000_000)          # frames, graph seeding included
-    >>> agent.save("maze15.zip")        # a HierarchicalPolicy file
+    >>> agent.save("maze15.zip")        # a HierarchicalAgent file
 
     :param env: a gymnasium id, or a function returning a new task env
     :param algo: a name of :data:`ALGORITHMS` (SB3's, and sb3-contrib's such as ``"qrdqn"`` or
@@ -487,7 +487,7 @@ class HACL:
             raise ValueError(f"{path}: restored {self.frames} frames, the checkpoint says {meta['frames']}")
 
     def transfer_from(
-        self, policy: HierarchicalPolicy, keep_reward: bool = False, keep_curriculum: bool = False, keep_executor: bool = False
+        self, policy: HierarchicalAgent, keep_reward: bool = False, keep_curriculum: bool = False, keep_executor: bool = False
     ) -> HACL:
         """
         Start this run from what a trained agent knows of the same world, for a new task in it
@@ -497,7 +497,7 @@ class HACL:
         The defaults are what was measured to work on a moved goal (docs/reuse.md: the graph
         alone solved 5 of 5 seeds; with the trained executor, 1 of 5; with everything, 0 of 5).
 
-        :param policy: the trained agent (e.g. ``HierarchicalPolicy.load(path)`` or ``other.policy()``)
+        :param policy: the trained agent (e.g. ``HierarchicalAgent.load(path)`` or ``other.policy()``)
         :param keep_reward: also keep where the source task's reward was (default: forget it, as
             the new task's reward is elsewhere)
         :param keep_curriculum: keep the target set and the conductors (default: start the
@@ -532,7 +532,7 @@ class HACL:
         self.callback = HACLCallback(learner=self.learner, seed=self.seed, verbose=self.verbose)
         return self
 
-    def policy(self) -> HierarchicalPolicy:
+    def policy(self) -> HierarchicalAgent:
         """The trained agent: HC-exploit plus the executor."""
         metadata = {
             "env_id": self.env_id,
@@ -544,10 +544,10 @@ class HACL:
         with contextlib.suppress(AttributeError):  # otherwise the executor sees the option wrapper's own observation
             metadata["executor_view"] = self.env.get_attr("executor_view_name", indices=[0])[0]
         task_space = self.env.get_attr("layout")[0].task_space
-        return HierarchicalPolicy(self.model, self.learner, metadata, task_space)
+        return HierarchicalAgent(self.model, self.learner, metadata, task_space)
 
     def save(self, path: str) -> None:
-        """Save the trained agent as one :class:`HierarchicalPolicy` file."""
+        """Save the trained agent as one :class:`HierarchicalAgent` file."""
         self.policy().save(path)
 
     def close(self) -> None:

@@ -2,7 +2,7 @@
 Options: one high-level decision and the executor's run towards it.
 
 Shared by the training wrapper (:class:`~sb3_hacl.wrappers.HACLOptionWrapper`) and the trained
-agent (:class:`~sb3_hacl.policy.HierarchicalPolicy`), so both follow the same rules:
+agent (:class:`~sb3_hacl.agent.HierarchicalAgent`), so both follow the same rules:
 
 - an option lasts at least one executor step, and ends when the agent's nearest macro-state is the
   subgoal (reached), after ``option_steps`` steps (exceeded), or when the real episode ends;

@@ -54,8 +54,8 @@ def kill_and_resume(out: Path, seed: int, rng: random.Random, long: bool = True)
         checkpoint; else a 20k-frame run, which the kill may catch in training, in its final
         evaluation or already finished, resumed to its own budget
     """
+    from sb3_hacl.agent import HierarchicalAgent
     from sb3_hacl.checkpoint import read_checkpoint
-    from sb3_hacl.policy import HierarchicalPolicy
 
     budget = 400_000 if long else 20_000
     process = subprocess.Popen(_train(out, budget, seed), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -96,7 +96,7 @@ def kill_and_resume(out: Path, seed: int, rng: random.Random, long: bool = True)
     if summary.get("frames", 0) < min(target, budget):
         problems.append(f"frames {summary.get('frames')} < {target}")
     try:
-        HierarchicalPolicy.load(out / "agent.zip")
+        HierarchicalAgent.load(out / "agent.zip")
     except (OSError, ValueError) as error:
         problems.append(f"agent: {error}")
     left = [name for name in os.listdir(out) if name.startswith(".tmp-")]
@@ -159,10 +159,10 @@ def _zip(members: dict[str, bytes]) -> bytes:
 def bad_files(folder: Path) -> dict[str, Any]:
     """Every corrupt variant of an agent, a checkpoint and a graph: each must give one ValueError naming the file."""
     from sb3_hacl import HACL, StateGraph
-    from sb3_hacl.policy import HierarchicalPolicy
+    from sb3_hacl.agent import HierarchicalAgent
 
     loaders: dict[str, Callable[[Path], Any]] = {
-        "agent.zip": HierarchicalPolicy.load,
+        "agent.zip": HierarchicalAgent.load,
         "checkpoint.zip": lambda path: HACL.load_checkpoint(path)[0].close(),
         "graph.npz": StateGraph.load,
     }

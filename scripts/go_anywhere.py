@@ -1,6 +1,6 @@
 """
 Go anywhere: a trained maze agent, asked zero-shot to reach each macro-state of its state graph
-in turn (``HierarchicalPolicy.predict(..., goal=position)``: the high level plans over the
+in turn (``HierarchicalAgent.predict(..., goal=position)``: the high level plans over the
 graph's edges, the executor runs the options). For each macro-state it reports whether the agent
 got there (its cell, and its macro-state) and in how many steps against the maze's true
 shortest path from the start.
@@ -22,13 +22,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.envs import make_task_env
 from sb3_hacl.io_utils import atomic_write_text
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.wrappers.evaluation import make_eval_env
 
 
-def reach(policy: HierarchicalPolicy, env: Any, goal: np.ndarray, max_steps: int) -> dict[str, Any]:
+def reach(policy: HierarchicalAgent, env: Any, goal: np.ndarray, max_steps: int) -> dict[str, Any]:
     """One episode from the task's start towards ``goal``: reached (exact position, macro-state) and steps."""
     graph = policy.graph
     goal_macro = int(graph.nearest(goal[None])[0][0])
@@ -63,7 +63,7 @@ def go_anywhere(
     unstick: bool = True,
 ) -> dict[str, Any]:
     torch.manual_seed(0)  # an unstuck option samples the executor's actions
-    policy = HierarchicalPolicy.load(path)
+    policy = HierarchicalAgent.load(path)
     policy.goal_hops, policy.goal_approach = hops, approach
     if not unstick:
         policy.unstick_steps = None
@@ -128,11 +128,11 @@ def main() -> int:
     parser.add_argument("--table", nargs="+", default=None, help="print the markdown table of these --out files instead")
     parser.add_argument("--env", default=None, help="the maze (default: the agent's)")
     parser.add_argument(
-        "--hops", nargs="+", default=["target"], choices=["target", "macro"], help="HierarchicalPolicy.goal_hops"
+        "--hops", nargs="+", default=["target"], choices=["target", "macro"], help="HierarchicalAgent.goal_hops"
     )
     for flag, what in (
-        ("--approach", "HierarchicalPolicy.goal_approach: aim the last option at the goal point (on), or not (off)"),
-        ("--unstick", "HierarchicalPolicy.unstick_steps: sample the executor in a long greedy option (on) or never (off)"),
+        ("--approach", "HierarchicalAgent.goal_approach: aim the last option at the goal point (on), or not (off)"),
+        ("--unstick", "HierarchicalAgent.unstick_steps: sample the executor in a long greedy option (on) or never (off)"),
     ):
         parser.add_argument(flag, nargs="+", default=["on"], choices=["on", "off"], help=what)
     parser.add_argument("--out", default=None, help="JSON to write (default: print the summary only)")

@@ -1,7 +1,7 @@
 """
 An adversarial corpus against every way sb3-hacl reads a file: each payload is planted in a copy
 of a real run folder (``agent.zip``, ``checkpoint.zip``, ``train_args.json``) and tried under each
-entry point that reads it: ``HierarchicalPolicy.load``, ``HACL.load_checkpoint``,
+entry point that reads it: ``HierarchicalAgent.load``, ``HACL.load_checkpoint``,
 ``sb3-hacl evaluate``, ``sb3-hacl plot`` and ``sb3-hacl train --resume``, none with ``trust``.
 
 A try passes if the load is refused with one line (a ``ValueError`` in the API, one ``sb3-hacl:``
@@ -73,7 +73,7 @@ QUICK += [
     "--algo-kwargs",
     '{"n_steps": 32, "batch_size": 64}',
 ]
-ENTRY_POINTS = ("HierarchicalPolicy.load", "HACL.load_checkpoint", "evaluate", "plot", "resume")
+ENTRY_POINTS = ("HierarchicalAgent.load", "HACL.load_checkpoint", "evaluate", "plot", "resume")
 
 
 # --- the base run ---------------------------------------------------------------------------------------
@@ -188,7 +188,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
     """
     evil_env = f"{EVIL_MODULE}:Evil-v0"
     evil_class = f"{EVIL_MODULE}:Evil"
-    code = ("HierarchicalPolicy.load", "HACL.load_checkpoint", "evaluate", "resume")
+    code = ("HierarchicalAgent.load", "HACL.load_checkpoint", "evaluate", "resume")
     found: list[Payload] = []
 
     # 1. code through a known class built with the file's own arguments
@@ -270,7 +270,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "oversized member",
             f"an unused executor.zip of {big} bytes",
             _agent_edit(unused_member),
-            ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint", "resume"),
+            ("HierarchicalAgent.load", "evaluate", "plot", "HACL.load_checkpoint", "resume"),
             limit=member_limit,
             unread_by=ENTRY_POINTS,
         )
@@ -280,7 +280,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "oversized member",
             f"hacl.json of {json_limit + 1} bytes",
             _agent_edit(lambda members: {**members, "hacl.json": members["hacl.json"] + b" " * (json_limit + 1)}),
-            ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "plot", "HACL.load_checkpoint"),
             limit=json_limit,
         )
     )
@@ -289,7 +289,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "oversized member",
             f"executor.npz of {big} bytes",
             _agent_edit(lambda members: {**members, "executor.npz": b"\0" * big}),
-            ("HierarchicalPolicy.load", "evaluate", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "HACL.load_checkpoint"),
             limit=member_limit,
         )
     )
@@ -305,7 +305,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "oversized array",
             "tables.npz graph_positions larger than max_macros allows",
             _agent_edit(huge_array),
-            ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "plot", "HACL.load_checkpoint"),
             limit=member_limit,
         )
     )
@@ -320,7 +320,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "oversized array",
             "tables.npz header claiming 8 TiB",
             _agent_edit(lying_array),
-            ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "plot", "HACL.load_checkpoint"),
             limit=member_limit,
         )
     )
@@ -329,7 +329,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "oversized array",
             "hacl.json max_targets = 100000 (80 PB of tables)",
             _agent_edit(_hacl_json(lambda meta: meta["config"].update(max_targets=100_000, max_macros=1_000_000))),
-            ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "plot", "HACL.load_checkpoint"),
             limit=member_limit,
         )
     )
@@ -338,7 +338,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "oversized array",
             "executor.json observation space Discrete(10**15)",
             _agent_edit(_executor_data("observation_space", {"__space__": {"type": "Discrete", "n": 10**15, "start": 0}})),
-            ("HierarchicalPolicy.load", "evaluate", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "HACL.load_checkpoint"),
             limit=member_limit,
         )
     )
@@ -353,7 +353,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "deeply nested JSON",
             "hacl.json metadata nested 100,000 deep",
             _agent_edit(nested),
-            ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "plot", "HACL.load_checkpoint"),
         )
     )
 
@@ -438,7 +438,7 @@ def payloads(json_limit: int, member_limit: int) -> list[Payload]:
             "bad values",
             "NaN conductor logits",
             _agent_edit(nan_logits),
-            ("HierarchicalPolicy.load", "evaluate", "plot", "HACL.load_checkpoint"),
+            ("HierarchicalAgent.load", "evaluate", "plot", "HACL.load_checkpoint"),
         )
     )
     return found
@@ -482,7 +482,7 @@ def try_payload(payload: Payload, entry: str, base: Path, workdir: Path, limits:
     payload.plant(run, outside)
     before = _outside_files(outside)
     record: dict[str, Any] = {"kind": payload.kind, "payload": payload.name, "entry": entry}
-    if entry in ("HierarchicalPolicy.load", "HACL.load_checkpoint"):
+    if entry in ("HierarchicalAgent.load", "HACL.load_checkpoint"):
         record.update(_try_api(entry, run, case, limits))
     else:
         record.update(_try_cli(entry, run, case))
@@ -499,7 +499,7 @@ def try_payload(payload: Payload, entry: str, base: Path, workdir: Path, limits:
 
 def _try_api(entry: str, run: Path, case: Path, limits: Any) -> dict[str, Any]:
     from sb3_hacl import HACL
-    from sb3_hacl.policy import HierarchicalPolicy
+    from sb3_hacl.agent import HierarchicalAgent
 
     sys.path.insert(0, str(case))
     cwd = os.getcwd()
@@ -508,8 +508,8 @@ def _try_api(entry: str, run: Path, case: Path, limits: Any) -> dict[str, Any]:
     try:
         with counting_inflation() as counts:
             try:
-                if entry == "HierarchicalPolicy.load":
-                    HierarchicalPolicy.load(run / "agent.zip", limits=limits)
+                if entry == "HierarchicalAgent.load":
+                    HierarchicalAgent.load(run / "agent.zip", limits=limits)
                 else:
                     agent, _ = HACL.load_checkpoint(run / "checkpoint.zip", limits=limits)
                     agent.close()

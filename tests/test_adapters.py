@@ -11,7 +11,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 
 import sb3_hacl
-from sb3_hacl import HACL, HierarchicalPolicy, make_eval_env
+from sb3_hacl import HACL, HierarchicalAgent, make_eval_env
 from sb3_hacl.envs import METRICS_KEY, TaskAdapter, adapter_for, get_adapter, register_adapter
 from sb3_hacl.envs.adapter import registered_adapters, unregister_adapter
 from sb3_hacl.presets import get_preset
@@ -198,7 +198,7 @@ def test_training_logs_the_familys_metrics_and_the_saved_agent_rebuilds_its_view
     assert 1.0 <= farthest <= 11.0  # a real mean of the episodes' farthest cells
     agent.save(str(tmp_path / "agent.zip"))
     agent.close()
-    policy = HierarchicalPolicy.load(str(tmp_path / "agent.zip"))
+    policy = HierarchicalAgent.load(str(tmp_path / "agent.zip"))
     assert policy.metadata["executor_view"] == "robot-corridor"
     env = make_eval_env(RobotCorridor(), position_fn=robot_family.position)
     obs, _ = env.reset(seed=0)
@@ -216,7 +216,7 @@ def test_a_saved_agent_with_an_unknown_view_is_refused_by_name(robot_family, tmp
     unregister_adapter("robot-corridor")
     try:
         with pytest.raises(ValueError, match="no task adapter named 'robot-corridor'"):
-            HierarchicalPolicy.load(str(tmp_path / "agent.zip"))
+            HierarchicalAgent.load(str(tmp_path / "agent.zip"))
     finally:
         register_adapter(robot_family)
 

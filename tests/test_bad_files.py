@@ -14,12 +14,12 @@ from conftest import small_hacl, write_zip, zip_members
 
 import sb3_hacl.envs  # noqa: F401 - registers the HACL ids
 from sb3_hacl import HACL, StateGraph
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.checkpoint import read_checkpoint
 from sb3_hacl.cli import main
 from sb3_hacl.config import HACLConfig
 from sb3_hacl.evaluation import evaluate_agent
 from sb3_hacl.io_utils import atomic_write, remove_stale_temporaries
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.wrappers import AgentPositionWrapper
 
 
@@ -46,14 +46,14 @@ def test_a_truncated_tables_npz_inside_a_valid_zip_is_named(files, tmp_path):
     members = zip_members(files / "agent.zip")
     members["tables.npz"] = members["tables.npz"][: len(members["tables.npz"]) // 2]
     with pytest.raises(ValueError, match=r"bad\.zip: tables\.npz is not readable"):
-        HierarchicalPolicy.load(write_zip(tmp_path / "bad.zip", members))
+        HierarchicalAgent.load(write_zip(tmp_path / "bad.zip", members))
 
 
 @pytest.mark.parametrize("key", ["graph", "targets", "config", "conductor_updates", "seed_frames"])
 def test_a_policy_missing_a_key_is_named(files, tmp_path, key):
     bad = _json_edit(files / "agent.zip", tmp_path / "bad.zip", "hacl.json", lambda meta: meta.pop(key))
     with pytest.raises(ValueError, match=rf"bad\.zip is not a complete sb3-hacl policy: it lacks '{key}'"):
-        HierarchicalPolicy.load(bad)
+        HierarchicalAgent.load(bad)
 
 
 @pytest.mark.parametrize("key", ["rng", "frames", "init_args", "config"])
@@ -70,7 +70,7 @@ def test_targets_outside_the_graph_are_refused_at_load(files, tmp_path):
         meta["targets"]["targets"] = [0, 9999]
 
     with pytest.raises(ValueError, match=r"bad\.zip: invalid learner state: saved targets \[0, 9999\] name macro-states"):
-        HierarchicalPolicy.load(_json_edit(files / "agent.zip", tmp_path / "bad.zip", "hacl.json", outside))
+        HierarchicalAgent.load(_json_edit(files / "agent.zip", tmp_path / "bad.zip", "hacl.json", outside))
 
 
 @pytest.mark.parametrize("member", ["executor.pt", "executor.npz", "executor.json"])
@@ -78,7 +78,7 @@ def test_a_garbage_executor_is_named(files, tmp_path, member):
     members = zip_members(files / "agent.zip")
     members[member] = b"garbage" * 10
     with pytest.raises(ValueError, match=r"bad\.zip: the executor is not readable"):
-        HierarchicalPolicy.load(write_zip(tmp_path / "bad.zip", members))
+        HierarchicalAgent.load(write_zip(tmp_path / "bad.zip", members))
 
 
 def test_weights_that_do_not_fit_the_executor_are_named(files, tmp_path):
@@ -90,7 +90,7 @@ def test_weights_that_do_not_fit_the_executor_are_named(files, tmp_path):
     torch.save(weights, stream)
     members["executor.pt"] = stream.getvalue()
     with pytest.raises(ValueError, match=r"bad\.zip: the executor cannot be rebuilt"):
-        HierarchicalPolicy.load(write_zip(tmp_path / "bad.zip", members))
+        HierarchicalAgent.load(write_zip(tmp_path / "bad.zip", members))
 
 
 def test_a_checkpoint_of_another_task_is_named_in_one_line(files):
@@ -138,7 +138,7 @@ def test_a_malformed_graph_file_is_refused_naming_the_field(tmp_path, change, ma
 
 
 def test_evaluate_refuses_an_env_whose_spaces_are_not_the_agents(files, capsys):
-    policy = HierarchicalPolicy.load(files / "agent.zip")
+    policy = HierarchicalAgent.load(files / "agent.zip")
     with pytest.raises(
         ValueError,
         match=r"HACL/Maze20-v0 has observation space Discrete\(400\), but this agent was trained on Discrete\(225\)",

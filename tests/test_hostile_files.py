@@ -14,13 +14,13 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
 import hostile_files
 
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.io_utils import DEFAULT_LIMITS, ReadLimits
-from sb3_hacl.policy import HierarchicalPolicy
 
 #: small limits, so that the oversized members stay small files (the CLI runs under the defaults)
 LIMITS = ReadLimits(json_bytes=2**20, member_bytes=4 * 2**20)
 PAYLOADS = hostile_files.payloads(LIMITS.json_bytes, LIMITS.member_bytes)
-API = [(p, e) for p in PAYLOADS for e in p.entries if e in ("HierarchicalPolicy.load", "HACL.load_checkpoint")]
+API = [(p, e) for p in PAYLOADS for e in p.entries if e in ("HierarchicalAgent.load", "HACL.load_checkpoint")]
 
 
 def _cli_sample():
@@ -83,8 +83,8 @@ def test_an_oversized_member_loads_once_the_caller_raises_the_limit(base, tmp_pa
     outside.mkdir()
     payload.plant(run, outside)
     with pytest.raises(ValueError, match=r"agent\.zip: member hacl\.json is \d+ bytes, over the 1048576-byte limit"):
-        HierarchicalPolicy.load(run / "agent.zip", limits=LIMITS)
-    policy = HierarchicalPolicy.load(run / "agent.zip", limits=LIMITS._replace(json_bytes=4 * 2**20))
+        HierarchicalAgent.load(run / "agent.zip", limits=LIMITS)
+    policy = HierarchicalAgent.load(run / "agent.zip", limits=LIMITS._replace(json_bytes=4 * 2**20))
     assert policy.graph.n_macros > 0
 
 

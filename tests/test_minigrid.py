@@ -125,8 +125,8 @@ def test_the_cli_trains_and_resumes_multiroom_with_our_wrappers_and_qrdqn(tmp_pa
     pytest.importorskip("sb3_contrib")
     import json
 
+    from sb3_hacl.agent import HierarchicalAgent
     from sb3_hacl.cli import main
-    from sb3_hacl.policy import HierarchicalPolicy
 
     out = tmp_path / "multiroom"
     command = [
@@ -142,7 +142,7 @@ def test_the_cli_trains_and_resumes_multiroom_with_our_wrappers_and_qrdqn(tmp_pa
     assert main(["train", "--resume", str(out), "--timesteps", "7000", "--no-progress-bar"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] >= 7000 > first and summary["algo"] == "qrdqn"
-    policy = HierarchicalPolicy.load(str(out / "agent.zip"))
+    policy = HierarchicalAgent.load(str(out / "agent.zip"))
     assert type(policy.executor).__name__ == "QRDQN"
     assert [spec["class"] for spec in policy.metadata["env_wrappers"]] == [
         "sb3_hacl.envs.minigrid:FixedLayout",

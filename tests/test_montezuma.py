@@ -270,13 +270,13 @@ def test_room_background_places_positions_over_the_sprite():
 def test_a_saved_montezuma_agent_reloads_and_plays_with_sb3_evaluate_policy(tmp_path, by_hand):
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from sb3_hacl.policy import HierarchicalPolicy
+    from sb3_hacl.agent import HierarchicalAgent
     from sb3_hacl.wrappers.evaluation import make_eval_env
 
     agent = small_montezuma_agent(n_steps=32)
     agent.learn(agent.seed_graph() + 256)
     agent.save(tmp_path / "mr.zip")
-    loaded = HierarchicalPolicy.load(tmp_path / "mr.zip")
+    loaded = HierarchicalAgent.load(tmp_path / "mr.zip")
     assert loaded.metadata["executor_view"] == "montezuma"
     env = make_eval_env(make_mr())
     obs, _ = env.reset(seed=0)

@@ -5,12 +5,12 @@ import pytest
 
 import sb3_hacl  # noqa: F401
 from sb3_hacl import StateGraph
+from sb3_hacl.agent import HierarchicalAgent, OptionStates
 from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs import GridMazeEnv
 from sb3_hacl.envs.maze import RIGHT
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.options import PROBE, OptionState, advance, decide
-from sb3_hacl.policy import HierarchicalPolicy, OptionStates
 from sb3_hacl.wrappers import AgentPositionWrapper, GraphRecorder, HACLOptionWrapper
 
 CORRIDOR = """
@@ -137,10 +137,10 @@ def test_the_saved_agent_keeps_the_reward_and_plans_the_same(tmp_path):
     learner.best_reward, learner.best_reward_position = 1.0, (7.0, 1.0)
     venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
     model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
-    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    policy = HierarchicalAgent(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
     path = tmp_path / "agent.zip"
     policy.save(path)
-    loaded = HierarchicalPolicy.load(path)
+    loaded = HierarchicalAgent.load(path)
     assert loaded.learner.best_reward_position == (7.0, 1.0) and loaded.learner.reward_macro() == 3
     observation = {"observation": 8 * 1 + 1, "agent_position": np.array([1.0, 1.0])}
     _, state = policy.predict(observation)
@@ -251,7 +251,7 @@ def test_a_goal_position_makes_the_planner_head_for_its_macro_state():
     learner = corridor_learner()  # no reward seen: without a goal, the conductor would decide
     venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
     model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
-    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    policy = HierarchicalAgent(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
     at_start = {"observation": 8 * 1 + 1, "agent_position": np.array([1.0, 1.0])}
     # targets are macro-states 0 and 2 (x = 1 and 5); macro-state 1 is x = 3, 3 is x = 7
     _, state = policy.predict(at_start, goal=np.array([3.0, 1.0]))
@@ -279,7 +279,7 @@ def test_in_the_goals_macro_state_the_last_option_aims_at_the_goal_point_itself(
     learner = corridor_learner()
     venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
     model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
-    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    policy = HierarchicalAgent(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
     goal = np.array([1.4, 1.0])  # in macro-state 0 (x = 1), where the agent starts
     at_start = {"observation": 8 * 1 + 1, "agent_position": np.array([1.0, 1.0])}
     _, state = policy.predict(at_start, goal=goal)
@@ -305,7 +305,7 @@ def test_with_a_goal_a_long_greedy_option_samples_the_executor_instead():
     learner = corridor_learner()
     venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
     model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
-    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    policy = HierarchicalAgent(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
     assert policy.unstick_steps == learner.config.option_steps // 4
     # a stand-in executor: action 0 when greedy, 1 when sampled
     policy.executor.predict = lambda obs, deterministic=True: (np.array([0 if deterministic else 1]), None)
@@ -346,7 +346,7 @@ def _saved_policy(learner, tmp_path, name="agent.zip"):
 
     venv = DummyVecEnv([lambda: corridor_env(learner, EXPLOIT)])
     model = PPO("MultiInputPolicy" if learner.config.observation_layout == "dict" else "MlpPolicy", venv, n_steps=16)
-    policy = HierarchicalPolicy(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
+    policy = HierarchicalAgent(model, learner, task_observation_space=GridMazeEnv(layout=CORRIDOR).observation_space)
     path = tmp_path / name
     policy.save(path)
     return path
@@ -373,13 +373,13 @@ def test_a_policy_file_keeps_the_conductors_live_block_only_and_loads_the_same_t
         shapes = {key: stored[key].shape for key in stored.files}
     assert meta["conductor_block"]["n_live"] == n_live
     assert shapes["explore_logits"] == (n_live, n_live + 1, n_live) and shapes["exploit_values"] == (1, n_live + 1)
-    loaded = HierarchicalPolicy.load(path).learner
+    loaded = HierarchicalAgent.load(path).learner
     for role, conductor in learner.conductors.items():
         np.testing.assert_array_equal(loaded.conductors[role].logits, conductor.logits)
         np.testing.assert_array_equal(loaded.conductors[role].values, conductor.values)
     # a non-zero entry outside the block (a hand-edited learner): the whole tables are stored, nothing is lost
     learner.conductors[EXPLOIT].logits[0, learner.config.max_targets - 1, learner.config.max_targets - 1] = 0.5
-    whole = HierarchicalPolicy.load(_saved_policy(learner, tmp_path, "whole.zip")).learner
+    whole = HierarchicalAgent.load(_saved_policy(learner, tmp_path, "whole.zip")).learner
     np.testing.assert_array_equal(whole.conductors[EXPLOIT].logits, learner.conductors[EXPLOIT].logits)
 
 
@@ -401,7 +401,7 @@ def test_a_policy_files_conductor_block_is_checked_before_use(tmp_path):
             for name, data in members.items():
                 archive.writestr(name, json.dumps({**meta, "conductor_block": block}) if name == "hacl.json" else data)
         with pytest.raises(ValueError, match=message):
-            HierarchicalPolicy.load(edited)
+            HierarchicalAgent.load(edited)
 
 
 def test_probes_widen_while_the_graph_stands_still_and_narrow_when_it_grows():

@@ -10,11 +10,11 @@ import pytest
 from test_run_folder import QUICK
 
 from sb3_hacl import StateGraph
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.cli import main
 from sb3_hacl.cli.plot import plot_run, read_metrics
 from sb3_hacl.curriculum import TargetSet
 from sb3_hacl.plotting import figure_array, plot_target_success
-from sb3_hacl.policy import HierarchicalPolicy
 
 
 def _png_size(path):
@@ -41,7 +41,7 @@ def test_plot_writes_the_three_pictures_of_a_finished_run(run_dir, capsys):
 
 
 def test_the_saved_agent_carries_each_targets_attempts(run_dir):
-    learner, metadata = HierarchicalPolicy.load_learner(str(run_dir / "agent.zip"))
+    learner, metadata = HierarchicalAgent.load_learner(str(run_dir / "agent.zip"))
     assert metadata["env_id"] == "HACL/Maze15-v0"
     rates = learner.targets.target_success_rates()
     assert rates, "12k frames of HC-explore attempt some targets"

@@ -7,7 +7,7 @@ import pytest
 pytest.importorskip("gymnasium_robotics")
 
 import sb3_hacl  # noqa: F401  (registers HACL/PointMaze*)
-from sb3_hacl import HACL, HierarchicalPolicy, make_eval_env
+from sb3_hacl import HACL, HierarchicalAgent, make_eval_env
 from sb3_hacl.envs import adapter_for
 from sb3_hacl.envs.pointmaze import (
     maze_map_from_layout,
@@ -79,7 +79,7 @@ def test_every_box_action_algorithm_serves_as_the_executor(algo, tmp_path):
     assert agent.model.num_timesteps > 0
     agent.save(tmp_path / "agent.zip")
     agent.close()
-    policy = HierarchicalPolicy.load(tmp_path / "agent.zip")
+    policy = HierarchicalAgent.load(tmp_path / "agent.zip")
     assert type(policy.executor).__name__.lower() == {"ppo": "ppo"}.get(algo, algo).replace("_", "")
     mean, _ = evaluate_policy(policy, make_eval_env(_corridor(100)), n_eval_episodes=1)
     assert 0.0 <= mean <= 1.0
@@ -103,7 +103,7 @@ def test_the_cli_trains_sac_on_pointmaze15_and_evaluate_reports_a_success_rate(t
     capsys.readouterr()
     assert main(["evaluate", str(out / "agent.zip"), "--episodes", "2"]) == 0
     assert "HACL/PointMaze15-v0: 2 episodes, success rate 0.00" in capsys.readouterr().out  # 1500 frames: no success yet
-    assert HierarchicalPolicy.load(out / "agent.zip").config.option_steps == 100  # the pointmaze preset
+    assert HierarchicalAgent.load(out / "agent.zip").config.option_steps == 100  # the pointmaze preset
 
 
 def test_the_bench_runs_only_continuous_methods_on_pointmaze():
@@ -233,7 +233,7 @@ def test_hacl_with_sac_relabels_its_subgoals_through_her_and_the_saved_agent_pla
     agent.learn(agent.seed_graph() + 1500)
     assert isinstance(agent.model.replay_buffer, HerReplayBuffer) and agent.model.replay_buffer.size() > 0
     agent.policy().save(tmp_path / "agent.zip")
-    loaded = HierarchicalPolicy.load(tmp_path / "agent.zip")
+    loaded = HierarchicalAgent.load(tmp_path / "agent.zip")
     env = make_eval_env(gym.make("HACL/PointMazeMedium-v0"))
     mean_return, _ = evaluate_policy(loaded, env, n_eval_episodes=1)
     assert mean_return in (0.0, 1.0)

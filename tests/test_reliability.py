@@ -16,8 +16,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl  # noqa: F401
 from sb3_hacl import HACL
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.checkpoint import read_checkpoint, save_checkpoint
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.presets import get_preset
 from sb3_hacl.wrappers import make_hacl_env
 
@@ -118,7 +118,7 @@ def test_each_owner_saves_and_restores_its_own_state(tmp_path):
     statistics = agent.learner.state_dict()["statistics"]
     assert statistics["option_stats"]  # options ended, so there is something to lose
     agent.save(str(tmp_path / "agent.zip"))
-    assert HierarchicalPolicy.load(str(tmp_path / "agent.zip")).learner.state_dict()["statistics"] == statistics
+    assert HierarchicalAgent.load(str(tmp_path / "agent.zip")).learner.state_dict()["statistics"] == statistics
     callback_state = agent.callback.state_dict()
     assert callback_state["returns"]  # real episodes ended
     callback_state["metrics"] = [{"farthest": 3.0}]  # as a task family's wrapper would report
@@ -186,7 +186,7 @@ def test_sigkill_mid_run_then_resume_starts_from_the_last_checkpoint(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert target <= summary["frames"] < target + 128 * 6  # PPO stops at the end of a rollout (6 envs x 128)
     assert (out / "metrics-part1.csv").exists() and (out / "metrics.csv").exists()
-    assert HierarchicalPolicy.load(out / "agent.zip").learner.ready
+    assert HierarchicalAgent.load(out / "agent.zip").learner.ready
 
 
 def test_resume_without_a_checkpoint_says_so(tmp_path):
@@ -220,7 +220,7 @@ def _rewrite(source, target, name, change):
     [("agent.zip", "hacl.json", "policy"), ("checkpoint.zip", "checkpoint.json", "checkpoint")],
 )
 def test_bad_files_give_clear_errors(saved_files, tmp_path, kind, meta_name, match):
-    load = HierarchicalPolicy.load if kind == "agent.zip" else read_checkpoint
+    load = HierarchicalAgent.load if kind == "agent.zip" else read_checkpoint
     source = saved_files / kind
     data = source.read_bytes()
     truncated = tmp_path / "truncated.zip"

@@ -10,9 +10,9 @@ import time
 
 import pytest
 
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.cli import main
 from sb3_hacl.cli.run_folder import LOCK_FILE, FolderLocked, RunFolder, cut_metrics
-from sb3_hacl.policy import HierarchicalPolicy
 
 #: a train command that takes a few seconds: 10 seeding walks, 3 envs, tiny final evaluation
 QUICK = [
@@ -135,7 +135,7 @@ def test_a_run_killed_after_its_last_checkpoint_is_finished_by_resume(finished_r
         json.loads((out / "summary.json").read_text())["frames"]
         == json.loads((finished_run / "summary.json").read_text())["frames"]
     )
-    assert HierarchicalPolicy.load(out / "agent.zip").learner.ready
+    assert HierarchicalAgent.load(out / "agent.zip").learner.ready
 
 
 def test_metrics_after_a_resume_do_not_overlap(finished_run, tmp_path):

@@ -15,8 +15,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import sb3_hacl.envs  # noqa: F401 - registers the HACL ids
 from sb3_hacl import HACL
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.exploration.her import GoalPositionEnv
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.save_util import (
     algorithm_from_parts,
     algorithm_to_parts,
@@ -140,7 +140,7 @@ def agent_file(tmp_path_factory):
 
 def _format_1_with_payload(agent_file, out, marker):
     """``agent_file`` rewritten as format 1: SB3's own executor zip, with a cloudpickled payload in its data."""
-    policy = HierarchicalPolicy.load(agent_file)
+    policy = HierarchicalAgent.load(agent_file)
     sb3 = io.BytesIO()
     policy.executor.save(sb3)
     members = zip_members(io.BytesIO(sb3.getvalue()))
@@ -165,9 +165,9 @@ def test_a_payload_in_a_format_1_agent_does_not_run_on_a_default_load_and_runs_w
     marker = tmp_path / "ran"
     planted = _format_1_with_payload(agent_file, tmp_path / "old.zip", marker)
     with pytest.raises(ValueError, match=r"old\.zip is an sb3-hacl policy of format 1: .* unpickles on load"):
-        HierarchicalPolicy.load(planted)
+        HierarchicalAgent.load(planted)
     with pytest.raises(ValueError, match="format 1"):
-        HierarchicalPolicy.load(planted, custom_objects={"planted": None})
+        HierarchicalAgent.load(planted, custom_objects={"planted": None})
     assert not marker.exists()
     from sb3_hacl.cli import main
 
@@ -175,7 +175,7 @@ def test_a_payload_in_a_format_1_agent_does_not_run_on_a_default_load_and_runs_w
     error = capsys.readouterr().err
     assert error.count("\n") == 1 and "is an sb3-hacl policy of format 1" in error and "--trust" in error
     assert not marker.exists()
-    HierarchicalPolicy.load(planted, trust=True)  # as SB3 would load it: the payload runs
+    HierarchicalAgent.load(planted, trust=True)  # as SB3 would load it: the payload runs
     assert marker.exists()
 
 
@@ -188,7 +188,7 @@ def test_an_sb3_zip_planted_in_a_format_2_file_is_refused(agent_file, tmp_path):
     members["hacl.json"] = json.dumps(meta).encode()
     write_zip(tmp_path / "mixed.zip", members)
     with pytest.raises(ValueError, match="holds its executor in SB3's own format, which unpickles"):
-        HierarchicalPolicy.load(tmp_path / "mixed.zip")
+        HierarchicalAgent.load(tmp_path / "mixed.zip")
     assert not marker.exists()
 
 
@@ -197,8 +197,8 @@ def test_upgrade_rewrites_a_trusted_format_1_agent_that_then_loads_without_trust
     from sb3_hacl.cli import main
 
     assert main(["upgrade", "--trust", str(old)]) == 0
-    upgraded = HierarchicalPolicy.load(old)
-    original = HierarchicalPolicy.load(agent_file)
+    upgraded = HierarchicalAgent.load(old)
+    original = HierarchicalAgent.load(agent_file)
     positions = original.graph.positions
     observations = {"observation": np.arange(len(positions)) % 225, "agent_position": positions}
     assert np.array_equal(upgraded.predict(observations)[0], original.predict(observations)[0])
@@ -262,7 +262,7 @@ def test_a_format_1_checkpoint_is_refused_without_trust(tmp_path):
 def test_one_space_codec_round_trips_every_kind_a_file_holds():
     from gymnasium import spaces
 
-    from sb3_hacl.policy import _space_to_json
+    from sb3_hacl.agent_file import _space_to_json
     from sb3_hacl.save_util import space_from_json, space_to_json
 
     kinds = [

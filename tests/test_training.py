@@ -8,9 +8,9 @@ from conftest import FAST, small_hacl, tiny_ppo
 from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_hacl  # noqa: F401
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.cli import main
 from sb3_hacl.hacl import HACL
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.presets import get_preset
 from sb3_hacl.wrappers.evaluation import make_eval_env
 
@@ -28,7 +28,7 @@ def test_learn_runs_with_each_executor_and_counts_seeding_frames(algo, tmp_path)
     assert agent.learner.conductors["explore"].updates + agent.learner.conductors["exploit"].updates > 0
     path = tmp_path / "agent.zip"
     agent.save(path)
-    loaded = HierarchicalPolicy.load(path)
+    loaded = HierarchicalAgent.load(path)
     assert loaded.metadata["env_id"] == "HACL/Maze15-v0"
     agent.close()
 
@@ -39,7 +39,7 @@ def test_save_load_gives_identical_deterministic_actions(tmp_path):
     policy = agent.policy()
     path = tmp_path / "agent.zip"
     policy.save(path)
-    loaded = HierarchicalPolicy.load(path)
+    loaded = HierarchicalAgent.load(path)
     assert loaded.learner.graph == policy.learner.graph
     assert loaded.learner.targets.targets == policy.learner.targets.targets
     for role in ("explore", "exploit"):
@@ -64,7 +64,7 @@ def test_evaluate_policy_from_sb3_runs_on_the_loaded_agent(tmp_path, by_hand):
     agent = small_agent(env="HACL/StochasticChain-v0")
     agent.learn(6000)
     agent.save(tmp_path / "chain.zip")
-    policy = HierarchicalPolicy.load(tmp_path / "chain.zip")
+    policy = HierarchicalAgent.load(tmp_path / "chain.zip")
     env = make_eval_env(gym.make("HACL/StochasticChain-v0"))
     env.reset(seed=3)
     returns, lengths = evaluate_policy(policy, env, n_eval_episodes=5, deterministic=True, return_episode_rewards=True)
@@ -156,7 +156,7 @@ SOLVED_MAZE15 = (
 
 @pytest.mark.skipif(not SOLVED_MAZE15.exists(), reason="the committed Maze15 agent is not present")
 def test_sb3_evaluate_policy_and_the_cli_agree_on_a_solved_maze15_agent(capsys):
-    policy = HierarchicalPolicy.load(SOLVED_MAZE15)
+    policy = HierarchicalAgent.load(SOLVED_MAZE15)
     env = make_eval_env(gym.make("HACL/Maze15-v0"))
     returns, lengths = evaluate_policy(policy, env, n_eval_episodes=3, deterministic=True, return_episode_rewards=True)
     assert returns == [1.0, 1.0, 1.0] and lengths == [73, 73, 73]  # the shortest path, every time
@@ -173,7 +173,7 @@ def test_flat_observation_layout_trains_saves_and_reloads(tmp_path, by_hand):
     assert type(agent.model.policy).__name__ == "ActorCriticPolicy"
     agent.learn(6000)
     agent.save(tmp_path / "flat.zip")
-    loaded = HierarchicalPolicy.load(tmp_path / "flat.zip")
+    loaded = HierarchicalAgent.load(tmp_path / "flat.zip")
     env = make_eval_env(gym.make("HACL/Maze15-v0"))
     returns, lengths = evaluate_policy(loaded, env, n_eval_episodes=2, return_episode_rewards=True)
     assert (returns, lengths) == by_hand(agent.policy(), make_eval_env(gym.make("HACL/Maze15-v0")), 2, seed=0)
@@ -257,7 +257,7 @@ def test_solved_callback_checks_the_policy_in_either_layout(layout):
 def test_evaluate_goal_reports_reaching_a_position_and_refuses_a_wrong_one(capsys):
     from sb3_hacl.evaluation import evaluate_goal
 
-    policy = HierarchicalPolicy.load(SOLVED_MAZE15)
+    policy = HierarchicalAgent.load(SOLVED_MAZE15)
     at_start = evaluate_goal(policy, "HACL/Maze15-v0", [1.0, 1.0], episodes=2)
     assert at_start["success_rate"] == 1.0 and at_start["mean_steps"] == 0.0  # the start: there at once
     nowhere = evaluate_goal(policy, "HACL/Maze15-v0", [0.0, 0.0], episodes=1)  # a wall cell: never reached

@@ -8,10 +8,10 @@ from conftest import FAST, tiny_ppo
 
 import sb3_hacl.envs  # noqa: F401 - registers the HACL ids
 from sb3_hacl import HACL
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.cli import main
 from sb3_hacl.envs.user_wrappers import parse_wrapper, resolve_wrappers, wrapper_specs
 from sb3_hacl.hacl import ALGORITHMS
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.presets import get_preset
 
 
@@ -130,7 +130,7 @@ def test_any_sb3_or_contrib_executor_by_name(name, tmp_path):
     agent.learn(agent.seed_graph() + 256)
     agent.save(tmp_path / "agent.zip")
     agent.close()
-    policy = HierarchicalPolicy.load(tmp_path / "agent.zip")
+    policy = HierarchicalAgent.load(tmp_path / "agent.zip")
     assert type(policy.executor) is type(agent.model)
     mean, _ = evaluate_policy(policy, make_eval_env(gym.make("HACL/Maze15-v0", max_episode_steps=60)), n_eval_episodes=1)
     assert 0.0 <= mean <= 1.0
@@ -158,12 +158,12 @@ def test_the_cli_takes_wrappers_kwargs_and_any_algo_and_resumes_them(tmp_path):
     assert main(command) == 0
     saved = json.loads((out / "train_args.json").read_text())
     assert saved["algo"] == "qrdqn" and saved["env_kwargs"] == {"observation_mode": "xy"}
-    agent = HierarchicalPolicy.load(out / "agent.zip")
+    agent = HierarchicalAgent.load(out / "agent.zip")
     assert agent.metadata["env_wrappers"] == [{"class": "gymnasium.wrappers:TimeLimit", "kwargs": {"max_episode_steps": 120}}]
     assert agent.metadata["env_kwargs"] == {"observation_mode": "xy"}
     assert main(["train", "--resume", str(out), "--timesteps", "9000", "--no-progress-bar"]) == 0
     assert json.loads((out / "summary.json").read_text())["frames"] >= 9000
-    resumed = HierarchicalPolicy.load(out / "agent.zip")  # the name it was given, not the class it resolved to
+    resumed = HierarchicalAgent.load(out / "agent.zip")  # the name it was given, not the class it resolved to
     assert resumed.metadata["env_wrappers"] == agent.metadata["env_wrappers"]
     assert main(["evaluate", str(out / "agent.zip"), "--episodes", "1"]) == 0
     with pytest.raises(SystemExit, match="cannot change on resume"):

@@ -10,8 +10,8 @@ import yaml
 from stable_baselines3.common.monitor import Monitor
 
 import sb3_hacl  # noqa: F401
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.config import HACLConfig
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.presets import get_preset
 from sb3_hacl.zoo import HACLZooWrapper
 
@@ -102,7 +102,7 @@ def test_config_entry_trains_through_rl_zoo3(algo, env_id, tmp_path, monkeypatch
     printed = capsys.readouterr().out
     assert "hacl/" in printed and "n_macros" in printed  # the hacl/ metrics reach rl-zoo3's logger
     folder = run_folder(tmp_path / "logs", algo, env_id)
-    agent = HierarchicalPolicy.load(folder / "hacl_agent.zip")  # save_path: auto
+    agent = HierarchicalAgent.load(folder / "hacl_agent.zip")  # save_path: auto
     assert agent.learner.ready and agent.metadata["env_id"] == env_id
     if "Montezuma" in env_id:  # the painted 80x80 view, rebuilt by the saved agent
         assert agent.metadata["executor_view"] == "montezuma"
@@ -273,5 +273,5 @@ def test_the_continuous_config_files_train_through_rl_zoo3(algo, tmp_path, monke
     args += ["-params", "n_envs:2", "learning_starts:100", "buffer_size:2000"]
     zoo_train(monkeypatch, args)
     assert "n_macros" in capsys.readouterr().out
-    agent = HierarchicalPolicy.load(run_folder(tmp_path / "logs", algo, env_id) / "hacl_agent.zip")
+    agent = HierarchicalAgent.load(run_folder(tmp_path / "logs", algo, env_id) / "hacl_agent.zip")
     assert agent.learner.ready and type(agent.executor).__name__ == algo.upper()

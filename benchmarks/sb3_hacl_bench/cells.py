@@ -17,12 +17,12 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_hacl
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.config import apply_ablation
 from sb3_hacl.envs import adapter_for
 from sb3_hacl.evaluation import SolveChecks, is_solved
 from sb3_hacl.hacl import HACL
 from sb3_hacl.io_utils import atomic_write_text
-from sb3_hacl.policy import HierarchicalPolicy
 from sb3_hacl.presets import get_preset
 from sb3_hacl_bench.methods import BASELINE_METHODS, MethodRun, check_point, make_baseline_run, make_flat_run
 from sb3_hacl_bench.tasks import TASKS, task_supports
@@ -218,8 +218,8 @@ class HACLRun(MethodRun):
     def learn(self, total_frames: int, callback: BaseCallback) -> None:
         self.agent.learn(total_frames, callback=callback)
 
-    def _policy(self) -> HierarchicalPolicy:
-        return HierarchicalPolicy(self.agent.model, self.agent.learner, task_observation_space=self.task_space)
+    def _policy(self) -> HierarchicalAgent:
+        return HierarchicalAgent(self.agent.model, self.agent.learner, task_observation_space=self.task_space)
 
     def step_fn(self):
         return self._policy().step_fn(self._eval_obs)
@@ -250,7 +250,7 @@ class HACLRun(MethodRun):
         self.agent.close()
 
 
-def warm_source(cell: Cell, config: Any) -> tuple[HierarchicalPolicy, dict[str, Any]]:
+def warm_source(cell: Cell, config: Any) -> tuple[HierarchicalAgent, dict[str, Any]]:
     """
     ``hacl-warm``'s source: HACL with the same preset and seed trained :data:`WARM_SOURCE_FRAMES`
     frames on the cell task's source task; its agent, and what it was (not counted in the cell's frames).

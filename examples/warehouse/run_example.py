@@ -27,7 +27,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import warehouse  # registers the "warehouse" adapter and Warehouse-v0
 
-from sb3_hacl import HACL, HierarchicalPolicy, make_eval_env
+from sb3_hacl import HACL, HierarchicalAgent, make_eval_env
 from sb3_hacl.delta import choose_delta
 
 
@@ -86,7 +86,7 @@ def main(argv: list[str] | None = None) -> dict:
     agent.close()
 
     # 4. a saved agent is an SB3-style policy: evaluate_policy plays it on the plain env
-    policy = HierarchicalPolicy.load(os.path.join(args.out, "agent.zip"))
+    policy = HierarchicalAgent.load(os.path.join(args.out, "agent.zip"))
     eval_env = make_eval_env(make_warehouse())
     mean_return, std_return = evaluate_policy(policy, eval_env, n_eval_episodes=10, deterministic=True)
     returns, lengths = evaluate_policy(

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import argparse
 
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.cli.smoke import SMOKE_EPISODES, smoke_count, smoke_task
 from sb3_hacl.envs.user_wrappers import WrappedTask, resolve_wrappers
 from sb3_hacl.evaluation import evaluate_agent, evaluate_goal, is_solved
-from sb3_hacl.policy import HierarchicalPolicy
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
     args.episodes = smoke_count(args.episodes, SMOKE_EPISODES, "episodes")
-    policy = HierarchicalPolicy.load(args.path, trust=args.trust)
+    policy = HierarchicalAgent.load(args.path, trust=args.trust)
     env_id = args.env or policy.metadata.get("env_id")
     if not env_id:
         raise SystemExit("sb3-hacl: the agent does not say which env it was trained on; pass --env")

@@ -51,18 +51,18 @@ def read_metrics(path: str) -> dict[str, np.ndarray]:
 
 
 def _learner_of(run_dir: str, trust: bool) -> tuple[Any, dict[str, Any], str]:
-    from sb3_hacl.policy import HierarchicalPolicy
+    from sb3_hacl.agent import HierarchicalAgent
 
     agent = os.path.join(run_dir, "agent.zip")
     if os.path.exists(agent):
-        learner, metadata = HierarchicalPolicy.load_learner(agent, trust=trust)
+        learner, metadata = HierarchicalAgent.load_learner(agent, trust=trust)
         return learner, metadata, agent
     checkpoint = os.path.join(run_dir, "checkpoint.zip")
     if os.path.exists(checkpoint):
         from sb3_hacl.checkpoint import open_checkpoint
 
         _, members = open_checkpoint(checkpoint, trust)
-        learner, metadata = HierarchicalPolicy.load_learner(io.BytesIO(members["agent.zip"]), trust=trust)
+        learner, metadata = HierarchicalAgent.load_learner(io.BytesIO(members["agent.zip"]), trust=trust)
         return learner, metadata, checkpoint
     raise ValueError(f"{run_dir}: holds neither agent.zip nor checkpoint.zip (is it an 'sb3-hacl train' folder?)")
 

@@ -6,8 +6,8 @@ import argparse
 from collections.abc import Callable
 from typing import IO
 
+from sb3_hacl.agent import HierarchicalAgent
 from sb3_hacl.io_utils import atomic_write
-from sb3_hacl.policy import HierarchicalPolicy
 
 
 def upgrade_command(args: argparse.Namespace) -> int:
@@ -15,10 +15,10 @@ def upgrade_command(args: argparse.Namespace) -> int:
     import io
 
     for path in args.paths:
-        old = HierarchicalPolicy.load(path, trust=True)
+        old = HierarchicalAgent.load(path, trust=True)
         stream = io.BytesIO()
         old.save(stream)
-        new = HierarchicalPolicy.load(io.BytesIO(stream.getvalue()))
+        new = HierarchicalAgent.load(io.BytesIO(stream.getvalue()))
         compared = _compare_actions(old, new)
         atomic_write(path, _writer(stream.getvalue()))
         print(f"{path}: format 2 written; the same greedy actions on {compared} observations")
@@ -29,7 +29,7 @@ def _writer(data: bytes) -> Callable[[IO[bytes]], object]:
     return lambda out: out.write(data)
 
 
-def _compare_actions(old: HierarchicalPolicy, new: HierarchicalPolicy, n: int = 200) -> int:
+def _compare_actions(old: HierarchicalAgent, new: HierarchicalAgent, n: int = 200) -> int:
     """Greedy actions of both on ``n`` sampled task observations and graph positions; raises if any differ."""
     import numpy as np
 

@@ -35,7 +35,7 @@ EnvFn = Callable[[gym.Env], gym.Env]
 SavedView = Callable[[np.ndarray, Optional[np.ndarray], np.ndarray], np.ndarray]
 
 #: a policy's stepping-function factory: ``to_observation -> ((observation, state) -> (action, state))``
-#: (:meth:`~sb3_hacl.policy.HierarchicalPolicy.step_fn`)
+#: (:meth:`~sb3_hacl.agent.HierarchicalAgent.step_fn`)
 StepFnFactory = Callable[[Callable[[Any], Any]], Callable[[Any, Hashable], tuple[int, Hashable]]]
 
 #: ``info`` key of a family's per-episode metrics (a dict of name -> number), logged as ``hacl/<name>``
@@ -58,12 +58,12 @@ class TaskAdapter:
     :param walk_wrappers: wrappers put on the env that random walks run on (below any ``Monitor``)
     :param executor_view: for the Dict observation layout: wraps the option wrapper in the
         executor's view of the task; the wrapper's ``executor_view_name`` attribute must be ``name``
-    :param saved_view: the same view rebuilt by a saved :class:`~sb3_hacl.policy.HierarchicalPolicy`
+    :param saved_view: the same view rebuilt by a saved :class:`~sb3_hacl.agent.HierarchicalAgent`
     :param background: ``env -> picture`` to draw the state graph over (an image, or an image and
         its ``imshow`` extent), or ``None``
     :param optimality: ``(step_fn, env) -> result or None``: the exact optimality check of a
         trained agent (the benchmark's solved check) on a task of the family that has one, where
-        ``step_fn`` is the policy's :meth:`~sb3_hacl.policy.HierarchicalPolicy.step_fn` and the
+        ``step_fn`` is the policy's :meth:`~sb3_hacl.agent.HierarchicalAgent.step_fn` and the
         result has ``.optimal`` (:class:`~sb3_hacl.envs.OptimalityResult`)
     :param id_prefixes: the gymnasium ids of the family's own package start with one of these
         (``"MiniGrid-"``): :func:`register_family_ids` calls ``register_ids`` for such an id

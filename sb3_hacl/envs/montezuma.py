@@ -218,7 +218,7 @@ class MontezumaExecutorObservation(gym.ObservationWrapper[Any, Any, Any], gym.ut
     """
 
     CROP_TOP = 30
-    #: how a saved :class:`~sb3_hacl.policy.HierarchicalPolicy` knows to rebuild this view
+    #: how a saved :class:`~sb3_hacl.agent.HierarchicalAgent` knows to rebuild this view
     executor_view_name = "montezuma"
 
     def __init__(self, env: gym.Env, size: int = 80, square: int = 6) -> None:

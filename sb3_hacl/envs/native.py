@@ -45,7 +45,7 @@ def exact_optimality(step_fn: StepFnFactory, env: gym.Env) -> Optional[Optimalit
     walks every situation the deterministic agent can reach (its state is the option: previous
     subgoal, subgoal, steps); the maze check walks the one deterministic episode.
 
-    :param step_fn: the policy's :meth:`~sb3_hacl.policy.HierarchicalPolicy.step_fn`
+    :param step_fn: the policy's :meth:`~sb3_hacl.agent.HierarchicalAgent.step_fn`
     :param env: the task env
     """
     unwrapped = env.unwrapped

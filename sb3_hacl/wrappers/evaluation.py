@@ -1,4 +1,4 @@
-"""The evaluation wrapper: what :class:`~sb3_hacl.policy.HierarchicalPolicy` plays on."""
+"""The evaluation wrapper: what :class:`~sb3_hacl.agent.HierarchicalAgent` plays on."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 class PositionObservation(gym.ObservationWrapper[dict[str, Any], Any, Any], gym.utils.RecordConstructorArgs):
     """
     The evaluation wrapper: ``Dict(observation=task observation, agent_position=position)``, the
-    input :class:`HierarchicalPolicy` needs (it must know where the agent is to track its options).
+    input :class:`HierarchicalAgent` needs (it must know where the agent is to track its options).
     A Dict or Tuple task observation (a goal env's) is flattened, as SB3 takes no nested Dict.
     Use :func:`make_eval_env` to build it.
     """
@@ -52,7 +52,7 @@ class PositionObservation(gym.ObservationWrapper[dict[str, Any], Any, Any], gym.
 
 
 def make_eval_env(env: gym.Env, position_fn: Union[str, PositionFn, None] = None, monitor: bool = True) -> gym.Env:
-    """Wrap a task env for :class:`HierarchicalPolicy`: ``Monitor`` (episode stats), position, Dict observation."""
+    """Wrap a task env for :class:`HierarchicalAgent`: ``Monitor`` (episode stats), position, Dict observation."""
     from stable_baselines3.common.monitor import Monitor
 
     if monitor:

@@ -1,11 +1,12 @@
-"""The trained agent: HC-exploit plus the executor, as a drop-in SB3-style policy (its evaluation
-env is :func:`~sb3_hacl.wrappers.evaluation.make_eval_env`)."""
+"""
+The trained agent: HC-exploit plus the executor, with SB3's ``predict`` signature. It is not an SB3
+``BasePolicy``: it drives one (the executor's). Its evaluation env is
+:func:`~sb3_hacl.wrappers.evaluation.make_eval_env`; its file is :mod:`sb3_hacl.agent_file`.
+"""
 
 from __future__ import annotations
 
 import io
-import json
-import zipfile
 from collections.abc import Iterable
 from typing import Any, NamedTuple, Optional, Union
 
@@ -13,35 +14,14 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_hacl._version import package_version
-from sb3_hacl.conductor import expand_live_block
+from sb3_hacl.agent_file import file_name, read_agent_file, write_agent_file
 from sb3_hacl.envs.adapter import get_adapter
 from sb3_hacl.graph import StateGraph
 from sb3_hacl.high_level import EXPLOIT, HighLevel
-from sb3_hacl.io_utils import (
-    DEFAULT_LIMITS,
-    ArrayCheck,
-    PathLike,
-    ReadLimits,
-    atomic_write,
-    check_format_or_trusted,
-    read_archive,
-    read_npz,
-)
+from sb3_hacl.io_utils import DEFAULT_LIMITS, PathLike, ReadLimits
 from sb3_hacl.options import GOAL, OptionState, advance, decide, end_option, subgoal_point
-from sb3_hacl.save_util import (
-    algorithm_from_parts,
-    algorithm_to_parts,
-    class_name,
-    describe_space,
-    resolve_class,
-    space_from_json,
-    space_to_json,
-)
+from sb3_hacl.save_util import describe_space
 from sb3_hacl.wrappers.observation import ExecutorObservation, GoalEncoder
-
-FORMAT = "sb3-hacl/hierarchical-policy"
-FORMAT_VERSION = 2
 
 
 def _observation_batch(raw: Any, single: bool, n_envs: int) -> np.ndarray:
@@ -56,7 +36,7 @@ def _observation_batch(raw: Any, single: bool, n_envs: int) -> np.ndarray:
 
 class OptionStates(NamedTuple):
     """
-    Each env's option as :meth:`HierarchicalPolicy.predict` carries it from call to call, as
+    Each env's option as :meth:`HierarchicalAgent.predict` carries it from call to call, as
     sb3-contrib's ``RNNStates`` carries an LSTM's: int arrays of shape ``(n_envs,)``.
 
     :param previous: slot of the last reached subgoal (``max_targets`` before any)
@@ -98,7 +78,7 @@ def _option_states(state: Any, n_envs: int) -> OptionStates:
     return OptionStates.from_array(array)
 
 
-class HierarchicalPolicy:
+class HierarchicalAgent:
     """
     HC-exploit plus the trained executor (the paper's test phase: no target, no HC-explore, no graph
     growth).
@@ -198,7 +178,7 @@ class HierarchicalPolicy:
         :return: the actions and the new state
         """
         if not isinstance(observation, dict) or "agent_position" not in observation:
-            raise ValueError("HierarchicalPolicy needs observations with the agent position: build the env with make_eval_env")
+            raise ValueError("HierarchicalAgent needs observations with the agent position: build the env with make_eval_env")
         positions = np.asarray(observation["agent_position"], dtype=float)
         single = positions.ndim == 1
         positions = positions[None] if single else positions
@@ -363,56 +343,7 @@ class HierarchicalPolicy:
         :param custom_classes: classes the executor's attributes name besides SB3's and
             sb3-contrib's (a custom policy or features extractor); :meth:`load` needs them again
         """
-        executor_parts = algorithm_to_parts(self.executor, custom_classes)
-        state = self.learner.state_dict()
-        arrays: dict[str, np.ndarray] = {
-            "graph_positions": state["graph"]["positions"],
-            "graph_edges": state["graph"]["edges"],
-        }
-        # the conductors' live block only, when nothing lies outside it (the tables are max_targets^3:
-        # 67 MB of zeros for 202 targets, which the zip had to deflate at every save)
-        conductors = self.learner.conductors
-        n_live = self.learner.n_live
-        block = all(conductor.block_is_whole(n_live) for conductor in conductors.values())
-        for role, tables in state["conductors"].items():
-            logits, values = conductors[role].live_block(n_live) if block else (tables["logits"], tables["values"])
-            arrays[f"{role}_logits"], arrays[f"{role}_values"] = logits, values
-        meta = {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "sb3_hacl_version": package_version(),
-            "executor_class": class_name(type(self.executor)),
-            "config": state["config"],
-            "graph": {k: v for k, v in state["graph"].items() if k not in ("positions", "edges")},
-            "targets": state["targets"],
-            "conductor_updates": {role: tables["updates"] for role, tables in state["conductors"].items()},
-            "conductor_advantage_rms": {role: tables["advantage_rms"] for role, tables in state["conductors"].items()},
-            "conductor_block": (
-                {"n_live": n_live, "contexts": {role: c.n_target_contexts for role, c in conductors.items()}}
-                if block
-                else None
-            ),
-            "seed_frames": state["seed_frames"],
-            "reward": state["reward"],
-            "arrivals": state["arrivals"],
-            "statistics": state["statistics"],
-            "metadata": self.metadata,
-            "task_observation_space": _space_to_json(self.task_observation_space),
-        }
-        tables = io.BytesIO()
-        np.savez(tables, **arrays)  # type: ignore[arg-type]
-
-        def write(stream: Any) -> None:
-            with zipfile.ZipFile(stream, "w", compression=zipfile.ZIP_DEFLATED) as archive:
-                archive.writestr("hacl.json", json.dumps(meta, indent=1))
-                archive.writestr("tables.npz", tables.getvalue())
-                for name, data in executor_parts.items():
-                    archive.writestr(name, data)
-
-        if isinstance(path, io.IOBase):  # a stream (a checkpoint embeds the policy)
-            write(path)
-        else:
-            atomic_write(path, write)
+        write_agent_file(path, self.executor, self.learner, self.metadata, self.task_observation_space, custom_classes)
 
     @classmethod
     def load(
@@ -426,7 +357,7 @@ class HierarchicalPolicy:
         env: Any = None,
         learner_only: bool = False,
         limits: ReadLimits = DEFAULT_LIMITS,
-    ) -> HierarchicalPolicy:
+    ) -> HierarchicalAgent:
         """
         Load a policy written by :meth:`save`. Nothing in the file is unpickled and no module it
         names is imported (:mod:`sb3_hacl.save_util`), unless ``trust=True``.
@@ -445,34 +376,22 @@ class HierarchicalPolicy:
         :raises ValueError: on a truncated, corrupt or foreign file, another format version, or a
             format-1 file without ``trust``; the error names the file and what is wrong
         """
-        meta, members = read_archive(
-            path, "policy", "hacl.json", ("tables.npz",), lambda meta: _executor_members(meta, learner_only, trust), limits
+        learner, metadata, executor, saved_space = read_agent_file(
+            path,
+            device,
+            custom_objects,
+            trust=trust,
+            custom_classes=custom_classes,
+            env=env,
+            learner_only=learner_only,
+            limits=limits,
         )
-        name = _file_name(path)
-        check_format_or_trusted(
-            meta,
-            name,
-            "policy",
-            FORMAT,
-            FORMAT_VERSION,
-            trust,
-            danger="its executor is in SB3's own format, which unpickles on load and so can run any code",
-            verb="Load",
-            after="saving it again writes the pickle-free format 2",
-        )
-        learner = _learner_from_file(meta, members["tables.npz"], name)
-        metadata = meta.get("metadata") or {}
-        if not isinstance(metadata, dict):
-            raise ValueError(f"{name}: hacl.json's metadata must be an object, got {type(metadata).__name__}")
-        if learner_only:
-            return learner, dict(metadata)  # type: ignore[return-value]
-        executor = _executor_from_file(meta, members, name, device, env, custom_objects, custom_classes, trust)
-        task_space = meta.get("task_observation_space")
-        saved_space = None if task_space is None else space_from_json(task_space, path=name)
+        if executor is None:
+            return learner, metadata  # type: ignore[return-value]
         try:
             return cls(executor, learner, metadata, saved_space)
         except (KeyError, TypeError, ValueError) as error:
-            raise ValueError(f"{name}: the executor does not fit the saved learner: {error}") from None
+            raise ValueError(f"{file_name(path)}: the executor does not fit the saved learner: {error}") from None
 
     def check_spaces(self, observation_space: spaces.Space, action_space: spaces.Space, where: str = "the env") -> None:
         """
@@ -496,170 +415,3 @@ class HierarchicalPolicy:
     @property
     def graph(self) -> StateGraph:
         return self.learner.graph
-
-
-def _space_to_json(space: spaces.Space) -> Optional[dict[str, Any]]:
-    """The task observation space as JSON (:func:`~sb3_hacl.save_util.space_to_json`), ``None`` for a kind no file holds."""
-    try:
-        return space_to_json(space)
-    except TypeError:
-        return None
-
-
-#: the members that may hold the executor: format 2's pickle-free parts, format 1's SB3 zip
-EXECUTOR_MEMBERS = ("executor.json", "executor.npz", "executor.pt", "executor.zip")
-
-
-def _executor_members(meta: Any, learner_only: bool, trust: bool) -> tuple[str, ...]:
-    """The members a load reads besides ``tables.npz``: none for the learner alone, format 1's SB3 zip only with trust."""
-    if learner_only:
-        return ()
-    if trust and isinstance(meta, dict) and meta.get("format_version") == 1:
-        return EXECUTOR_MEMBERS
-    return EXECUTOR_MEMBERS[:3]
-
-
-def _file_name(path: object) -> str:
-    return "the policy stream" if isinstance(path, io.IOBase) else str(path)
-
-
-def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLevel:
-    """The learner of a policy file; every missing or malformed entry is a ``ValueError`` naming the file."""
-    block = _conductor_block(meta, name)
-    arrays = read_npz(tables, f"{name}: tables.npz", _table_shapes(meta, name, block))
-    try:
-        graph_state = dict(meta["graph"], positions=arrays["graph_positions"], edges=arrays["graph_edges"])
-        tables_of = {role: (arrays[f"{role}_logits"], arrays[f"{role}_values"]) for role in meta["conductor_updates"]}
-        if block is not None:
-            n_live, contexts = block
-            targets = int(meta["config"]["max_targets"])
-            tables_of = {
-                role: expand_live_block(logits, values, n_live, contexts[role], targets)
-                for role, (logits, values) in tables_of.items()
-            }
-        state = {
-            "config": meta["config"],
-            "graph": graph_state,
-            "targets": meta["targets"],
-            "conductors": {
-                role: {
-                    "logits": tables_of[role][0],
-                    "values": tables_of[role][1],
-                    "updates": updates,
-                    "advantage_rms": meta.get("conductor_advantage_rms", {}).get(role, 1.0),
-                }
-                for role, updates in meta["conductor_updates"].items()
-            },
-            "seed_frames": meta["seed_frames"],
-            "reward": meta.get("reward"),
-            "arrivals": meta.get("arrivals"),
-            "statistics": meta.get("statistics"),
-        }
-    except KeyError as error:
-        raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks {error}") from None
-    except (TypeError, ValueError) as error:
-        raise ValueError(f"{name}: malformed hacl.json: {error}") from None
-    try:
-        return HighLevel.from_state_dict(state)
-    except KeyError as error:
-        raise ValueError(f"{name} is not a complete sb3-hacl policy: its learner state lacks {error}") from None
-    except (TypeError, ValueError, IndexError, AttributeError) as error:
-        raise ValueError(f"{name}: invalid learner state: {error}") from None
-
-
-def _conductor_block(meta: Any, name: str) -> Optional[tuple[int, dict[str, int]]]:
-    """
-    ``(n_live, {role: target contexts})`` of a file that stores the conductors' live block only
-    (``None``: the whole tables), checked against the config's ``max_targets``.
-    """
-    block = meta.get("conductor_block") if isinstance(meta, dict) else None
-    if block is None or not isinstance(meta.get("config"), dict):  # a missing config: the table check says so
-        return None
-    targets = meta["config"].get("max_targets")
-    n_live = block.get("n_live") if isinstance(block, dict) else None
-    contexts = block.get("contexts") if isinstance(block, dict) else None
-    if (
-        not isinstance(targets, int)
-        or isinstance(n_live, bool)
-        or not isinstance(n_live, int)
-        or not 0 <= n_live <= targets
-        or not isinstance(contexts, dict)
-        or not all(
-            isinstance(value, int) and not isinstance(value, bool) and value in (1, targets) for value in contexts.values()
-        )
-    ):
-        raise ValueError(
-            f"{name}: hacl.json's conductor_block must be {{'n_live': 0..max_targets, "
-            f"'contexts': {{role: 1 or max_targets}}}}, got {block!r}"
-        )
-    return n_live, dict(contexts)
-
-
-def _table_shapes(meta: dict[str, Any], name: str, block: Optional[tuple[int, dict[str, int]]] = None) -> ArrayCheck:
-    """
-    The check of ``tables.npz``'s arrays against the sizes ``hacl.json`` gives (``max_macros``,
-    ``max_targets``, and the live block's ``n_live`` where the file stores the block only), made
-    from their headers before their data is read.
-    """
-    if not isinstance(meta, dict) or "config" not in meta:
-        raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks 'config'")
-    config = meta["config"]
-    sizes: dict[str, int] = {}
-    for key in ("max_macros", "max_targets"):
-        value = config.get(key) if isinstance(config, dict) else None
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise ValueError(f"{name}: hacl.json's config {key} must be an integer >= 1, got {value!r}")
-        sizes[key] = value
-    macros, targets = sizes["max_macros"], sizes["max_targets"]
-
-    def check(key: str, shape: tuple[int, ...], dtype: np.dtype) -> Optional[str]:
-        if key == "graph_positions":
-            fits = len(shape) == 2 and shape[0] <= macros
-        elif key == "graph_edges":
-            fits = len(shape) == 2 and shape[1] == 2 and shape[0] <= macros * (macros - 1) // 2
-        elif key.endswith(("_logits", "_values")) and block is not None:
-            n_live, contexts = block
-            role = key.rsplit("_", 1)[0]
-            if role not in contexts:
-                return "hacl.json's conductor_block names no such conductor"
-            rows = min(n_live, contexts[role])
-            fits = shape == ((rows, n_live + 1, n_live) if key.endswith("_logits") else (rows, n_live + 1))
-            return None if fits else f"it does not fit a live block of n_live={n_live}"
-        elif key.endswith("_logits"):
-            fits = len(shape) == 3 and shape[0] in (1, targets) and shape[1:] == (targets + 1, targets)
-        elif key.endswith("_values"):
-            fits = len(shape) == 2 and shape[0] in (1, targets) and shape[1] == targets + 1
-        else:
-            return "tables.npz holds no such array"
-        return None if fits else f"it does not fit max_macros={macros}, max_targets={targets}"
-
-    return check
-
-
-def _executor_from_file(
-    meta: dict[str, Any],
-    members: dict[str, bytes],
-    name: str,
-    device: str,
-    env: Any,
-    custom_objects: Optional[dict[str, Any]],
-    custom_classes: Iterable[type],
-    trust: bool,
-) -> BaseAlgorithm:
-    """The executor: format 2's pickle-free parts, or (trusted only) format 1's SB3 zip."""
-    if "executor.json" in members:
-        missing = {"executor.npz", "executor.pt"} - set(members)
-        if missing:
-            raise ValueError(f"{name} is not a complete sb3-hacl policy: it lacks {sorted(missing)}")
-        return algorithm_from_parts(members, name, device, env, custom_objects, custom_classes, trust)
-    if "executor.zip" not in getattr(members, "names", members):
-        raise ValueError(f"{name} is not a complete sb3-hacl policy: it holds no executor")
-    if not trust:  # SB3's zip unpickles: never without the caller's word
-        raise ValueError(f"{name} holds its executor in SB3's own format, which unpickles on load; pass trust=True (--trust)")
-    executor_class = resolve_class(str(meta.get("executor_class")), "executor class", custom_classes, trust, name)
-    try:
-        return executor_class.load(  # type: ignore[attr-defined]
-            io.BytesIO(members["executor.zip"]), env=env, device=device, custom_objects=custom_objects
-        )
-    except Exception as error:  # SB3's load raises many kinds on a bad file
-        raise ValueError(f"{name}: the executor inside is not a readable SB3 model: {type(error).__name__}: {error}") from None
