@@ -91,6 +91,7 @@ def write_agent_file(
             {"n_live": n_live, "contexts": {role: c.n_target_contexts for role, c in conductors.items()}} if block else None
         ),
         "seed_frames": state["seed_frames"],
+        "walk_frames": state["walk_frames"],
         "reward": state["reward"],
         "arrivals": state["arrivals"],
         "statistics": state["statistics"],
@@ -212,6 +213,7 @@ def _learner_from_file(meta: dict[str, Any], tables: bytes, name: str) -> HighLe
                 for role, updates in meta["conductor_updates"].items()
             },
             "seed_frames": meta["seed_frames"],
+            "walk_frames": meta.get("walk_frames", 0),
             "reward": meta.get("reward"),
             "arrivals": meta.get("arrivals"),
             "statistics": meta.get("statistics"),

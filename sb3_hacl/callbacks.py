@@ -30,7 +30,7 @@ from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
 from sb3_hacl.presets import resolve_config
 from sb3_hacl.rollout import continue_rollout_from
 from sb3_hacl.validation import check_int
-from sb3_hacl.wrappers.option import REPORT_KEY
+from sb3_hacl.wrappers.option import REPORT_KEY, WALK_STEPS_KEY
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
 
 
@@ -101,6 +101,8 @@ class HACLCallback(BaseCallback):
             raise TypeError(f"save_path must be None, 'auto' or a file path, got {type(save_path).__name__}")
         self.save_path = save_path
         self.saved_to: Optional[str] = None
+        #: stop training once :attr:`frames` reaches it (``HACL.learn`` sets it; ``None``: SB3's timesteps decide)
+        self.frame_limit: Optional[int] = None
         self._shared = False
         self._dirty = False
         self._steps_since_sync = 0
@@ -111,7 +113,7 @@ class HACLCallback(BaseCallback):
     @property
     def frames(self) -> int:
         """Environment steps so far, graph seeding included."""
-        return int(self.num_timesteps) + self.learner.seed_frames
+        return int(self.num_timesteps) + self.learner.seed_frames + self.learner.walk_frames
 
     # --- SB3 hooks ---------------------------------------------------------------------------------------
     def _init_callback(self) -> None:
@@ -215,12 +217,17 @@ class HACLCallback(BaseCallback):
             metrics = info.get(METRICS_KEY)
             if metrics is not None:
                 self._metrics.append(metrics)
+            walked = info.get(WALK_STEPS_KEY)
+            if walked:
+                learner.walk_frames += int(walked)
         self._steps_since_sync += 1
         if not self._shared and self._dirty and self._steps_since_sync >= self.config.sync_interval:
             self._sync()
         if self.n_calls % self.log_interval == 0:
             self._log()
-        return True
+        # the explorers' random walks are frames SB3 does not count: with them, stop at the run's frame
+        # budget (without them SB3's own count stops the run, at the end of a rollout, as it always did)
+        return self.frame_limit is None or self.learner.walk_frames == 0 or self.frames < self.frame_limit
 
     def _on_rollout_end(self) -> None:
         self._log()  # before SB3 trains and dumps its logs, so every dump carries hacl/

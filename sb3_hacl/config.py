@@ -84,6 +84,12 @@ class HACLConfig:
     :param probe_widening: our extension against a stalled graph: after this many explorer
         arrivals at their targets with no new macro-state, probes go twice as far and last twice
         as long, again after as many more, up to 8x, back to 1x when the graph grows. 0: off
+    :param probe_walk: our extension, Go-Explore's explore step: an explorer that has reached its
+        HC-explore target then takes this many uniformly random actions before its next option.
+        The executor neither chooses nor learns from them (they are not SB3 steps), their
+        positions grow the graph, a reward they find is reported as the option's, and their
+        frames count (``HighLevel.walk_frames``). A random walk leaves a frontier through the
+        corridor or the door that a probe, steered at a point behind a wall, does not find. 0: off
     :param wanderer_attempts: with ``planning``, count the target arrivals of HC-exploit envs that
         explore before any reward as HC-explore attempts too (they are then reported as HC-explore
         options), so that the curriculum's expansion rule sees every explorer
@@ -138,6 +144,7 @@ class HACLConfig:
     probe_steps: int = 10
     probe_distance: float = 2.0
     probe_widening: int = 0
+    probe_walk: int = 0
     target_sampling: str = "window"
     wanderer_attempts: bool = False
     explore_bonus: float = 0.0
@@ -197,6 +204,7 @@ class HACLConfig:
         check_int("probe_steps", self.probe_steps, minimum=0)
         check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
         check_int("probe_widening", self.probe_widening, minimum=0)
+        check_int("probe_walk", self.probe_walk, minimum=0)
         if self.target_sampling not in TARGET_SAMPLING:
             raise ValueError(f"target_sampling must be one of {TARGET_SAMPLING}, got {self.target_sampling!r}")
         check_float("explore_bonus", self.explore_bonus, minimum=0.0)

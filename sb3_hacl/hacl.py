@@ -286,8 +286,8 @@ class HACL:
 
     @property
     def frames(self) -> int:
-        """Environment steps so far: graph seeding plus executor training."""
-        return self.learner.seed_frames + int(self.model.num_timesteps)
+        """Environment steps so far: graph seeding, executor training and the explorers' random walks."""
+        return self.learner.seed_frames + int(self.model.num_timesteps) + self.learner.walk_frames
 
     def seed_graph(self) -> int:
         """Run the random-walk seeding now (otherwise the first ``learn`` does); returns its frames."""
@@ -337,6 +337,7 @@ class HACL:
         if checkpoint_path is not None:
             extra.append(HACLCheckpointCallback(self, checkpoint_path, checkpoint_freq, checkpoint_replay_buffer))
         callbacks: BaseCallback = CallbackList([self.callback, *extra]) if extra else self.callback
+        self.callback.frame_limit = total_frames
         self.model.learn(
             remaining,
             callback=callbacks,

@@ -60,6 +60,8 @@ class HighLevel:
             ),
         }
         self.seed_frames = 0
+        #: frames of the explorers' random walks (``config.probe_walk``): environment steps that are not SB3 steps
+        self.walk_frames = 0
         #: the best one-step extrinsic reward reported so far and where the agent was (the planner's destination)
         self.best_reward = 0.0
         self.best_reward_position: Optional[tuple[float, ...]] = None
@@ -340,6 +342,7 @@ class HighLevel:
             "targets": self.targets.state_dict(),
             "conductors": {role: c.state_dict() for role, c in self.conductors.items()},
             "seed_frames": self.seed_frames,
+            "walk_frames": self.walk_frames,
             "reward": self._reward_state_dict(),
             "arrivals": self.arrivals.tolist(),
         }
@@ -367,6 +370,10 @@ class HighLevel:
         for role, conductor_state in state["conductors"].items():
             self.conductors[role].load_state_dict(conductor_state)
         self.seed_frames = int(state["seed_frames"])
+        walk_frames = state.get("walk_frames", 0)  # files written before probe walks: none
+        if isinstance(walk_frames, bool) or not isinstance(walk_frames, int) or walk_frames < 0:
+            raise ValueError(f"saved walk_frames must be an integer >= 0, got {walk_frames!r}")
+        self.walk_frames = walk_frames
         self._load_reward_state_dict(state.get("reward"))
         self._load_statistics_state_dict(state.get("statistics"))
         arrivals = state.get("arrivals")

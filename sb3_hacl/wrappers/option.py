@@ -9,6 +9,7 @@ from typing import Any, Optional, Union
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.monitor import Monitor
 
 from sb3_hacl.config import HACLConfig
@@ -24,6 +25,8 @@ from sb3_hacl.wrappers.position import POSITION_KEY, AgentPositionWrapper
 from sb3_hacl.wrappers.recorder import TRAJECTORY_KEY
 
 REPORT_KEY = "hacl"
+#: ``info`` key of the random-walk steps an explorer took after this step (``config.probe_walk``)
+WALK_STEPS_KEY = "hacl_walk_steps"
 #: ``info`` key of "this step is an explorer's" (with ``config.explore_bonus``: its count bonus is paid)
 EXPLORE_STEP_KEY = "hacl_explore"
 ROLES = (EXPLORE, EXPLOIT)
@@ -157,7 +160,13 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         failed = exceeded or (config.penalize_termination and terminated and not reached)
         reward = executor_step_reward(reached, failed, extrinsic, config.alpha, config.c2, config.c3)
         episode_end = terminated or truncated
+        option_terminated = bool(reached or terminated)
+        option_truncated = not option_terminated and bool(exceeded or truncated)
         if reached or exceeded or episode_end:
+            if config.probe_walk and not episode_end and not self.evaluation_mode and self._arrived_as_explorer():
+                # the executor's option is over (its flags stand); the walk may end the real episode
+                terminated, truncated = self._walk(info)
+                episode_end = terminated or truncated
             report = self._finish_option(reached, terminated, episode_end)
             info[REPORT_KEY] = report
             if self.owns_learner:
@@ -168,8 +177,6 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
                 info["is_success"] = task_success
         else:
             info["is_success"] = bool(reached)
-        option_terminated = bool(reached or terminated)
-        option_truncated = not option_terminated and bool(exceeded or truncated)
         return self._observation(), reward, option_terminated, option_truncated, info
 
     def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
@@ -181,6 +188,47 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
     # --- internals ---------------------------------------------------------------------------------------
     def _nearest_macro(self, position: np.ndarray) -> int:
         return self.learner.graph.nearest_index(position)
+
+    def _arrived_as_explorer(self) -> bool:
+        """Whether the option now ending brought an explorer to its HC-explore target (as :meth:`_finish_option` says)."""
+        state = self._state
+        return state.target is not None and state.target_hit and (self.role == EXPLORE or self.config.wanderer_attempts)
+
+    def _walk(self, info: dict[str, Any]) -> tuple[bool, bool]:
+        """
+        Go-Explore's explore step (``config.probe_walk``): uniformly random actions from here, until
+        the walk's length or the real episode's end. A reward found is the option's
+        (``state.reward``), the recorder's trajectory chunks join this step's, and the walk's steps
+        are reported in ``info`` (frames that SB3 does not count). Returns the last step's
+        ``(terminated, truncated)``.
+        """
+        state = self._state
+        chunks = [info[TRAJECTORY_KEY]] if TRAJECTORY_KEY in info else []
+        terminated = truncated = False
+        steps = 0
+        while steps < self.config.probe_walk and not (terminated or truncated):
+            self._obs, extrinsic, terminated, truncated, walk_info = self.env.step(random_action(self.action_space, self._rng))
+            steps += 1
+            self._position = np.asarray(walk_info.pop(POSITION_KEY), dtype=float)
+            extrinsic = float(extrinsic)
+            if not math.isfinite(extrinsic):
+                raise ValueError(f"the task env returned a non-finite reward {extrinsic!r}; HACL's rewards need finite ones")
+            if extrinsic > state.reward:
+                state.reward, state.reward_position = extrinsic, tuple(self._position.tolist())
+            if TRAJECTORY_KEY in walk_info:
+                if self.owns_learner:
+                    self.learner.apply_trajectory(*walk_info[TRAJECTORY_KEY])
+                else:
+                    chunks.append(walk_info[TRAJECTORY_KEY])
+            if "episode" in walk_info:  # the Monitor below: the real episode ended in the walk
+                info["episode"] = walk_info["episode"]
+        if chunks:
+            info[TRAJECTORY_KEY] = join_chunks(chunks)
+        info[WALK_STEPS_KEY] = steps
+        if self.owns_learner:
+            self.learner.walk_frames += steps
+        self._nearest = self._nearest_macro(self._position)
+        return bool(terminated), bool(truncated)
 
     def _observation(self) -> Any:
         state = self._state
@@ -347,3 +395,27 @@ def _find_walk_env(env: gym.Env) -> tuple[AgentPositionWrapper, gym.Env]:
     walk_env = current if isinstance(current, gym.Env) else position_wrapper.env
     adapter = adapter_for(walk_env)
     return position_wrapper, walk_env if adapter is None else adapter.wrap_walk(walk_env)
+
+
+def random_action(space: gym.Space, rng: np.random.Generator) -> Any:
+    """A uniformly random action of ``space`` drawn from ``rng`` (so a checkpoint's RNG state covers it)."""
+    if isinstance(space, spaces.Discrete):
+        return int(space.start + rng.integers(space.n))
+    if isinstance(space, spaces.MultiDiscrete):
+        return (space.start + rng.integers(space.nvec)).astype(space.dtype)
+    if isinstance(space, spaces.MultiBinary):
+        return rng.integers(2, size=space.shape).astype(space.dtype)
+    if isinstance(space, spaces.Box) and space.is_bounded():
+        return rng.uniform(space.low, space.high).astype(space.dtype)
+    return space.sample()
+
+
+def join_chunks(chunks: list[tuple[np.ndarray, int]]) -> tuple[np.ndarray, int]:
+    """
+    Consecutive trajectory chunks of one episode as one (each starts with the last position of
+    the one before, :class:`~sb3_hacl.wrappers.GraphRecorder`); the clip is the last chunk's.
+    """
+    if len(chunks) == 1:
+        return chunks[0]
+    positions = [chunks[0][0]] + [chunk[0][1:] for chunk in chunks[1:]]
+    return np.concatenate(positions), chunks[-1][1]
