@@ -295,6 +295,12 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
         choose("probe_distance", 4.0, "4 deltas: the planner presets' (tuned on Maze15 and Maze20)")
         choose("probe_steps", max(option_steps // 2, 1), "half an option")
         choose("wanderer_attempts", True, "every explorer's arrivals count for the curriculum, as the planner presets")
+        choose(
+            "probe_walk",
+            option_steps,
+            "an option's length of random actions after each explorer arrival (Go-Explore's explore step): "
+            "it broke the stalls of the 30x30 tuning layouts (docs/long-horizon.md)",
+        )
     targets = min(max_targets_within(TABLE_BUDGET), 812)
     choose("max_targets", targets, f"the most targets whose HC-explore tables fit in {TABLE_BUDGET // 2**20} MiB")
     choose(

@@ -90,6 +90,8 @@ class HACLConfig:
         positions grow the graph, a reward they find is reported as the option's, and their
         frames count (``HighLevel.walk_frames``). A random walk leaves a frontier through the
         corridor or the door that a probe, steered at a point behind a wall, does not find. 0: off
+    :param walk_after_reward: with ``probe_walk``, keep walking once an extrinsic reward has been
+        found (``False``: the walks stop then, and the frames go to the executor's training)
     :param wanderer_attempts: with ``planning``, count the target arrivals of HC-exploit envs that
         explore before any reward as HC-explore attempts too (they are then reported as HC-explore
         options), so that the curriculum's expansion rule sees every explorer
@@ -145,6 +147,7 @@ class HACLConfig:
     probe_distance: float = 2.0
     probe_widening: int = 0
     probe_walk: int = 0
+    walk_after_reward: bool = True
     target_sampling: str = "window"
     wanderer_attempts: bool = False
     explore_bonus: float = 0.0
@@ -198,7 +201,7 @@ class HACLConfig:
         check_int("seed_episodes", self.seed_episodes, minimum=0)
         check_int("conductor_n_steps", self.conductor_n_steps, minimum=1)
         check_int("sync_interval", self.sync_interval, minimum=1)
-        for flag in ("planning", "wanderer_attempts"):
+        for flag in ("planning", "wanderer_attempts", "walk_after_reward"):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         check_int("probe_steps", self.probe_steps, minimum=0)

@@ -46,7 +46,7 @@ def test_consecutive_chunks_join_without_repeating_the_shared_position():
     assert positions[:, 0].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0] and clip == 2
 
 
-def explorer(walk: int, limit: int = 60):
+def explorer(walk: int, limit: int = 60, **overrides):
     graph = StateGraph(1.0, max_macros=32)
     graph.update(np.array([[float(x), 1.0] for x in range(1, 6)]))
     config = HACLConfig(
@@ -60,6 +60,7 @@ def explorer(walk: int, limit: int = 60):
         option_steps=10,
         probe_steps=0,
         probe_walk=walk,
+        **overrides,
     )
     learner = HighLevel(config, graph)
     learner.targets.initialize(graph)
@@ -100,6 +101,14 @@ def test_a_walk_that_ends_the_episode_reports_its_trajectory_and_the_next_reset_
     assert len(positions) == 8 + 1  # the whole episode, reset position included, joined in one chunk
     assert "episode" not in info or info["episode"]["l"] == 8
     assert info[REPORT_KEY].hl_end and env._needs_reset
+
+
+def test_walks_stop_once_a_reward_is_found_unless_asked_to_go_on():
+    for after_reward, walks in ((False, False), (True, True)):
+        learner, env = explorer(walk=6, walk_after_reward=after_reward)
+        learner.best_reward, learner.best_reward_position = 1.0, (9.0, 1.0)
+        info = walk_to_target(env, learner)
+        assert (WALK_STEPS_KEY in info) == walks
 
 
 def test_without_walks_nothing_is_walked():

@@ -163,7 +163,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         option_terminated = bool(reached or terminated)
         option_truncated = not option_terminated and bool(exceeded or truncated)
         if reached or exceeded or episode_end:
-            if config.probe_walk and not episode_end and not self.evaluation_mode and self._arrived_as_explorer():
+            if config.probe_walk and not episode_end and not self.evaluation_mode and self._walks_now():
                 # the executor's option is over (its flags stand); the walk may end the real episode
                 terminated, truncated = self._walk(info)
                 episode_end = terminated or truncated
@@ -189,9 +189,14 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
     def _nearest_macro(self, position: np.ndarray) -> int:
         return self.learner.graph.nearest_index(position)
 
-    def _arrived_as_explorer(self) -> bool:
-        """Whether the option now ending brought an explorer to its HC-explore target (as :meth:`_finish_option` says)."""
+    def _walks_now(self) -> bool:
+        """
+        Whether the option now ending brought an explorer to its HC-explore target (as
+        :meth:`_finish_option` reports it), and walks are on now (``config.walk_after_reward``).
+        """
         state = self._state
+        if not self.config.walk_after_reward and self.learner.best_reward_position is not None:
+            return False
         return state.target is not None and state.target_hit and (self.role == EXPLORE or self.config.wanderer_attempts)
 
     def _walk(self, info: dict[str, Any]) -> tuple[bool, bool]:
