@@ -10,7 +10,9 @@ pytest.importorskip("ale_py")
 pytest.importorskip("cv2")
 
 from sb3_hacl.envs.montezuma import KEYPOINTS, MONTEZUMA_ROOMS
+from sb3_hacl.presets import get_preset
 from sb3_hacl_bench import montezuma as bench
+from sb3_hacl_bench.montezuma.run import _room_xy
 
 
 def test_runs_write_their_curves_and_the_report_reads_them(tmp_path):
@@ -235,18 +237,18 @@ def test_hacl_can_hold_the_key_in_its_macro_states(tmp_path):
     ale = env.unwrapped.ale
     assert montezuma_macro_position_with_key(env)[2] == 0.0
     ale.setRAM(65, int(ale.getRAM()[65]) | 2)  # the key in the inventory
-    assert montezuma_macro_position_with_key(env)[2] == KEY_MACRO_COORDINATE == 2 * bench.get_preset("montezuma").delta
+    assert montezuma_macro_position_with_key(env)[2] == KEY_MACRO_COORDINATE == 2 * get_preset("montezuma").delta
     env.close()
     place = montezuma_global_position(1, 76, 148)
-    assert bench._room_xy(np.append(place, KEY_MACRO_COORDINATE)) == [1.0, 76.0, 148.0, 1.0]
-    assert bench._room_xy(np.append(place, 0.0)) == [1.0, 76.0, 148.0, 0.0] and bench._room_xy(place) == [1.0, 76.0, 148.0]
+    assert _room_xy(np.append(place, KEY_MACRO_COORDINATE)) == [1.0, 76.0, 148.0, 1.0]
+    assert _room_xy(np.append(place, 0.0)) == [1.0, 76.0, 148.0, 0.0] and _room_xy(place) == [1.0, 76.0, 148.0]
     run = bench.MontezumaRun("hacl", 0, 2, bench.method_params("hacl", {"key_macro_states": True}))
     assert run.agent.env.get_attr("position_dim") == [3, 3]
     assert run.agent.env.observation_space["desired_goal"].shape == (3,)
     assert run.agent.init_args["position_fn"] == bench.KEYED_POSITION  # a name: what a checkpoint keeps
     run.close()
     # the same position function through a checkpoint (two seeding lives, so that there is a graph)
-    config = bench.get_preset("montezuma").replace(seed_episodes=2)
+    config = get_preset("montezuma").replace(seed_episodes=2)
     agent = HACL(bench.ENV_ID, config=config, n_envs=2, vec_env="dummy", position_fn=bench.KEYED_POSITION)
     agent.seed_graph()
     assert agent.learner.graph.positions.shape[1] == 3
@@ -263,7 +265,7 @@ def test_hacl_takes_its_curriculum_pace_from_params_and_refuses_bad_values():
     """``n_explore`` and ``decision_budget`` replace the preset's, and a bad value is refused by name."""
     run = bench.MontezumaRun("hacl", 0, 4, bench.method_params("hacl", {"n_explore": 3, "decision_budget": None}))
     assert run.agent.config.n_explore == 3 and run.agent.config.decision_budget is None
-    assert run.agent.config.replace(n_explore=1, decision_budget=2500) == bench.get_preset("montezuma")
+    assert run.agent.config.replace(n_explore=1, decision_budget=2500) == get_preset("montezuma")
     run.close()
     with pytest.raises(ValueError, match="n_explore"):
         bench.MontezumaRun("hacl", 0, 4, bench.method_params("hacl", {"n_explore": 5}))
