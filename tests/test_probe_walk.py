@@ -118,9 +118,7 @@ def test_without_walks_nothing_is_walked():
 
 
 def test_hacl_counts_the_walks_frames_and_stops_at_its_frame_budget():
-    agent = HACL(
-        "HACL/Maze15-v0", config={"preset": "auto", "probe_walk": 30}, n_envs=2, seed=0, algo_kwargs={"n_steps": 64}
-    )
+    agent = HACL("HACL/Maze15-v0", config={"preset": "auto", "probe_walk": 30}, n_envs=2, seed=0, algo_kwargs={"n_steps": 64})
     try:
         agent.learn(12_000)
         walked = agent.learner.walk_frames

@@ -111,3 +111,17 @@ def test_the_corridor_generators_give_one_corridor_at_every_side():
             assert "size must be >= 5" in str(error)
         else:
             raise AssertionError(f"{generate.__name__}(4) did not refuse")
+
+
+def test_the_minigrid_tuning_twins_are_apart_from_the_suite():
+    """Changes for the suite's MiniGrid family are tried on layout seeds of the tuning range only."""
+    from sb3_hacl_bench.tasks import SUITE_TUNING_TASKS
+
+    assert SUITE_TUNING_TASKS and not set(SUITE_TUNING_TASKS) & set(SUITE_TASKS)
+    suite_ids = {TASKS[name].env_id for name in SUITE_TASKS if TASKS[name].suite == "minigrid"}
+    for name in SUITE_TUNING_TASKS:
+        spec = TASKS[name]
+        assert spec.tuning_for == "minigrid" and spec.suite is None and spec.horizon is None, name
+        assert spec.env_id in suite_ids and 100 <= spec.env_kwargs["layout_seed"] <= 103, name
+    seeds = {TASKS[name].env_kwargs["layout_seed"] for name in SUITE_TASKS if TASKS[name].suite == "minigrid"}
+    assert seeds.isdisjoint(TASKS[name].env_kwargs["layout_seed"] for name in SUITE_TUNING_TASKS)

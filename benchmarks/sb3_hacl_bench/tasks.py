@@ -30,6 +30,8 @@ class BenchTask:
     :param suite: the generalisation-suite family the task belongs to (:data:`SUITE_TASKS`), if any
     :param horizon: the long-horizon cell's family the task belongs to (:data:`LONG_TASKS`), or
         ``"tuning"`` for the layouts that cell's changes are tuned on (:data:`LONG_TUNING_TASKS`)
+    :param tuning_for: the generalisation-suite family whose changes are tuned on this task
+        (:data:`SUITE_TUNING_TASKS`), never in the suite itself
     """
 
     env_id: str
@@ -41,6 +43,7 @@ class BenchTask:
     source: Optional[str] = None
     suite: Optional[str] = None
     horizon: Optional[str] = None
+    tuning_for: Optional[str] = None
 
 
 #: maze side -> generator seeds of its robustness layouts
@@ -111,6 +114,9 @@ SUITE_MAZE_SEEDS: dict[int, tuple[int, ...]] = {15: (3000, 3001), 20: (4000, 400
 SUITE_ROOMS_SEEDS = (6000, 6001)
 SUITE_CHAIN_STATES = (17, 25, 40)
 SUITE_MINIGRID_SEEDS = (7000, 7001, 7002)
+#: the MiniGrid tasks' tuning twins (layout seeds of the tuning range, fixed on 2026-12-24): changes
+#: aimed at the suite's MiniGrid family (issue 36's object gap) are tried on these only
+SUITE_TUNING_MINIGRID_SEEDS = (100, 101, 102, 103)
 SUITE_BUDGET = 2_000_000
 #: the 30x30 mazes' budget (the issue's 5M)
 SUITE_BIG_BUDGET = 5_000_000
@@ -171,6 +177,10 @@ def _suite_tasks() -> dict[str, BenchTask]:
             tasks[f"gen-{name}-l{seed}"] = BenchTask(
                 env_id, "minigrid", None, "minigrid", {"layout_seed": seed}, suite="minigrid"
             )
+        for seed in SUITE_TUNING_MINIGRID_SEEDS:
+            tasks[f"tune-{name}-l{seed}"] = BenchTask(
+                env_id, "minigrid", None, "minigrid", {"layout_seed": seed}, tuning_for="minigrid"
+            )
     return tasks
 
 
@@ -222,6 +232,8 @@ SUITE_TASKS = tuple(name for name, spec in TASKS.items() if spec.suite is not No
 #: the long-horizon cell's tasks and its tuning layouts
 LONG_TASKS = tuple(name for name, spec in TASKS.items() if spec.horizon not in (None, "tuning"))
 LONG_TUNING_TASKS = tuple(name for name, spec in TASKS.items() if spec.horizon == "tuning")
+#: the generalisation suite's tuning twins (never in the suite)
+SUITE_TUNING_TASKS = tuple(name for name, spec in TASKS.items() if spec.tuning_for is not None)
 MINIGRID_TASKS = ("fourrooms", "multiroom4", "multiroom6", "doorkey8", "keycorridor")
 POINTMAZE_TASKS = ("pointmaze15", "pointmaze-medium")
 HEADLINE_TASKS = ("chain", "maze15", "maze20")
