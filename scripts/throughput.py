@@ -4,7 +4,9 @@ same n_envs, network and PPO settings, measured one after the other in one proce
 alternating, to spread machine drift over all). HACL runs with what a user gets: no config
 (``auto``, the default) and the task's tuned planner preset (``maze15-plan``; the chain's own
 preset, which has no planner). Each repeat's ratio is taken against the plain run of the same
-repeat. Also the wrappers' per-step cost against the raw env.
+repeat: of SB3 steps per second (``ratio_*``), and of env frames per second (``frame_ratio_mean``),
+which also counts the explorers' random walks (``probe_walk``), env steps that are not SB3 steps.
+Also the wrappers' per-step cost against the raw env.
 
     .venv/bin/python scripts/throughput.py --env HACL/Maze15-v0 --steps 100000 --repeats 2
 """
@@ -40,14 +42,17 @@ def task_configs(env_id: str) -> dict[str, Optional[str]]:
     return {"auto": None, preset: preset}
 
 
-def time_hacl(env_id: str, steps: int, seed: int, config: Optional[str]) -> float:
+def time_hacl(env_id: str, steps: int, seed: int, config: Optional[str]) -> tuple[float, float]:
+    """SB3 steps per second, and env frames per second (the explorers' random walks included)."""
     agent = HACL(env_id, algo="ppo", config=config, seed=seed)
     agent.seed_graph()  # seeding is not training: time learn() only
+    walked = agent.learner.walk_frames
     start = time.perf_counter()
     agent.model.learn(steps, callback=agent.callback)
     elapsed = time.perf_counter() - start
+    walked = agent.learner.walk_frames - walked
     agent.close()
-    return steps / elapsed
+    return steps / elapsed, (steps + walked) / elapsed
 
 
 def time_flat(env_id: str, steps: int, seed: int) -> float:
@@ -91,12 +96,16 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     configs = task_configs(args.env)
     hacl: dict[str, list[float]] = {name: [] for name in configs}
+    frames: dict[str, list[float]] = {name: [] for name in configs}
     plain = []
     for repeat in range(args.repeats):  # alternate, so that machine drift hits all three alike
         plain.append(time_flat(args.env, args.steps, repeat))
         for name, config in configs.items():
-            hacl[name].append(time_hacl(args.env, args.steps, repeat, config))
+            steps_per_s, frames_per_s = time_hacl(args.env, args.steps, repeat, config)
+            hacl[name].append(steps_per_s)
+            frames[name].append(frames_per_s)
     ratios = {layout: [h / p for h, p in zip(values, plain, strict=True)] for layout, values in hacl.items()}
+    frame_ratios = {layout: [h / p for h, p in zip(values, plain, strict=True)] for layout, values in frames.items()}
     result = {
         "env": args.env,
         "steps": args.steps,
@@ -110,6 +119,9 @@ def main() -> None:
         "ratio_per_repeat": ratios,
         "ratio_mean": {layout: float(np.mean(values)) for layout, values in ratios.items()},
         "ratio_min": {layout: float(np.min(values)) for layout, values in ratios.items()},
+        # env frames per second, the walks' random actions (probe_walk) included: plain PPO's are its steps
+        "hacl_frames_per_s": frames,
+        "frame_ratio_mean": {layout: float(np.mean(values)) for layout, values in frame_ratios.items()},
         "wrapper_cost": wrapper_step_cost(args.env, 50_000),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"torch {torch.__version__}",
