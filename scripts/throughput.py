@@ -104,8 +104,11 @@ def main() -> None:
             steps_per_s, frames_per_s = time_hacl(args.env, args.steps, repeat, config)
             hacl[name].append(steps_per_s)
             frames[name].append(frames_per_s)
-    ratios = {layout: [h / p for h, p in zip(values, plain, strict=True)] for layout, values in hacl.items()}
-    frame_ratios = {layout: [h / p for h, p in zip(values, plain, strict=True)] for layout, values in frames.items()}
+
+    def over_plain(runs: dict[str, list[float]]) -> dict[str, list[float]]:
+        return {layout: [h / p for h, p in zip(values, plain, strict=True)] for layout, values in runs.items()}
+
+    ratios, frame_ratios = over_plain(hacl), over_plain(frames)
     result = {
         "env": args.env,
         "steps": args.steps,
