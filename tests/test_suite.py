@@ -73,6 +73,10 @@ def test_the_long_horizon_cell_is_fixed_apart_from_its_tuning_layouts():
     assert {family: len(names) for family, names in families.items()} == {"maze30": 5, "maze40": 5, "chain": 2, "corridor": 2}
     assert sorted(TASKS[name].env_kwargs["n_states"] for name in families["chain"]) == [40, 60]
     assert "gen-chain40" in families["chain"]  # shared with the generalisation suite
+    # the chains' tuning twin is a length that neither the cell nor the suite has
+    tuning_chains = [TASKS[name].env_kwargs["n_states"] for name in LONG_TUNING_TASKS if TASKS[name].family == "chain"]
+    chains_elsewhere = {spec.env_kwargs.get("n_states") for name, spec in TASKS.items() if name not in LONG_TUNING_TASKS}
+    assert tuning_chains == [30] and not chains_elsewhere & set(tuning_chains)
     assert suite_budget("long-maze40-s9000") == 5_000_000 and suite_budget("long-maze30-s8000") == 2_000_000
     layouts = {}
     for name in (*LONG_TASKS, *LONG_TUNING_TASKS):

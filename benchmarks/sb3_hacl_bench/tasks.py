@@ -139,6 +139,8 @@ LONG_STEP_LIMITS = {30: 2000, 40: 4000, "corridor": 1500}
 #: range), the 21 x 21 spiral of the issue (198 steps) and a 21 x 21 zigzag
 LONG_TUNING_MAZE_SEEDS = (100, 101, 102, 103)
 LONG_TUNING_CORRIDOR_SIDE = 21
+#: and a 30-state chain (fixed on 2026-12-24)
+LONG_TUNING_CHAIN_STATES = 30
 
 
 @cache
@@ -213,6 +215,11 @@ def _long_tasks() -> dict[str, BenchTask]:
     for seed in LONG_TUNING_MAZE_SEEDS:
         kwargs = {"layout": robustness_layout(30, seed), "max_episode_steps": LONG_STEP_LIMITS[30]}
         tasks[f"tune-maze30-s{seed}"] = BenchTask("HACL/Maze30-v0", "maze30", None, "maze", kwargs, horizon="tuning")
+    # the chains' tuning twin (fixed on 2026-12-24 before its first run): 30 states, in neither the
+    # cell (40, 60) nor the suite (17, 25, 40); run seeds 100 and up
+    tasks[f"tune-chain{LONG_TUNING_CHAIN_STATES}"] = BenchTask(
+        "HACL/StochasticChain-v0", "chain", None, "chain", {"n_states": LONG_TUNING_CHAIN_STATES}, horizon="tuning"
+    )
     # the suite's rooms mazes have tuning twins too (generate_rooms seeds 100-103, never in the suite)
     for seed in LONG_TUNING_MAZE_SEEDS:
         kwargs = {"layout": rooms_layout(seed), "max_episode_steps": 500}
