@@ -104,10 +104,14 @@ def decide(
             return
     if state.target is None and role == EXPLORE:
         state.target = learner.draw_explore_target(rng)
-    if config.planning and _plan(learner, role, state, rng, deterministic, nearest):
-        if state.subgoal_macro == nearest and state.target is not None:
-            _start_probe(learner, state, rng, position)  # an explorer already at its target: explore around it
-        return
+    plans = config.planning or (config.plan_explorers and role == EXPLORE)
+    if plans and _plan(learner, role, state, rng, deterministic, nearest):
+        if state.subgoal_macro != nearest or state.target is None:
+            return
+        # an explorer already at its target: explore around it (with planning off and no probe, its conductor decides)
+        if _start_probe(learner, state, rng, position) or config.planning:
+            return
+        state.planned = False
     target = 0 if role != EXPLORE else state.target
     state.subgoal = learner.conductors[role].act(target, state.previous, n_live, rng, deterministic)  # type: ignore[arg-type]
     state.subgoal_macro = learner.macro_of_slot(state.subgoal)
@@ -118,8 +122,10 @@ def _start_probe(learner: HighLevel, state: OptionState, rng: np.random.Generato
     config = learner.config
     if position is None or config.probe_steps == 0 or config.goal_encoding == "onehot":
         return False
-    direction = rng.normal(size=len(position))
     distance = config.probe_distance * config.delta * learner.probe_scale
+    if distance <= 0:  # delta = 0 (every state its own macro-state): a probe would be the agent's own point
+        return False
+    direction = rng.normal(size=len(position))
     norm = max(float(np.linalg.norm(direction)), 1e-12)
     state.probe = np.asarray(position, dtype=float) + direction * (distance / norm)
     state.subgoal, state.subgoal_macro, state.planned = None, PROBE, True

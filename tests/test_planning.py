@@ -30,9 +30,8 @@ def chain_graph(n, extra_edges=()):
 
 
 def planning_learner(graph, targets, **overrides):
-    config = HACLConfig(
-        delta=1.0, max_macros=32, max_targets=8, initial_targets=len(targets), seed_episodes=0, planning=True, **overrides
-    )
+    overrides = {"planning": True, **overrides}
+    config = HACLConfig(delta=1.0, max_macros=32, max_targets=8, initial_targets=len(targets), seed_episodes=0, **overrides)
     learner = HighLevel(config, graph)
     learner.targets.targets = list(targets)
     return learner
@@ -436,3 +435,16 @@ def test_probes_widen_while_the_graph_stands_still_and_narrow_when_it_grows():
     assert off.probe_scale == 1  # off by default: the committed runs are unchanged
     with pytest.raises(ValueError, match="probe_widening"):
         HACLConfig(probe_widening=-1)
+
+
+def test_plan_explorers_plans_hc_explore_only_and_leaves_hc_exploit_to_its_conductor():
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], planning=False, plan_explorers=True)
+    rng = np.random.default_rng(0)
+    explore = OptionState(previous=learner.config.max_targets, target=3)  # target slot 3: macro 5
+    decide(learner, EXPLORE, explore, rng, deterministic=False, nearest=1, position=np.array([2.0, 0.0]))
+    assert (explore.planned, explore.subgoal_macro, explore.subgoal) == (True, 2, 1)  # the first target on the way
+    learner.best_reward, learner.best_reward_position = 1.0, (10.2, 0.0)
+    exploit = OptionState(previous=learner.config.max_targets)
+    for _ in range(20):  # the conductor's choices, whatever they are, never the planner's
+        decide(learner, EXPLOIT, exploit, rng, deterministic=False, nearest=0, position=np.array([0.0, 0.0]))
+        assert not exploit.planned and exploit.subgoal == learner.slot_of(exploit.subgoal_macro)
