@@ -75,10 +75,10 @@ class HACLConfig:
         (before any, HC-exploit envs head for random frontier targets while training, and the
         conductor decides at evaluation). It assumes that the reward depends on where the agent
         is (goal-reaching navigation), which is not true of the chain
-    :param plan_explorers: our extension, for ``planning`` off: HC-explore's subgoal is still the
-        planner's, the first target on a shortest path to its target, while HC-exploit keeps its
-        conductor (whose memory of the previous subgoal represents a reward that depends on the
-        way, the chain's). An explorer that stands on its target asks its conductor
+    :param aim_at_target: our extension, for ``planning`` off: an HC-explore option's subgoal is
+        the explorer's target itself (where the graph knows a way there), not its conductor's
+        choice; HC-exploit keeps its conductor, whose memory of the previous subgoal represents a
+        reward that depends on the way (the chain's). An explorer on its target asks its conductor
     :param probe_steps: with ``planning``, an env that has reached its frontier target explores
         next: its following option's subgoal is a *probe*, a point ``probe_distance * delta`` from
         the agent in a random direction, reached within ``delta`` or given up after
@@ -147,7 +147,7 @@ class HACLConfig:
     fixed_targets: Optional[tuple[int, ...]] = None
     fixed_graph: Optional[str] = None
     planning: bool = False
-    plan_explorers: bool = False
+    aim_at_target: bool = False
     probe_steps: int = 10
     probe_distance: float = 2.0
     probe_widening: int = 0
@@ -206,7 +206,7 @@ class HACLConfig:
         check_int("seed_episodes", self.seed_episodes, minimum=0)
         check_int("conductor_n_steps", self.conductor_n_steps, minimum=1)
         check_int("sync_interval", self.sync_interval, minimum=1)
-        for flag in ("planning", "plan_explorers", "wanderer_attempts", "walk_after_reward"):
+        for flag in ("planning", "aim_at_target", "wanderer_attempts", "walk_after_reward"):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         check_int("probe_steps", self.probe_steps, minimum=0)

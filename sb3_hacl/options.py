@@ -104,14 +104,12 @@ def decide(
             return
     if state.target is None and role == EXPLORE:
         state.target = learner.draw_explore_target(rng)
-    plans = config.planning or (config.plan_explorers and role == EXPLORE)
-    if plans and _plan(learner, role, state, rng, deterministic, nearest):
-        if state.subgoal_macro != nearest or state.target is None:
-            return
-        # an explorer already at its target: explore around it (with planning off and no probe, its conductor decides)
-        if _start_probe(learner, state, rng, position) or config.planning:
-            return
-        state.planned = False
+    if not config.planning and config.aim_at_target and role == EXPLORE and _aim_at_target(learner, state, nearest):
+        return
+    if config.planning and _plan(learner, role, state, rng, deterministic, nearest):
+        if state.subgoal_macro == nearest and state.target is not None:
+            _start_probe(learner, state, rng, position)  # an explorer already at its target: explore around it
+        return
     target = 0 if role != EXPLORE else state.target
     state.subgoal = learner.conductors[role].act(target, state.previous, n_live, rng, deterministic)  # type: ignore[arg-type]
     state.subgoal_macro = learner.macro_of_slot(state.subgoal)
@@ -122,13 +120,25 @@ def _start_probe(learner: HighLevel, state: OptionState, rng: np.random.Generato
     config = learner.config
     if position is None or config.probe_steps == 0 or config.goal_encoding == "onehot":
         return False
-    distance = config.probe_distance * config.delta * learner.probe_scale
-    if distance <= 0:  # delta = 0 (every state its own macro-state): a probe would be the agent's own point
-        return False
     direction = rng.normal(size=len(position))
+    distance = config.probe_distance * config.delta * learner.probe_scale
     norm = max(float(np.linalg.norm(direction)), 1e-12)
     state.probe = np.asarray(position, dtype=float) + direction * (distance / norm)
     state.subgoal, state.subgoal_macro, state.planned = None, PROBE, True
+    return True
+
+
+def _aim_at_target(learner: HighLevel, state: OptionState, nearest: int) -> bool:
+    """
+    ``config.aim_at_target``: HC-explore's subgoal is its target itself, where a way there is known
+    and the agent is not on it already (``False``: its conductor decides).
+    """
+    if state.target is None or nearest < 0:
+        return False
+    destination = learner.targets.targets[state.target]
+    if destination == nearest or learner.graph.hops_to(destination)[nearest] < 0:
+        return False
+    state.subgoal, state.subgoal_macro, state.planned = learner.slot_of(destination), destination, True
     return True
 
 

@@ -437,14 +437,29 @@ def test_probes_widen_while_the_graph_stands_still_and_narrow_when_it_grows():
         HACLConfig(probe_widening=-1)
 
 
-def test_plan_explorers_plans_hc_explore_only_and_leaves_hc_exploit_to_its_conductor():
-    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], planning=False, plan_explorers=True)
+def test_aim_at_target_sends_hc_explore_to_its_target_and_leaves_hc_exploit_to_its_conductor():
+    learner = planning_learner(chain_graph(6), [0, 2, 4, 5], planning=False, aim_at_target=True)
     rng = np.random.default_rng(0)
     explore = OptionState(previous=learner.config.max_targets, target=3)  # target slot 3: macro 5
     decide(learner, EXPLORE, explore, rng, deterministic=False, nearest=1, position=np.array([2.0, 0.0]))
-    assert (explore.planned, explore.subgoal_macro, explore.subgoal) == (True, 2, 1)  # the first target on the way
+    assert (explore.planned, explore.subgoal_macro, explore.subgoal) == (True, 5, 3)  # the target itself
     learner.best_reward, learner.best_reward_position = 1.0, (10.2, 0.0)
     exploit = OptionState(previous=learner.config.max_targets)
-    for _ in range(20):  # the conductor's choices, whatever they are, never the planner's
+    for _ in range(20):  # the conductor's choices, whatever they are, never the aim
         decide(learner, EXPLOIT, exploit, rng, deterministic=False, nearest=0, position=np.array([0.0, 0.0]))
         assert not exploit.planned and exploit.subgoal == learner.slot_of(exploit.subgoal_macro)
+    without = planning_learner(chain_graph(6), [0, 2, 4, 5], planning=False)
+    plain = OptionState(previous=without.config.max_targets, target=3)
+    decide(without, EXPLORE, plain, rng, deterministic=False, nearest=1, position=np.array([2.0, 0.0]))
+    assert not plain.planned  # off: HC-explore's conductor, as in the paper
+
+
+def test_an_aiming_explorer_asks_its_conductor_on_its_target_or_without_a_way_there():
+    graph = chain_graph(6)
+    graph.update(np.array([[99.0, 0.0]]))  # macro 6: no transition joins it
+    learner = planning_learner(graph, [0, 2, 5, 6], planning=False, aim_at_target=True)
+    rng = np.random.default_rng(0)
+    for target, nearest in ((2, 5), (3, 1)):  # on its target; no way to it
+        state = OptionState(previous=learner.config.max_targets, target=target)
+        decide(learner, EXPLORE, state, rng, deterministic=False, nearest=nearest, position=graph.position_of(nearest))
+        assert not state.planned and state.subgoal_macro == learner.macro_of_slot(state.subgoal), (target, nearest)
