@@ -91,6 +91,7 @@ def test_the_long_horizon_verdict_can_fail_and_says_by_how_much(tmp_path):
     assert "no baseline has run" not in text  # maze30 has RND runs
     spiral = next(row for row in rows if row.get("task") == "spiral25")
     assert spiral["path"] == 286
+    assert (spiral["solved"], spiral["solved_within"]) == (1, 1)  # no frame limit of its own: an unsolved run is not within it
     assert (tmp_path / "bench_long.png").exists()
     # a baseline that solves: HACL must be 3x faster
     grouped[("long-maze30-s8001", "ppo-rnd")] = cells([600_000, 700_000, 800_000])

@@ -67,7 +67,7 @@ def long_rows(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[s
                     "seeds": sorted(r["seed"] for r in results),
                     "runs": len(results),
                     "solved": int(np.isfinite(frames).sum()),
-                    "solved_within": int((frames <= within).sum()),
+                    "solved_within": int((np.isfinite(frames) & (frames <= within)).sum()),  # a chain's limit is inf
                     "median": float(np.median(frames)),
                     "q1": float(np.percentile(frames, 25, method="lower")),
                     "q3": float(np.percentile(frames, 75, method="higher")),
