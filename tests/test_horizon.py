@@ -91,6 +91,8 @@ def test_the_long_horizon_verdict_can_fail_and_says_by_how_much(tmp_path):
     assert "no baseline has run" not in text  # maze30 has RND runs
     spiral = next(row for row in rows if row.get("task") == "spiral25")
     assert spiral["path"] == 286
+    chain = next(row for row in rows if row.get("task") == "long-chain60")
+    assert chain["path"] == 2 * 60 - 3  # s1 to s59, then back to s0
     assert (spiral["solved"], spiral["solved_within"]) == (1, 1)  # no frame limit of its own: an unsolved run is not within it
     assert (tmp_path / "bench_long.png").exists()
     # a baseline that solves: HACL must be 3x faster

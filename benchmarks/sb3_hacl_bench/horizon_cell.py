@@ -40,10 +40,16 @@ def long_methods(task: str) -> tuple[str, ...]:
 
 
 def path_length(task: str) -> Optional[int]:
-    """A maze instance's shortest path (``None`` for a chain)."""
+    """
+    A maze instance's shortest path; a chain's shortest rewarded episode, ``2N - 3`` steps (from
+    ``s1`` to ``s_{N-1}`` with every RIGHT moving right, then back to ``s0``); ``None`` otherwise.
+    """
     from sb3_hacl_bench.horizon import task_layout
 
-    return task_layout(task)[0].shortest_path_length() if TASKS[task].family == "maze" else None
+    spec = TASKS[task]
+    if spec.family == "chain":
+        return 2 * int(spec.env_kwargs.get("n_states", 17)) - 3
+    return task_layout(task)[0].shortest_path_length() if spec.family == "maze" else None
 
 
 def long_rows(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[dict[str, Any]]:
@@ -126,7 +132,7 @@ def long_verdict(rows: list[dict[str, Any]], cells: dict[tuple[str, str], list[d
 
 
 def long_plot(rows: list[dict[str, Any]], img_dir: str) -> Optional[str]:
-    """Frames to solve against the shortest path, one line per method over the cell's mazes and corridors."""
+    """Frames to solve against the shortest path, one line per method over the cell's mazes, chains and corridors."""
     points = [row for row in rows if row["path"] is not None]
     if not points:
         return None
@@ -165,7 +171,8 @@ def long_section(
         "of 40 and 60 states, a 25x25 spiral and a 25x25 zigzag corridor (286-step paths). HACL with no preset",
         "(`auto`), PPO with the count bonus and with RND; seeds 0-2, the stays-solved rule, every frame counted;",
         f"budget {suite_budget('long-maze30-s8000') / 1e6:g}M frames ({suite_budget('long-maze40-s9000') / 1e6:g}M for "
-        "40x40). Unsolved runs count as never.",
+        "40x40). Unsolved runs count as never. A path is the shortest path to the goal, and on a chain of N states",
+        "the shortest rewarded episode (2N - 3 steps: right to the end with every move succeeding, then back to s0).",
         "",
         "### Verdict",
         "",
