@@ -127,6 +127,31 @@ class TabularConductor:
             self.values[t, m] += self.learning_rate * advantage
         self.updates += 1
 
+    def imitate(self, decisions: Sequence[Decision], bootstrap: float = 0.0) -> int:
+        """
+        Self-imitation (Oh et al., 2018) from someone else's episode: for each decision whose
+        discounted return ``R`` beat the critic, ``R > V``, a policy-gradient step towards it with
+        advantage ``R - V`` (no entropy term) and a critic step towards ``R``; the others are left.
+
+        :param decisions: the episode's decisions in order, with their rewards
+        :param bootstrap: value of the state after the last decision (0 if the episode ended)
+        :return: how many decisions were imitated
+        """
+        running, imitated = float(bootstrap), 0
+        for decision in reversed(decisions):
+            running = decision.reward + self.gamma * running
+            t, m, a, n = decision.target, decision.previous, decision.action, decision.n_live
+            advantage = running - self.values[t, m]
+            if advantage <= 0:
+                continue
+            actor_advantage = advantage / max(self.advantage_rms, 1e-3) if self.normalize_advantage else advantage
+            gradient = -actor_advantage * self.probabilities(t, m, n)
+            gradient[a] += actor_advantage
+            self.logits[t, m, :n] += self.learning_rate * gradient
+            self.values[t, m] += self.learning_rate * advantage
+            imitated += 1
+        return imitated
+
     # --- the live block: snapshots for other processes, and what a file stores -----------------------
     def live_block(self, n_live: int) -> tuple[np.ndarray, np.ndarray]:
         """

@@ -79,6 +79,11 @@ class HACLConfig:
         the explorer's target itself (where the graph knows a way there), not its conductor's
         choice; HC-exploit keeps its conductor, whose memory of the previous subgoal represents a
         reward that depends on the way (the chain's). An explorer on its target asks its conductor
+    :param exploit_imitation: our extension: HC-exploit's conductor also learns from the
+        explorers' real episodes, by self-imitation (Oh et al., 2018): each explorer decision whose
+        discounted extrinsic return beat HC-exploit's value in its context pulls HC-exploit's
+        policy towards it (:meth:`~sb3_hacl.conductor.TabularConductor.imitate`). Explorers find
+        the rewards that an exploiter's stochastic policy reaches too rarely to learn from
     :param probe_steps: with ``planning``, an env that has reached its frontier target explores
         next: its following option's subgoal is a *probe*, a point ``probe_distance * delta`` from
         the agent in a random direction, reached within ``delta`` or given up after
@@ -148,6 +153,7 @@ class HACLConfig:
     fixed_graph: Optional[str] = None
     planning: bool = False
     aim_at_target: bool = False
+    exploit_imitation: bool = False
     probe_steps: int = 10
     probe_distance: float = 2.0
     probe_widening: int = 0
@@ -206,7 +212,7 @@ class HACLConfig:
         check_int("seed_episodes", self.seed_episodes, minimum=0)
         check_int("conductor_n_steps", self.conductor_n_steps, minimum=1)
         check_int("sync_interval", self.sync_interval, minimum=1)
-        for flag in ("planning", "aim_at_target", "wanderer_attempts", "walk_after_reward"):
+        for flag in ("planning", "aim_at_target", "exploit_imitation", "wanderer_attempts", "walk_after_reward"):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         check_int("probe_steps", self.probe_steps, minimum=0)

@@ -68,6 +68,8 @@ class HighLevel:
         #: HC-explore's arrivals at each target slot (``target_sampling="count"`` draws by them)
         self.arrivals = np.zeros(config.max_targets, dtype=np.int64)
         self._pending: dict[tuple[int, str], list[Decision]] = {}  # by (env, role): a conductor trains on its own decisions
+        #: by env: an explorer's decisions in its real episode so far, for HC-exploit (``config.exploit_imitation``)
+        self._imitation: dict[int, list[Decision]] = {}
         self._option_stats: deque[tuple[bool, int]] = deque(maxlen=500)
         self._capacity_warned = False
         #: how far probes reach, in units of ``probe_distance`` (``config.probe_widening``)
@@ -175,6 +177,8 @@ class HighLevel:
         """
         self._check_report(report)
         self._option_stats.append((bool(report.reached), int(report.steps)))
+        if self.config.exploit_imitation and report.role == EXPLORE:
+            self._collect_for_imitation(env_index, report)
         if report.reward > self.best_reward and report.reward_position is not None:
             self.best_reward, self.best_reward_position = float(report.reward), tuple(report.reward_position)
         if report.action is not None:
@@ -197,6 +201,19 @@ class HighLevel:
         elif role == EXPLOIT and report.hl_end and not self.fixed_targets and self.config.n_explore == 0:
             added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
         return added
+
+    def _collect_for_imitation(self, env_index: int, report: OptionReport) -> None:
+        """An explorer's option as an HC-exploit decision; at its real episode's end, HC-exploit imitates the good ones."""
+        episode = self._imitation.setdefault(env_index, [])
+        if report.subgoal is not None and 0 <= report.subgoal < report.n_live:
+            episode.append(Decision(0, report.previous, report.subgoal, report.n_live, float(report.extrinsic)))
+        elif episode:  # no slot to imitate (a probe, a walk's end): its reward still counts for the one before
+            last = episode[-1]
+            episode[-1] = Decision(last.target, last.previous, last.action, last.n_live, last.reward + float(report.extrinsic))
+        if report.episode_end:
+            if episode:
+                self.conductors[EXPLOIT].imitate(episode)
+            self._imitation.pop(env_index, None)
 
     def _train_conductor(self, env_index: int, report: OptionReport) -> None:
         """Queue the decision; update the conductor at the end of its high-level episode or every ``conductor_n_steps``."""

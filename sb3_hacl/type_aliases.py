@@ -40,6 +40,8 @@ class OptionReport:
     :param planned: the subgoal came from the graph planner (``config.planning``), not a conductor
     :param reward: the largest positive extrinsic reward of one step of the option (0 without one)
     :param reward_position: the agent's position at that step (``None`` without one)
+    :param subgoal: the subgoal slot, planned or chosen (``None``: not a slot of the target set)
+    :param episode_end: the real episode ended with this option
     """
 
     role: str
@@ -58,6 +60,8 @@ class OptionReport:
     planned: bool = False
     reward: float = 0.0
     reward_position: Optional[tuple[float, ...]] = None
+    subgoal: Optional[int] = None
+    episode_end: bool = False
 
     def __deepcopy__(self, memo: dict) -> OptionReport:
         # immutable: SB3's DummyVecEnv deep-copies every info each step, and a copy buys nothing

@@ -130,3 +130,38 @@ def test_without_seeding_walks_the_executors_first_trajectory_seeds_the_target_s
     seeded = HighLevel(get_preset("maze15"))  # seeding walks to come: the executor's steps only grow the graph
     seeded.apply_trajectory(walk, clip_length=0)
     assert seeded.graph.n_macros > 0 and not seeded.ready
+
+
+def test_imitation_steps_towards_decisions_that_beat_the_critic_and_leaves_the_others():
+    conductor = TabularConductor(max_targets=3, n_target_contexts=1, learning_rate=0.5, gamma=0.9, entropy=1.0)
+    conductor.values[0, 1] = 5.0  # the second decision's R = 2 is below it: left alone
+    assert conductor.imitate([Decision(0, 3, 1, 2, 1.0), Decision(0, 1, 0, 2, 2.0)]) == 1
+    assert conductor.logits[0, 1].tolist() == [0.0, 0.0, 0.0] and conductor.values[0, 1] == 5.0
+    # the first: R = 1 + 0.9 * 2 = 2.8 against V = 0; no entropy term even with entropy = 1
+    assert conductor.logits[0, 3, :2].tolist() == pytest.approx([-0.5 * 2.8 * 0.5, 0.5 * 2.8 * 0.5])
+    assert conductor.values[0, 3] == pytest.approx(1.4) and conductor.updates == 0
+
+
+def _explorer_report(subgoal, extrinsic=0.0, episode_end=False, previous=8):
+    return OptionReport(
+        role=EXPLORE, target=3, target_macro=3, previous=previous, action=None, n_live=4, extrinsic=extrinsic,
+        reached=True, target_reached=False, steps=4, hl_end=episode_end, hl_terminal=episode_end,
+        next_previous=previous, planned=True, subgoal=subgoal, episode_end=episode_end,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("imitation", [True, False])
+def test_with_exploit_imitation_hc_exploit_learns_from_an_explorers_rewarded_episode(imitation):
+    learner = corridor_learner(n_explore=1, exploit_imitation=imitation)
+    exploit = learner.conductors[EXPLOIT]
+    learner.apply_option(0, _explorer_report(3))
+    assert not exploit.logits.any()  # nothing before the real episode ends
+    learner.apply_option(0, _explorer_report(None, extrinsic=1.0))  # no slot (a probe): its reward joins the one before
+    learner.apply_option(0, _explorer_report(0, extrinsic=2.0, episode_end=True, previous=3))
+    if not imitation:
+        assert not exploit.logits.any() and not exploit.values.any()
+        return
+    start = learner.config.max_targets
+    assert exploit.values[0, 3] > 0 and exploit.values[0, start] > 0  # both decisions beat a zero critic
+    assert np.argmax(exploit.logits[0, start, :4]) == 3 and np.argmax(exploit.logits[0, 3, :4]) == 0
+    assert not learner._imitation  # the episode's decisions are gone with it

@@ -275,6 +275,8 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
             planned=state.planned,
             reward=state.reward,
             reward_position=state.reward_position,
+            subgoal=state.subgoal,
+            episode_end=episode_end,
         )
         if explore and state.target_hit:
             state.target = None  # a new HC-explore target at the next decision
