@@ -62,7 +62,7 @@ class _Counts:
         self.furthest: list[int] = []
 
 
-def main() -> None:  # noqa: C901 - one study, read top to bottom
+def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--n-states", type=int, default=30)
     parser.add_argument("--seed", type=int, default=100)
