@@ -113,19 +113,23 @@ class TabularConductor:
             running = decision.reward + self.gamma * running
             t, m, a, n = decision.target, decision.previous, decision.action, decision.n_live
             advantage = running - self.values[t, m]
-            actor_advantage = advantage
             if self.normalize_advantage:
                 self.advantage_rms = float(np.sqrt(0.99 * self.advantage_rms**2 + 0.01 * advantage**2))
-                actor_advantage = advantage / max(self.advantage_rms, 1e-3)
-            probs = self.probabilities(t, m, n)
+            self._step(t, m, a, n, advantage, self.entropy)
+        self.updates += 1
+
+    def _step(self, t: int, m: int, a: int, n: int, advantage: float, entropy_weight: float) -> None:
+        """One actor step towards action ``a`` in context ``(t, m)`` (its entropy bonus weighted) and one critic step."""
+        actor_advantage = advantage / max(self.advantage_rms, 1e-3) if self.normalize_advantage else advantage
+        probs = self.probabilities(t, m, n)
+        gradient = -actor_advantage * probs
+        gradient[a] += actor_advantage
+        if entropy_weight:
             log_probs = np.log(np.maximum(probs, 1e-300))
             entropy = -float(np.sum(probs * log_probs))
-            gradient = -actor_advantage * probs
-            gradient[a] += actor_advantage
-            gradient += self.entropy * (-probs * (log_probs + entropy))
-            self.logits[t, m, :n] += self.learning_rate * gradient
-            self.values[t, m] += self.learning_rate * advantage
-        self.updates += 1
+            gradient += entropy_weight * (-probs * (log_probs + entropy))
+        self.logits[t, m, :n] += self.learning_rate * gradient
+        self.values[t, m] += self.learning_rate * advantage
 
     def imitate(self, decisions: Sequence[Decision], bootstrap: float = 0.0) -> int:
         """
@@ -142,14 +146,9 @@ class TabularConductor:
             running = decision.reward + self.gamma * running
             t, m, a, n = decision.target, decision.previous, decision.action, decision.n_live
             advantage = running - self.values[t, m]
-            if advantage <= 0:
-                continue
-            actor_advantage = advantage / max(self.advantage_rms, 1e-3) if self.normalize_advantage else advantage
-            gradient = -actor_advantage * self.probabilities(t, m, n)
-            gradient[a] += actor_advantage
-            self.logits[t, m, :n] += self.learning_rate * gradient
-            self.values[t, m] += self.learning_rate * advantage
-            imitated += 1
+            if advantage > 0:
+                self._step(t, m, a, n, advantage, 0.0)
+                imitated += 1
         return imitated
 
     # --- the live block: snapshots for other processes, and what a file stores -----------------------

@@ -10,6 +10,7 @@ target slots are the owner's, so every env agrees on them.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import warnings
@@ -208,8 +209,7 @@ class HighLevel:
         if report.subgoal is not None and 0 <= report.subgoal < report.n_live:
             episode.append(Decision(0, report.previous, report.subgoal, report.n_live, float(report.extrinsic)))
         elif episode:  # no slot to imitate (a probe, a walk's end): its reward still counts for the one before
-            last = episode[-1]
-            episode[-1] = Decision(last.target, last.previous, last.action, last.n_live, last.reward + float(report.extrinsic))
+            episode[-1] = dataclasses.replace(episode[-1], reward=episode[-1].reward + float(report.extrinsic))
         if report.episode_end:
             if episode:
                 self.conductors[EXPLOIT].imitate(episode)
