@@ -215,8 +215,9 @@ def _long_tasks() -> dict[str, BenchTask]:
     for seed in LONG_TUNING_MAZE_SEEDS:
         kwargs = {"layout": robustness_layout(30, seed), "max_episode_steps": LONG_STEP_LIMITS[30]}
         tasks[f"tune-maze30-s{seed}"] = BenchTask("HACL/Maze30-v0", "maze30", None, "maze", kwargs, horizon="tuning")
-    # the chains' tuning twin (fixed on 2026-12-24 before its first run): 30 states, in neither the
-    # cell (40, 60) nor the suite (17, 25, 40); run seeds 100 and up
+    # the chains' tuning twin (fixed on 2026-12-24 before any change was tried on it; its first run
+    # was scripts/chain_reach.py's diagnosis): 30 states, in neither the cell (40, 60) nor the suite
+    # (17, 25, 40); run seeds 100 and up
     tasks[f"tune-chain{LONG_TUNING_CHAIN_STATES}"] = BenchTask(
         "HACL/StochasticChain-v0", "chain", None, "chain", {"n_states": LONG_TUNING_CHAIN_STATES}, horizon="tuning"
     )
