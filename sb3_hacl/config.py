@@ -99,6 +99,11 @@ class HACLConfig:
         positions grow the graph, a reward they find is reported as the option's, and their
         frames count (``HighLevel.walk_frames``). A random walk leaves a frontier through the
         corridor or the door that a probe, steered at a point behind a wall, does not find. 0: off
+    :param stall_draw: our extension against a frozen curriculum: once the expansion rule holds
+        but Algorithm 2 has nothing to add (the targets and their neighbours cover the graph) and
+        HC-explore has reached its targets this many times without a new macro-state, HC-explore
+        draws any live target as ``target_sampling="count"`` does, until the graph grows again
+        (the newest ``n`` may all lie on a branch that leads nowhere). 0: off
     :param walk_after_reward: with ``probe_walk``, keep walking once an extrinsic reward has been
         found (``False``: the walks stop then, and the frames go to the executor's training)
     :param wanderer_attempts: with ``planning``, count the target arrivals of HC-exploit envs that
@@ -158,6 +163,7 @@ class HACLConfig:
     probe_distance: float = 2.0
     probe_widening: int = 0
     probe_walk: int = 0
+    stall_draw: int = 0
     walk_after_reward: bool = True
     target_sampling: str = "window"
     wanderer_attempts: bool = False
@@ -219,6 +225,7 @@ class HACLConfig:
         check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
         check_int("probe_widening", self.probe_widening, minimum=0)
         check_int("probe_walk", self.probe_walk, minimum=0)
+        check_int("stall_draw", self.stall_draw, minimum=0)
         if self.target_sampling not in TARGET_SAMPLING:
             raise ValueError(f"target_sampling must be one of {TARGET_SAMPLING}, got {self.target_sampling!r}")
         check_float("explore_bonus", self.explore_bonus, minimum=0.0)

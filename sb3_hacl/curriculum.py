@@ -153,6 +153,9 @@ class TargetSet:
         self._attempts_total = 0
         #: target -> ``[attempts, reached]`` over the whole run, window or not (what the plots show)
         self.tallies: dict[int, list[int]] = {}
+        #: the rule held at its last test but nothing could be added: every macro-state is covered
+        #: (and, with ``fill_covered``, a target); cleared by the next expansion
+        self.saturated = False
 
     # --- queries -------------------------------------------------------------------------------
     @property
@@ -252,6 +255,7 @@ class TargetSet:
             spare = [i for i in range(graph.n_macros) if i not in chosen]
             expanded += spare[: self.expand_count - (len(expanded) - len(self.targets))]
         added = tuple(expanded[len(self.targets) :])
+        self.saturated = not added
         if not added:
             return ()
         self.targets = expanded
@@ -302,6 +306,7 @@ class TargetSet:
             "attempts": list(self._attempts),
             "attempts_total": self._attempts_total,
             "tallies": {str(target): list(tally) for target, tally in self.tallies.items()},
+            "saturated": self.saturated,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -316,6 +321,10 @@ class TargetSet:
         self._attempts_total = int(state["attempts_total"])
         # files written before the tallies existed have none
         self.tallies = {int(target): [int(a), int(r)] for target, (a, r) in state.get("tallies", {}).items()}
+        saturated = state.get("saturated", False)  # files written before it existed: not known to be saturated
+        if not isinstance(saturated, bool):
+            raise ValueError(f"the saved target set's saturated flag must be true or false, got {saturated!r}")
+        self.saturated = saturated
 
     def target_success_rates(self) -> dict[int, float]:
         """Each target's success rate over all its attempts so far (targets never attempted are left out)."""

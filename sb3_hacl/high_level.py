@@ -75,7 +75,10 @@ class HighLevel:
         self._capacity_warned = False
         #: how far probes reach, in units of ``probe_distance`` (``config.probe_widening``)
         self.probe_scale = 1
+        #: HC-explore arrivals at their targets since the graph last grew (``probe_widening``, ``stall_draw``)
         self._arrivals_since_growth = 0
+        #: HC-explore draws any live target (``config.stall_draw``); the owner sets it, replicas load it
+        self.stalled = False
 
     # --- read access used by the wrappers ------------------------------------------------------------
     @property
@@ -98,7 +101,8 @@ class HighLevel:
     def draw_explore_target(self, rng: np.random.Generator) -> int:
         """HC-explore's next target slot, by ``config.target_sampling``."""
         sampling = self.config.target_sampling
-        if sampling == "count" or (sampling == "count-after-reward" and self.best_reward_position is not None):
+        after_reward = sampling == "count-after-reward" and self.best_reward_position is not None
+        if sampling == "count" or after_reward or self.stalled:
             weights = 1.0 / np.sqrt(1.0 + self.arrivals[: self.n_live])
             return int(rng.choice(self.n_live, p=weights / weights.sum()))
         slots = self.explore_slots()
@@ -165,7 +169,7 @@ class HighLevel:
         if self.config.seed_episodes == 0 and not self.ready and self.graph.n_macros > 0:
             self.targets.initialize(self.graph)
         if added:
-            self.probe_scale, self._arrivals_since_growth = 1, 0
+            self.probe_scale, self._arrivals_since_growth, self.stalled = 1, 0, False
         return added
 
     def apply_option(self, env_index: int, report: OptionReport, frames: Optional[int] = None) -> tuple[int, ...]:
@@ -191,14 +195,17 @@ class HighLevel:
         role = report.role
         added: tuple[int, ...] = ()
         widening = self.config.probe_widening
-        if widening and report.target_reached:
+        if report.target_reached:
             self._arrivals_since_growth += 1
-            self.probe_scale = 2 ** min(self._arrivals_since_growth // widening, 3)
+            if widening:
+                self.probe_scale = 2 ** min(self._arrivals_since_growth // widening, 3)
         if role == EXPLORE and report.target_reached:
             self.arrivals[report.target] += 1
         if role == EXPLORE and report.hl_end and not self.fixed_targets and report.target_macro >= 0:
             self.targets.record_attempt(report.target_macro, bool(report.target_reached))
             added = self._maybe_expand(frames)
+            stall_draw = self.config.stall_draw
+            self.stalled = bool(stall_draw) and self.targets.saturated and self._arrivals_since_growth >= stall_draw
         elif role == EXPLOIT and report.hl_end and not self.fixed_targets and self.config.n_explore == 0:
             added = self._maybe_expand(frames)  # No2hl: only the decision budget can expand
         return added
@@ -287,6 +294,7 @@ class HighLevel:
             "reward": self._reward_state_dict(),
             "arrivals": self.arrivals[:n_live].tolist(),
             "probe_scale": self.probe_scale,
+            "stalled": self.stalled,
         }
 
     def load_live_state_dict(self, snapshot: dict[str, Any]) -> None:
@@ -297,6 +305,7 @@ class HighLevel:
             self.conductors[role].load_live_state_dict(state)
         self._load_reward_state_dict(snapshot.get("reward"))
         self.probe_scale = int(snapshot.get("probe_scale", 1))
+        self.stalled = bool(snapshot.get("stalled", False))
         arrivals = snapshot.get("arrivals", [])
         self.arrivals[:] = 0
         self.arrivals[: len(arrivals)] = arrivals
@@ -336,6 +345,7 @@ class HighLevel:
             "capacity_warned": bool(self._capacity_warned),
             "probe_scale": self.probe_scale,
             "arrivals_since_growth": self._arrivals_since_growth,
+            "stalled": self.stalled,
         }
 
     def _load_statistics_state_dict(self, state: Optional[dict[str, Any]]) -> None:
@@ -349,6 +359,10 @@ class HighLevel:
         if scale not in (1, 2, 4, 8) or isinstance(since, bool) or not isinstance(since, int) or since < 0:
             raise ValueError(f"the saved probe scale {scale!r} must be 1, 2, 4 or 8 and its arrival count >= 0")
         self.probe_scale, self._arrivals_since_growth = int(scale), since
+        stalled = state.get("stalled", False)
+        if not isinstance(stalled, bool):
+            raise ValueError(f"the saved stall flag must be true or false, got {stalled!r}")
+        self.stalled = stalled
 
     def state_dict(self) -> dict[str, Any]:
         """Everything, for saving (graph and tables in full)."""

@@ -437,6 +437,59 @@ def test_probes_widen_while_the_graph_stands_still_and_narrow_when_it_grows():
         HACLConfig(probe_widening=-1)
 
 
+def _arrive(learner):
+    """One HC-explore high-level episode that reached the newest target (the window is the last one)."""
+    from sb3_hacl.type_aliases import OptionReport
+
+    slot = learner.explore_slots()[-1]
+    macro = learner.targets.targets[slot]
+    report = OptionReport(EXPLORE, slot, macro, 8, None, learner.n_live, 0.0, True, True, 3, True, True, slot, planned=True)
+    return learner.apply_option(0, report)
+
+
+def test_stall_draw_sends_hc_explore_to_any_target_once_the_curriculum_is_frozen_until_the_graph_grows():
+    def learner_with(**overrides):
+        config = HACLConfig(
+            delta=1.0, max_macros=32, max_targets=8, initial_targets=2, expand_count=2, sample_window=1,
+            success_window=4, seed_episodes=0, planning=True, **overrides,
+        )  # fmt: skip
+        learner = HighLevel(config, chain_graph(6))
+        learner.targets.initialize(learner.graph)
+        return learner
+
+    learner = learner_with(stall_draw=10)
+    added = [_arrive(learner) for _ in range(8)]
+    assert learner.targets.targets == [0, 2, 4] and added[3] == (4,)  # 0, 2, 4 and their neighbours cover 0..5
+    assert learner.targets.saturated and not learner.stalled  # the rule held, nothing to add; 8 arrivals < 10
+    rng = np.random.default_rng(0)
+    assert {learner.draw_explore_target(rng) for _ in range(50)} == {2}  # still the window: the newest target
+    for _ in range(2):
+        _arrive(learner)
+    assert learner.stalled
+    draws = np.bincount([learner.draw_explore_target(rng) for _ in range(3000)], minlength=3)
+    assert learner.arrivals[:3].tolist() == [0, 4, 6]  # slot 1 was the newest for 4 arrivals, slot 2 since
+    weights = 1.0 / np.sqrt(1.0 + learner.arrivals[:3])  # the never-reached slot 0 most of all
+    np.testing.assert_allclose(draws / draws.sum(), weights / weights.sum(), atol=0.03)
+    replica = HighLevel(learner.config)
+    replica.load_live_state_dict(learner.live_state_dict())
+    assert replica.stalled  # the envs' replicas draw by it
+    restored = HighLevel(learner.config)
+    restored.load_state_dict(learner.state_dict())
+    assert restored.stalled and restored.targets.saturated
+    assert learner.apply_trajectory(np.array([[10.0, 0.0], [12.0, 0.0]]), 0) > 0  # the graph grows
+    assert not learner.stalled and {learner.draw_explore_target(rng) for _ in range(50)} == {2}
+    assert _arrive(learner) == (6,)  # and Algorithm 2 has the new macro-state to add
+    assert not learner.targets.saturated
+    off = learner_with()
+    for _ in range(40):
+        _arrive(off)
+    assert off.targets.saturated and not off.stalled  # off by default: the committed runs are unchanged
+    with pytest.raises(ValueError, match="stall_draw"):
+        HACLConfig(stall_draw=-1)
+    with pytest.raises(ValueError, match="stall flag"):
+        restored.load_state_dict({**learner.state_dict(), "statistics": {**learner.state_dict()["statistics"], "stalled": 1}})
+
+
 def test_aim_at_target_sends_hc_explore_to_its_target_and_leaves_hc_exploit_to_its_conductor():
     learner = planning_learner(chain_graph(6), [0, 2, 4, 5], planning=False, aim_at_target=True)
     rng = np.random.default_rng(0)
