@@ -135,8 +135,8 @@ LONG_CHAIN_STATES = (40, 60)
 LONG_CORRIDOR_SIDE = 25
 #: the registered step limits of the shipped mazes of these sides, and the corridors' (about 5x the path)
 LONG_STEP_LIMITS = {30: 2000, 40: 4000, "corridor": 1500}
-#: the tuning layouts of the long-horizon work: generator seeds 100-103 at 30 x 30 (the tuning seeds'
-#: range), the 21 x 21 spiral of the issue (198 steps) and a 21 x 21 zigzag
+#: the tuning layouts of the long-horizon work: generator seeds 100-103 at 30 x 30 and at 40 x 40 (the
+#: tuning seeds' range), the 21 x 21 spiral of the issue (198 steps) and a 21 x 21 zigzag
 LONG_TUNING_MAZE_SEEDS = (100, 101, 102, 103)
 LONG_TUNING_CORRIDOR_SIDE = 21
 #: and a 30-state chain (fixed on 2026-12-24)
@@ -215,6 +215,11 @@ def _long_tasks() -> dict[str, BenchTask]:
     for seed in LONG_TUNING_MAZE_SEEDS:
         kwargs = {"layout": robustness_layout(30, seed), "max_episode_steps": LONG_STEP_LIMITS[30]}
         tasks[f"tune-maze30-s{seed}"] = BenchTask("HACL/Maze30-v0", "maze30", None, "maze", kwargs, horizon="tuning")
+    # 40 x 40 tuning layouts (declared on 2026-12-24, before any run on them, for the frozen-target
+    # stall that the cell's 40 x 40 runs showed and no 30 x 30 tuning run did)
+    for seed in LONG_TUNING_MAZE_SEEDS:
+        kwargs = {"layout": robustness_layout(40, seed), "max_episode_steps": LONG_STEP_LIMITS[40]}
+        tasks[f"tune-maze40-s{seed}"] = BenchTask("HACL/Maze40-v0", "maze40", None, "maze", kwargs, horizon="tuning")
     # the chains' tuning twin (fixed on 2026-12-24 before any change was tried on it; its first run
     # was scripts/chain_reach.py's diagnosis): 30 states, in neither the cell (40, 60) nor the suite
     # (17, 25, 40); run seeds 100 and up
