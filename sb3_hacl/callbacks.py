@@ -318,6 +318,8 @@ class HACLCallback(BaseCallback):
         record("hacl/target_success_rate", learner.targets.success_rate)
         record("hacl/subgoal_success_rate", subgoal_rate)
         record("hacl/option_length", option_length)
+        if learner.config.stall_draw:
+            record("hacl/stalled", float(learner.stalled))  # HC-explore draws any target (the curriculum is frozen)
         if self._returns:
             record("hacl/ep_return", float(np.mean(self._returns)))
         if self._metrics:  # the task adapter's info metrics (e.g. Montezuma's key points), over the last 100 episodes
