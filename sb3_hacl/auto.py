@@ -51,6 +51,9 @@ STEPS_PER_DELTA = 40 / math.sqrt(2)
 TABLE_BUDGET = 64 * 2**20
 #: the state graph's ceiling: its arrays grow by doubling as it fills, so this bounds memory only
 GRAPH_CEILING = 8192
+#: HC-explore arrivals without a new macro-state, with nothing for Algorithm 2 to add, after which
+#: the explorers draw any target (``stall_draw``): the one value tried, on the Maze20 tuning seeds
+STALL_ARRIVALS = 100
 
 
 @dataclass(frozen=True)
@@ -300,6 +303,13 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
             option_steps,
             "an option's length of random actions after each explorer arrival (Go-Explore's explore step): "
             "it broke the stalls of the 30x30 tuning layouts (docs/long-horizon.md)",
+        )
+        choose(
+            "stall_draw",
+            STALL_ARRIVALS,
+            f"once Algorithm 2 has nothing to add and {STALL_ARRIVALS} explorer arrivals found no macro-state, "
+            "HC-explore draws any target until the graph grows: it broke the frozen curricula of the Maze20 "
+            "tuning seeds and cost nothing where none froze (docs/long-horizon.md)",
         )
     targets = min(max_targets_within(TABLE_BUDGET), 812)
     choose("max_targets", targets, f"the most targets whose HC-explore tables fit in {TABLE_BUDGET // 2**20} MiB")

@@ -15,7 +15,7 @@ import pytest
 from gymnasium import spaces
 
 from sb3_hacl import HACL
-from sb3_hacl.auto import GRAPH_CEILING, WALK_MACROS, choose_config, measure_env
+from sb3_hacl.auto import GRAPH_CEILING, STALL_ARRIVALS, WALK_MACROS, choose_config, measure_env
 from sb3_hacl.presets import get_preset, resolve_config
 
 
@@ -101,6 +101,7 @@ def test_a_factory_with_no_config_is_configured_from_its_env():
         assert config.delta == pytest.approx(0.5 * math.sqrt(2))
         assert config.planning and config.probe_steps == config.option_steps // 2
         assert config.probe_walk == config.option_steps and "probe_walk" in auto.reasons
+        assert config.stall_draw == STALL_ARRIVALS and "stall_draw" in auto.reasons
         assert config.n_explore == 1  # one of the two envs stays HC-exploit
         # the measuring walks are the graph seeding: counted once, in frames, before training
         assert agent.learner.seed_frames == auto.measurements.frames == agent.frames > 0
@@ -132,6 +133,7 @@ def test_a_line_of_states_gets_exact_states_and_the_conductors():
     choice = choose_config(measure_env(gym.wrappers.TimeLimit(Line(), 100))[0])
     assert choice.config.delta == 0.0 and not choice.config.planning
     assert choice.config.probe_walk == 0  # a line's walks fall back to its start: not measured there
+    assert choice.config.stall_draw == 0  # tried on grids only
     assert choice.config.initial_targets == get_preset("chain").initial_targets
     assert "line" in choice.reasons["planning"]
 
