@@ -1,3 +1,4 @@
+import csv
 import json
 from pathlib import Path
 
@@ -270,3 +271,19 @@ def test_evaluate_goal_reports_reaching_a_position_and_refuses_a_wrong_one(capsy
     assert "goal (1.0, 1.0)" in printed and "reached in 1.00 of them, in 0.0 steps" in printed
     with pytest.raises(SystemExit):
         main(["evaluate", str(SOLVED_MAZE15), "--goal", "1,x"])
+
+
+@pytest.mark.parametrize("stall_draw", [None, "0"])
+def test_the_log_says_whether_the_explorers_draw_any_target_only_where_stall_draw_is_on(tmp_path, stall_draw):
+    out = tmp_path / "run"
+    extra = [] if stall_draw is None else ["--set", f"stall_draw={stall_draw}"]
+    argv = ["train", "--env", "HACL/Maze15-v0", "--timesteps", "3000", "--n-envs", "2", "--no-progress-bar"]
+    assert main([*argv, *extra, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert rows
+    if stall_draw is None:  # auto takes it on a maze
+        assert summary["config"]["stall_draw"] == 100
+        assert {row["hacl/stalled"] for row in rows} <= {"0.0", "1.0", ""}
+    else:
+        assert summary["config"]["stall_draw"] == 0 and "hacl/stalled" not in rows[0]
