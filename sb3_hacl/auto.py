@@ -309,7 +309,7 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
             STALL_ARRIVALS,
             f"once Algorithm 2 has nothing to add and {STALL_ARRIVALS} explorer arrivals found no macro-state, "
             "HC-explore draws any target until the graph grows: it broke the frozen curricula of the Maze20 "
-            "tuning seeds and cost nothing where none froze (docs/long-horizon.md)",
+            "tuning seeds and cost at most 1.03x on the tuning runs where none froze (docs/long-horizon.md)",
         )
     targets = min(max_targets_within(TABLE_BUDGET), 812)
     choose("max_targets", targets, f"the most targets whose HC-explore tables fit in {TABLE_BUDGET // 2**20} MiB")

@@ -212,14 +212,13 @@ def _long_tasks() -> dict[str, BenchTask]:
         generator = generate_spiral if name.endswith("spiral") else generate_zigzag
         kwargs = {"layout": generator(side).to_ascii(), "max_episode_steps": LONG_STEP_LIMITS["corridor"]}
         tasks[f"{name}{side}"] = BenchTask("HACL/Maze20-v0", "maze20", None, "maze", kwargs, horizon=horizon)
-    for seed in LONG_TUNING_MAZE_SEEDS:
-        kwargs = {"layout": robustness_layout(30, seed), "max_episode_steps": LONG_STEP_LIMITS[30]}
-        tasks[f"tune-maze30-s{seed}"] = BenchTask("HACL/Maze30-v0", "maze30", None, "maze", kwargs, horizon="tuning")
-    # 40 x 40 tuning layouts (declared on 2026-12-24, before any run on them, for the frozen-target
-    # stall that the cell's 40 x 40 runs showed and no 30 x 30 tuning run did)
-    for seed in LONG_TUNING_MAZE_SEEDS:
-        kwargs = {"layout": robustness_layout(40, seed), "max_episode_steps": LONG_STEP_LIMITS[40]}
-        tasks[f"tune-maze40-s{seed}"] = BenchTask("HACL/Maze40-v0", "maze40", None, "maze", kwargs, horizon="tuning")
+    # the 40 x 40 ones were declared on 2026-12-24, before any run on them, for the frozen-target
+    # stall that the cell's 40 x 40 runs showed and no 30 x 30 tuning run did
+    for size in (30, 40):
+        for seed in LONG_TUNING_MAZE_SEEDS:
+            kwargs = {"layout": robustness_layout(size, seed), "max_episode_steps": LONG_STEP_LIMITS[size]}
+            task = BenchTask(f"HACL/Maze{size}-v0", f"maze{size}", None, "maze", kwargs, horizon="tuning")
+            tasks[f"tune-maze{size}-s{seed}"] = task
     # the chains' tuning twin (fixed on 2026-12-24 before any change was tried on it; its first run
     # was scripts/chain_reach.py's diagnosis): 30 states, in neither the cell (40, 60) nor the suite
     # (17, 25, 40); run seeds 100 and up
