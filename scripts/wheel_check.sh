@@ -16,13 +16,16 @@ if grep -qE "Warning|!!" "$scratch/build.log"; then  # setuptools' warnings (its
     exit 1
 fi
 "$PY" -m twine check --strict "$scratch"/dist/*
+# the listing goes to a file first: `unzip -l | grep -q` under pipefail fails at random once the
+# listing outgrows one pipe write (grep exits at its match and unzip dies of SIGPIPE, status 141)
+unzip -l "$scratch"/dist/*.whl >"$scratch/wheel.txt"
 for data in sb3_hacl/envs/layouts/maze15.txt sb3_hacl/presets/maze.json; do
-    if unzip -l "$scratch"/dist/*.whl | grep -q "$data"; then :; else
+    if grep -q "$data" "$scratch/wheel.txt"; then :; else
         echo "wheel check: the wheel lacks $data" >&2
         exit 1
     fi
 done
-if unzip -l "$scratch"/dist/*.whl | grep -qE "sb3_hacl_bench|sb3_hacl/bench"; then
+if grep -qE "sb3_hacl_bench|sb3_hacl/bench" "$scratch/wheel.txt"; then
     echo "wheel check: the wheel holds the benchmark, which lives beside the library (benchmarks/)" >&2
     exit 1
 fi
