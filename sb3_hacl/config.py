@@ -84,6 +84,14 @@ class HACLConfig:
         discounted extrinsic return beat HC-exploit's value in its context pulls HC-exploit's
         policy towards it (:meth:`~sb3_hacl.conductor.TabularConductor.imitate`). Explorers find
         the rewards that an exploiter's stochastic policy reaches too rarely to learn from
+    :param exploit_model: our extension: HC-exploit decides from a model of the options instead of
+        its actor-critic. Every option, an explorer's or an exploiter's, is counted in HC-exploit's
+        context (the previous subgoal reached): how often it reached its subgoal, what extrinsic
+        reward it earned, whether it ended the episode. Value iteration on those counts gives each
+        context's best subgoal, which HC-exploit takes with probability 0.9 while training and
+        always at evaluation (:class:`~sb3_hacl.option_model.OptionModel`). A reward the
+        exploiters reach too rarely to learn from by their own returns is then learnt from
+        whoever found it
     :param probe_steps: with ``planning``, an env that has reached its frontier target explores
         next: its following option's subgoal is a *probe*, a point ``probe_distance * delta`` from
         the agent in a random direction, reached within ``delta`` or given up after
@@ -159,6 +167,7 @@ class HACLConfig:
     planning: bool = False
     aim_at_target: bool = False
     exploit_imitation: bool = False
+    exploit_model: bool = False
     probe_steps: int = 10
     probe_distance: float = 2.0
     probe_widening: int = 0
@@ -218,7 +227,14 @@ class HACLConfig:
         check_int("seed_episodes", self.seed_episodes, minimum=0)
         check_int("conductor_n_steps", self.conductor_n_steps, minimum=1)
         check_int("sync_interval", self.sync_interval, minimum=1)
-        for flag in ("planning", "aim_at_target", "exploit_imitation", "wanderer_attempts", "walk_after_reward"):
+        for flag in (
+            "planning",
+            "aim_at_target",
+            "exploit_imitation",
+            "exploit_model",
+            "wanderer_attempts",
+            "walk_after_reward",
+        ):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
         check_int("probe_steps", self.probe_steps, minimum=0)

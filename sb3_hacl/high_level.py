@@ -24,8 +24,14 @@ from sb3_hacl.conductor import Decision, TabularConductor, make_conductor
 from sb3_hacl.config import HACLConfig
 from sb3_hacl.curriculum import TargetSet
 from sb3_hacl.graph import StateGraph
+from sb3_hacl.option_model import OptionModel
 from sb3_hacl.rewards import explore_reward
 from sb3_hacl.type_aliases import EXPLOIT, EXPLORE, OptionReport
+
+#: with ``config.exploit_model``: options counted between two refreshes of HC-exploit's choices
+MODEL_REFRESH = 50
+#: ... and the probability that a training HC-exploit takes its context's best subgoal
+MODEL_GREEDY_SHARE = 0.9
 
 
 class HighLevel:
@@ -60,6 +66,9 @@ class HighLevel:
                 kind, config.max_targets, False, lr, config.gamma, config.entropy, config.normalize_advantage
             ),
         }
+        #: HC-exploit's model of the options (``config.exploit_model``), else ``None``
+        self.option_model = OptionModel(config.max_targets, config.gamma) if config.exploit_model else None
+        self._model_records = 0
         self.seed_frames = 0
         #: frames of the explorers' random walks (``config.probe_walk``): environment steps that are not SB3 steps
         self.walk_frames = 0
@@ -184,6 +193,8 @@ class HighLevel:
         self._option_stats.append((bool(report.reached), int(report.steps)))
         if self.config.exploit_imitation and report.role == EXPLORE:
             self._collect_for_imitation(env_index, report)
+        if self.option_model is not None and report.subgoal is not None and 0 <= report.subgoal < report.n_live:
+            self._record_option(report)
         if report.reward > self.best_reward and report.reward_position is not None:
             self.best_reward, self.best_reward_position = float(report.reward), tuple(report.reward_position)
         if report.action is not None:
@@ -222,9 +233,32 @@ class HighLevel:
                 self.conductors[EXPLOIT].imitate(episode)
             self._imitation.pop(env_index, None)
 
+    def _record_option(self, report: OptionReport) -> None:
+        """Count an option in the model (``config.exploit_model``); HC-exploit follows it every ``MODEL_REFRESH``."""
+        assert self.option_model is not None
+        self.option_model.record(report.previous, report.subgoal, report.reached, report.extrinsic, report.terminated)  # type: ignore[arg-type]
+        self._model_records += 1
+        if self._model_records % MODEL_REFRESH == 0:
+            self.refresh_exploit_from_model()
+
+    def refresh_exploit_from_model(self) -> None:
+        """Write the option model's choices into HC-exploit's tables (its live block), which the envs act on."""
+        if self.option_model is None:
+            return
+        n_live = self.n_live
+        rows = np.r_[0:n_live, self.config.max_targets]
+        conductor = self.conductors[EXPLOIT]
+        conductor.logits[0][np.ix_(rows, np.arange(n_live))] = self.option_model.greedy_logits(n_live, MODEL_GREEDY_SHARE)
+        q = self.option_model.q_values(n_live)
+        conductor.values[0, rows] = np.where(np.isfinite(q).any(axis=1), q.max(axis=1, initial=-np.inf), 0.0)
+        conductor.updates += 1
+
     def _train_conductor(self, env_index: int, report: OptionReport) -> None:
         """Queue the decision; update the conductor at the end of its high-level episode or every ``conductor_n_steps``."""
         role = report.role
+        if role == EXPLOIT and self.option_model is not None:
+            self.targets.record_decisions(1)  # HC-exploit follows the option model, which counted the option already
+            return
         reward = float(
             explore_reward(report.target_reached, report.extrinsic, self.config.c1) if role == EXPLORE else report.extrinsic
         )
@@ -346,6 +380,11 @@ class HighLevel:
             "probe_scale": self.probe_scale,
             "arrivals_since_growth": self._arrivals_since_growth,
             "stalled": self.stalled,
+            **(
+                {}
+                if self.option_model is None
+                else {"option_model": self.option_model.state_dict(self.n_live), "model_records": self._model_records}
+            ),
         }
 
     def _load_statistics_state_dict(self, state: Optional[dict[str, Any]]) -> None:
@@ -363,6 +402,15 @@ class HighLevel:
         if not isinstance(stalled, bool):
             raise ValueError(f"the saved stall flag must be true or false, got {stalled!r}")
         self.stalled = stalled
+        model = state.get("option_model")
+        if model is not None and self.option_model is None:
+            raise ValueError("the saved learner has an option model, but its config's exploit_model is off")
+        if model is not None and self.option_model is not None:
+            self.option_model.load_state_dict(model)
+        records = state.get("model_records", 0)
+        if isinstance(records, bool) or not isinstance(records, int) or records < 0:
+            raise ValueError(f"the saved model_records must be an integer >= 0, got {records!r}")
+        self._model_records = records
 
     def state_dict(self) -> dict[str, Any]:
         """Everything, for saving (graph and tables in full)."""
@@ -390,6 +438,7 @@ class HighLevel:
             raise ValueError(f"saved max_targets={config.max_targets} differs from this learner's {self.config.max_targets}")
         self.config = config
         self.fixed_targets = config.fixed_targets is not None
+        self.option_model = OptionModel(config.max_targets, config.gamma) if config.exploit_model else None
         self.graph = StateGraph.from_state_dict(state["graph"])
         self.targets.load_state_dict(state["targets"])
         targets = self.targets.targets

@@ -42,6 +42,7 @@ class OptionReport:
     :param reward_position: the agent's position at that step (``None`` without one)
     :param subgoal: the subgoal slot, planned or chosen (``None``: not a slot of the target set)
     :param episode_end: the real episode ended with this option
+    :param terminated: ... and ended for good (the task's termination, not a step limit)
     """
 
     role: str
@@ -62,6 +63,7 @@ class OptionReport:
     reward_position: Optional[tuple[float, ...]] = None
     subgoal: Optional[int] = None
     episode_end: bool = False
+    terminated: bool = False
 
     def __deepcopy__(self, memo: dict) -> OptionReport:
         # immutable: SB3's DummyVecEnv deep-copies every info each step, and a copy buys nothing

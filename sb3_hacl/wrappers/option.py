@@ -277,6 +277,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
             reward_position=state.reward_position,
             subgoal=state.subgoal,
             episode_end=episode_end,
+            terminated=terminated,
         )
         if explore and state.target_hit:
             state.target = None  # a new HC-explore target at the next decision

@@ -1,0 +1,138 @@
+"""
+A model of the options, for HC-exploit (``config.exploit_model``, our extension): what every
+option so far did, explorers' and exploiters' alike, counted per HC-exploit context, and the
+values that value iteration on those counts gives.
+
+HC-exploit's context is the previous subgoal reached, ``m`` (a target slot, or ``START``); its
+action is a subgoal slot ``g``. An option from ``(m, g)`` either reaches ``g`` (the next context is
+``g``) or not (it stays ``m``), earns an extrinsic reward, and may end the episode for good. The
+counts estimate, for each ``(m, g)``: the chance ``p`` of reaching ``g``, the mean reward ``r`` and
+the chance ``e`` of a terminal end. The option-level Bellman equation on them,
+
+``Q(m, g) = r + gamma * (1 - e) * (p * V(g) + (1 - p) * V(m))``, ``V(m) = max_g Q(m, g)``
+
+over the pairs seen, is solved by value iteration. Every option counts, whoever chose it: the
+explorers' options are samples of the same dynamics (the executor does not know the role), which
+is what an exploiter whose reward is rare cannot learn from alone.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from sb3_hacl.validation import check_float, check_int
+
+#: the model's count tables, in :meth:`OptionModel.state_dict`
+TABLES = ("count", "reached", "reward", "terminal")
+
+
+class OptionModel:
+    """
+    :param max_targets: target slots ``T``; contexts are the ``T`` slots and ``START`` (row ``T``)
+    :param gamma: discount per decision (the conductors' ``gamma``)
+    """
+
+    def __init__(self, max_targets: int, gamma: float) -> None:
+        self.max_targets = check_int("max_targets", max_targets, minimum=1)
+        self.gamma = check_float("gamma", gamma, minimum=0.0, maximum=1.0)
+        shape = (self.max_targets + 1, self.max_targets)
+        self.count = np.zeros(shape)
+        self.reached = np.zeros(shape)
+        self.reward = np.zeros(shape)
+        self.terminal = np.zeros(shape)
+
+    @property
+    def start(self) -> int:
+        return self.max_targets
+
+    def record(self, previous: int, subgoal: int, reached: bool, extrinsic: float, terminal: bool) -> None:
+        """
+        One option's outcome.
+
+        :param previous: the context ``m`` it was chosen in
+        :param subgoal: its subgoal slot ``g``
+        :param reached: whether it reached ``g``
+        :param extrinsic: the extrinsic reward it earned
+        :param terminal: whether the episode ended for good with it (a step limit is not an end)
+        """
+        self.count[previous, subgoal] += 1
+        self.reached[previous, subgoal] += bool(reached)
+        self.reward[previous, subgoal] += float(extrinsic)
+        self.terminal[previous, subgoal] += bool(terminal)
+
+    def q_values(self, n_live: int, sweeps: int = 0) -> np.ndarray:
+        """
+        ``Q`` over the contexts ``(n_live + 1, n_live)`` (the last row is ``START``), ``-inf`` where
+        no option was seen, by value iteration from zero values.
+
+        :param n_live: the live target slots
+        :param sweeps: Bellman sweeps (0: ``4 * (n_live + 1)``, enough for a value to cross the live set)
+        """
+        rows = np.r_[0:n_live, self.start]
+        count = self.count[rows, :n_live]
+        seen = count > 0
+        safe = np.maximum(count, 1)
+        p, r, e = self.reached[rows, :n_live] / safe, self.reward[rows, :n_live] / safe, self.terminal[rows, :n_live] / safe
+        values = np.zeros(n_live + 1)  # by row: slot k is row k, START is row n_live
+        stay = values[:, None]
+        q = np.full((n_live + 1, n_live), -np.inf)
+        for _ in range(sweeps or 4 * (n_live + 1)):
+            stay = values[:, None]
+            q = np.where(seen, r + self.gamma * (1 - e) * (p * values[None, :n_live] + (1 - p) * stay), -np.inf)
+            new = np.where(seen.any(axis=1), q.max(axis=1, initial=-np.inf), 0.0)
+            if np.allclose(new, values, rtol=0.0, atol=1e-9):
+                values = new
+                break
+            values = new
+        return q
+
+    def greedy_logits(self, n_live: int, greedy_share: float) -> np.ndarray:
+        """
+        Conductor logits ``(n_live + 1, n_live)`` that choose each context's best subgoal with
+        probability ``greedy_share`` and the others uniformly (a context with nothing seen: uniform).
+        """
+        q = self.q_values(n_live)
+        logits = np.zeros_like(q)
+        if n_live < 2:
+            return logits
+        best = np.argmax(q, axis=1)
+        known = np.isfinite(q).any(axis=1)
+        boost = np.log(greedy_share * (n_live - 1) / (1.0 - greedy_share))
+        logits[np.flatnonzero(known), best[known]] = boost
+        return logits
+
+    # --- persistence: the live block, as JSON lists ---------------------------------------------------
+    def state_dict(self, n_live: int) -> dict[str, Any]:
+        """The counts of the first ``n_live`` slots' contexts and subgoals (nothing else was ever counted)."""
+        rows = np.r_[0:n_live, self.start]
+        return {"n_live": n_live, **{name: getattr(self, name)[rows, :n_live].tolist() for name in TABLES}}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict`; every table is checked (shape, finite, counts within counts)."""
+        n_live = state.get("n_live")
+        if isinstance(n_live, bool) or not isinstance(n_live, int) or not 0 <= n_live <= self.max_targets:
+            raise ValueError(f"the option model's n_live must be an integer in 0..{self.max_targets}, got {n_live!r}")
+        tables = {}
+        for name in TABLES:
+            try:
+                table = np.asarray(state[name], dtype=float)
+            except (KeyError, TypeError, ValueError):
+                raise ValueError(f"the option model's {name!r} table is missing or not numbers") from None
+            if table.shape != (n_live + 1, n_live) and not (n_live == 0 and table.size == 0):
+                raise ValueError(f"the option model's {name!r} table has shape {table.shape}, expected {(n_live + 1, n_live)}")
+            tables[name] = table.reshape(n_live + 1, n_live)
+        count = tables["count"]
+        if not all(np.all(np.isfinite(t)) for t in tables.values()):
+            raise ValueError("the option model's tables hold NaN or infinite values")
+        if np.any(count < 0) or np.any(count != np.round(count)):
+            raise ValueError("the option model's counts must be whole numbers >= 0")
+        for name in ("reached", "terminal"):
+            if np.any(tables[name] < 0) or np.any(tables[name] > count):
+                raise ValueError(f"the option model's {name!r} counts must lie between 0 and the option counts")
+        rows = np.r_[0:n_live, self.start]
+        for name in TABLES:
+            full = np.zeros((self.max_targets + 1, self.max_targets))
+            full[rows, :n_live] = tables[name]
+            setattr(self, name, full)
