@@ -92,6 +92,11 @@ class HACLConfig:
         always at evaluation (:class:`~sb3_hacl.option_model.OptionModel`). A reward the
         exploiters reach too rarely to learn from by their own returns is then learnt from
         whoever found it
+    :param exploit_on_arrival: our extension: an explorer that reaches its HC-explore target hands
+        the rest of its real episode to HC-exploit, which decides (and is trained) from there on.
+        The explorers bring the agent to the frontier, and a reward that lies beyond it, or that
+        needs the way back from it, is then tried from where it is nearest (e.g. the chain's
+        return to ``s0`` after its end)
     :param probe_steps: with ``planning``, an env that has reached its frontier target explores
         next: its following option's subgoal is a *probe*, a point ``probe_distance * delta`` from
         the agent in a random direction, reached within ``delta`` or given up after
@@ -168,6 +173,7 @@ class HACLConfig:
     aim_at_target: bool = False
     exploit_imitation: bool = False
     exploit_model: bool = False
+    exploit_on_arrival: bool = False
     probe_steps: int = 10
     probe_distance: float = 2.0
     probe_widening: int = 0
@@ -232,6 +238,7 @@ class HACLConfig:
             "aim_at_target",
             "exploit_imitation",
             "exploit_model",
+            "exploit_on_arrival",
             "wanderer_attempts",
             "walk_after_reward",
         ):

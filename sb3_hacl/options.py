@@ -49,6 +49,8 @@ class OptionState:
     :param reward_position: where the agent was at that step
     :param probe: the probe point while ``subgoal_macro == PROBE`` (the goal point while ``GOAL``)
     :param probe_due: the next option probes (the env has just reached its frontier target)
+    :param exploiting: an explorer that reached its target hands the rest of its real episode to
+        HC-exploit (``config.exploit_on_arrival``)
     """
 
     previous: int
@@ -63,6 +65,7 @@ class OptionState:
     reward_position: Optional[tuple[float, ...]] = None
     probe: Optional[np.ndarray] = None
     probe_due: bool = False
+    exploiting: bool = False
 
 
 def new_episode(learner: HighLevel, role: str, rng: np.random.Generator) -> OptionState:

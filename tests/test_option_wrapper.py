@@ -195,3 +195,27 @@ def test_her_recomputes_the_reward_the_wrapper_paid(encoding):
     assert terminated  # x = 7: macro-state 3 reached at the last step
     achieved, desired = (np.stack(column) for column in zip(*goals, strict=True))
     assert env.compute_reward(achieved, desired, [{}] * 6).tolist() == pytest.approx(paid)
+
+
+@pytest.mark.parametrize("on_arrival", [True, False])
+def test_with_exploit_on_arrival_an_explorer_hands_the_rest_of_its_episode_to_hc_exploit(on_arrival):
+    learner = corridor_learner(sample_window=1, n_explore=1, exploit_on_arrival=on_arrival)
+    start = learner.config.max_targets
+    force_choice(learner, EXPLORE, start, 3)  # the target is slot 3 (the newest): head straight there
+    force_choice(learner, EXPLORE, 3, 2)
+    force_choice(learner, EXPLOIT, 3, 2)
+    env, counter, _ = corridor_env(learner, role=EXPLORE)
+    env.reset(seed=0)
+    for _ in range(6):
+        _, _, terminated, _, info = env.step(RIGHT)
+    arrival = info["hacl"]
+    assert terminated and arrival.role == EXPLORE and arrival.target_reached and arrival.next_previous == 3
+    obs, _ = env.reset()
+    assert counter.resets == 1 and obs["desired_goal"].argmax() == 2  # soft: on from x = 7, back towards x = 5
+    _, _, terminated, _, info = env.step(LEFT)  # x = 6: nearest is macro 2 (a tie goes low)
+    report = info["hacl"]
+    assert terminated and report.previous == 3 and report.action == 2
+    if on_arrival:  # HC-exploit's decision: no target, and it counts for no curriculum attempt
+        assert report.role == EXPLOIT and report.target == 0 and report.target_macro == -1 and not report.target_reached
+    else:  # HC-explore drew its next target (slot 3 again) and decided towards slot 2
+        assert report.role == EXPLORE and report.target == 3

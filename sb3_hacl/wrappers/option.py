@@ -127,7 +127,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         self._nearest = self._nearest_macro(self._position)
         decide(
             self.learner,
-            self.role,
+            EXPLOIT if self._state.exploiting else self.role,
             self._state,
             self._rng,
             deterministic=self.evaluation_mode,
@@ -145,7 +145,8 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         self._position = np.asarray(info.pop(POSITION_KEY), dtype=float)
         if self.config.explore_bonus > 0:  # the explorers' count bonus (a VecCountBonus above) needs them
             # an explorer: HC-explore, or a planning HC-exploit env before any reward (it wanders the frontier)
-            explorer = self.role == EXPLORE or (self.config.planning and self.learner.best_reward_position is None)
+            no_reward = self.config.planning and self.learner.best_reward_position is None
+            explorer = (self.role == EXPLORE and not self._state.exploiting) or no_reward
             info[POSITION_KEY], info[EXPLORE_STEP_KEY] = self._position, explorer
         if self.owns_learner and TRAJECTORY_KEY in info:
             self.learner.apply_trajectory(*info[TRAJECTORY_KEY])
@@ -259,7 +260,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         explore = state.target is not None and (self.role == EXPLORE or self.config.wanderer_attempts)
         hl_end = episode_end or (explore and state.target_hit)
         report = OptionReport(
-            role=EXPLORE if explore else self.role,
+            role=EXPLORE if explore else (EXPLOIT if state.exploiting else self.role),
             target=state.target if explore else 0,  # type: ignore[arg-type]
             target_macro=self.learner.macro_of_slot(state.target) if explore else -1,  # type: ignore[arg-type]
             previous=previous,
@@ -282,6 +283,8 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         if explore and state.target_hit:
             state.target = None  # a new HC-explore target at the next decision
             state.probe_due = self.config.planning  # the planner explores around the target first
+            # or HC-exploit takes the rest of the real episode from the frontier (no new target)
+            state.exploiting = self.config.exploit_on_arrival and self.role == EXPLORE
         if episode_end:
             self._needs_reset = True
         return report
