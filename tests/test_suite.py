@@ -45,6 +45,21 @@ def test_the_verdict_says_where_auto_loses():
     assert verdict([], [], {})["median_share"] is None
 
 
+def test_the_verdict_names_a_tie_at_never_and_the_baselines_that_did_not_run():
+    task = "gen-chain40"
+    cells = {
+        (task, "hacl-auto"): _cells(task, "hacl-auto", [None, None, 900_000]),
+        (task, "ppo-count"): _cells(task, "ppo-count", [None, None, None]),
+    }
+    lines, rows = suite_section(cells)
+    judged = rows[-1]
+    assert judged["medians"][task]["met"] and judged["medians"][task]["both_never"]
+    assert judged["fractions"]["chain"]["not_run"] == ["ppo-rnd", "rppo-count"]
+    text = "\n".join(lines)
+    assert "1 of them a tie at never" in text
+    assert "(not run: PPO + RND, RecurrentPPO + count bonus)" in text
+
+
 def test_auto_chooses_the_grid_delta_on_every_suite_task():
     """The suite's runs were made before the delta rule counted typical steps; both rules choose these."""
     import math

@@ -104,11 +104,14 @@ def verdict(
         if AUTO not in methods or not baselines:
             continue
         best = max(baselines, key=lambda row: row["solved_fraction"])
+        expected = dict.fromkeys(m for task in SUITE_TASKS if TASKS[task].suite == family for m in suite_methods(task))
         fractions[family] = {
             "auto": methods[AUTO]["solved_fraction"],
             "best_baseline": best["method"],
             "best_fraction": best["solved_fraction"],
             "met": methods[AUTO]["solved_fraction"] >= best["solved_fraction"],
+            # the family's baselines with no run: the best one may be among them
+            "not_run": [m for m in expected if m not in methods],
         }
     by_task: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
     for row in instances:
@@ -124,6 +127,8 @@ def verdict(
             "best_baseline": best["method"],
             "best_median": best["median"],
             "met": methods[AUTO]["median"] <= best["median"],
+            # neither solved a run in the median: a tie at "never", not a win
+            "both_never": not np.isfinite(methods[AUTO]["median"]) and not np.isfinite(best["median"]),
         }
     presets = {}
     for task in ("maze15", "maze20"):
@@ -194,13 +199,16 @@ def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[l
         word = "met" if result["met"] else "**not met**"
         lines.append(
             f"- {family}: `auto` solved {result['auto']:.0%} of its runs, the best baseline "
-            f"({METHOD_LABELS.get(result['best_baseline'], result['best_baseline'])}) {result['best_fraction']:.0%}: {word}."
+            f"({METHOD_LABELS.get(result['best_baseline'], result['best_baseline'])}) {result['best_fraction']:.0%}: {word}"
+            + (f" (not run: {', '.join(METHOD_LABELS.get(m, m) for m in result['not_run'])})." if result["not_run"] else ".")
         )
     if judged["median_share"] is not None:
         met = sum(m["met"] for m in judged["medians"].values())
+        ties = sum(m["both_never"] for m in judged["medians"].values())
         word = "met" if judged["medians_met"] else "**not met**"
+        tied = f", {ties} of them a tie at never (in the median, neither `auto` nor the best baseline solved)" if ties else ""
         lines.append(
-            f"- Median frames at or below the best baseline's on {met} of {len(judged['medians'])} instances "
+            f"- Median frames at or below the best baseline's on {met} of {len(judged['medians'])} instances{tied} "
             f"(target: 3 of 4): {word}."
         )
     for task, result in judged["presets"].items():
