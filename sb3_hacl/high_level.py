@@ -248,8 +248,8 @@ class HighLevel:
         n_live = self.n_live
         rows = np.r_[0:n_live, self.config.max_targets]
         conductor = self.conductors[EXPLOIT]
-        conductor.logits[0][np.ix_(rows, np.arange(n_live))] = self.option_model.greedy_logits(n_live, MODEL_GREEDY_SHARE)
-        q = self.option_model.q_values(n_live)
+        q = self.option_model.q_values(n_live)  # value iteration once, for both tables
+        conductor.logits[0][np.ix_(rows, np.arange(n_live))] = self.option_model.greedy_logits(n_live, MODEL_GREEDY_SHARE, q)
         conductor.values[0, rows] = np.where(np.isfinite(q).any(axis=1), q.max(axis=1, initial=-np.inf), 0.0)
         conductor.updates += 1
 

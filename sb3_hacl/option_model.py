@@ -18,7 +18,7 @@ is what an exploiter whose reward is rare cannot learn from alone.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Optional
 
 import numpy as np
 
@@ -76,7 +76,6 @@ class OptionModel:
         safe = np.maximum(count, 1)
         p, r, e = self.reached[rows, :n_live] / safe, self.reward[rows, :n_live] / safe, self.terminal[rows, :n_live] / safe
         values = np.zeros(n_live + 1)  # by row: slot k is row k, START is row n_live
-        stay = values[:, None]
         q = np.full((n_live + 1, n_live), -np.inf)
         for _ in range(sweeps or 4 * (n_live + 1)):
             stay = values[:, None]
@@ -88,12 +87,14 @@ class OptionModel:
             values = new
         return q
 
-    def greedy_logits(self, n_live: int, greedy_share: float) -> np.ndarray:
+    def greedy_logits(self, n_live: int, greedy_share: float, q: Optional[np.ndarray] = None) -> np.ndarray:
         """
         Conductor logits ``(n_live + 1, n_live)`` that choose each context's best subgoal with
         probability ``greedy_share`` and the others uniformly (a context with nothing seen: uniform).
+
+        :param q: :meth:`q_values` of ``n_live``, where the caller has them already (else computed)
         """
-        q = self.q_values(n_live)
+        q = self.q_values(n_live) if q is None else q
         logits = np.zeros_like(q)
         if n_live < 2:
             return logits
