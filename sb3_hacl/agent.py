@@ -109,7 +109,7 @@ class HierarchicalAgent:
         dim = learner.graph.position_dim
         if dim is None:
             raise ValueError("the learner's graph is empty: train (or seed) before building a policy")
-        self.encoder = GoalEncoder(config.goal_encoding, config.max_macros, dim, config.goal_scale)
+        self.encoder = GoalEncoder(config.goal_encoding, config.max_macros, dim, config.goal_scale, config.goal_clip)
         # the executor's input space says which layout the (possibly "auto") config resolved to
         task_space: spaces.Space = executor.observation_space
         if isinstance(task_space, spaces.Dict):

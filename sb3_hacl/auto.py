@@ -283,6 +283,19 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
         choose("planning", False, "positions on a line: one way between any two states, nothing to plan")
         choose("option_steps", 40, "the paper's s = 40")
         choose("seed_episodes", m.walks, "the measuring walks seed the graph")
+        choose(
+            "exploit_model",
+            True,
+            "HC-exploit by value iteration on counts of every option: it learns a reward that the explorers "
+            "find (solved both tune-chain30 runs that auto had never solved; docs/long-horizon.md)",
+        )
+        choose("exploit_optimism", 3, "R-max's exploration of the model: each context's subgoals tried 3 times")
+        choose(
+            "goal_clip",
+            5.0,
+            "far subgoals given at 5 states in their direction, within a fair walk's reach in an option "
+            "(sqrt(40) = 6.3): unclipped, the executor pressed LEFT towards subgoals 9 or more states right",
+        )
     else:
         choose("planning", True, "positions in 2 or more dimensions: the graph planner (our extension)")
         reach = math.ceil(STEPS_PER_DELTA * max(delta, m.position_step) / max(m.speed, 1e-9))

@@ -15,7 +15,7 @@ CONDUCTORS = ("tabular", "random")
 OBSERVATION_LAYOUTS = ("auto", "dict", "flat")
 TARGET_SAMPLING = ("window", "count", "count-after-reward")
 #: Fields the envs' wrappers and the learner must share: they shape the executor's observation and options.
-SHARED_FIELDS = ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "observation_layout")
+SHARED_FIELDS = ("goal_encoding", "max_macros", "max_targets", "option_steps", "goal_scale", "goal_clip", "observation_layout")
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,11 @@ class HACLConfig:
         agent position, times ``goal_scale``) or ``"absolute"`` (the subgoal's and the agent's
         positions, times ``goal_scale``: HER's relabelling applies, as with one-hot)
     :param goal_scale: scale of the relative and absolute encodings
+    :param goal_clip: our extension, for the relative encoding: the longest subgoal offset the
+        executor sees, in position units (before ``goal_scale``). A subgoal farther away is given
+        in its direction at this distance, where the executor has learnt what to do; without it,
+        an executor whose options rarely reach far subgoals has no signal for large offsets and
+        may act against them (the chain's far subgoals). 0 (the default) is off
     :param observation_layout: ``"dict"`` (``Dict(observation, desired_goal, achieved_goal)``, for
         ``MultiInputPolicy`` and HER), ``"flat"`` (one ``Box``: ``achieved_goal``, ``desired_goal``,
         then the flattened task observation, for ``MlpPolicy``: the very input vector
@@ -97,6 +102,10 @@ class HACLConfig:
         The explorers bring the agent to the frontier, and a reward that lies beyond it, or that
         needs the way back from it, is then tried from where it is nearest (e.g. the chain's
         return to ``s0`` after its end)
+    :param exploit_optimism: our extension, with ``exploit_model``: ``n`` > 0 makes the model
+        optimistic, as R-max is. A context's subgoal counted fewer than ``n`` times is valued at the
+        largest reward one option has earned, over ``1 - gamma``, so HC-exploit tries every subgoal of
+        every context it reaches ``n`` times before it trusts the counts; 0 (the default) is off
     :param probe_steps: with ``planning``, an env that has reached its frontier target explores
         next: its following option's subgoal is a *probe*, a point ``probe_distance * delta`` from
         the agent in a random direction, reached within ``delta`` or given up after
@@ -162,6 +171,7 @@ class HACLConfig:
     penalize_termination: bool = True
     goal_encoding: str = "relative"
     goal_scale: float = 0.1
+    goal_clip: float = 0.0
     observation_layout: str = "auto"
     conductor: str = "tabular"
     seed_episodes: int = 200
@@ -174,6 +184,7 @@ class HACLConfig:
     exploit_imitation: bool = False
     exploit_model: bool = False
     exploit_on_arrival: bool = False
+    exploit_optimism: int = 0
     probe_steps: int = 10
     probe_distance: float = 2.0
     probe_widening: int = 0
@@ -244,6 +255,7 @@ class HACLConfig:
         ):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
+        self._check_pairings()
         check_int("probe_steps", self.probe_steps, minimum=0)
         check_float("probe_distance", self.probe_distance, minimum=0.0, min_inclusive=False)
         check_int("probe_widening", self.probe_widening, minimum=0)
@@ -255,6 +267,15 @@ class HACLConfig:
         check_float("explore_bonus_cell", self.explore_bonus_cell, minimum=0.0, min_inclusive=False)
         if (self.fixed_targets is None) != (self.fixed_graph is None):
             raise ValueError("fixed_targets and fixed_graph (NoCL) must be given together")
+
+    def _check_pairings(self) -> None:
+        """The fields that only make sense with another one."""
+        check_float("goal_clip", self.goal_clip, minimum=0.0)
+        if self.goal_clip and self.goal_encoding != "relative":
+            raise ValueError(f"goal_clip={self.goal_clip} needs goal_encoding='relative', got {self.goal_encoding!r}")
+        check_int("exploit_optimism", self.exploit_optimism, minimum=0)
+        if self.exploit_optimism and not self.exploit_model:
+            raise ValueError(f"exploit_optimism={self.exploit_optimism} needs exploit_model=True (the model's exploration)")
 
     def budget(self) -> Union[int, ExponentialBudget, None]:
         """The decision budget as :class:`~sb3_hacl.curriculum.TargetSet` takes it."""

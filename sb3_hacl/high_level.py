@@ -67,7 +67,7 @@ class HighLevel:
             ),
         }
         #: HC-exploit's model of the options (``config.exploit_model``), else ``None``
-        self.option_model = OptionModel(config.max_targets, config.gamma) if config.exploit_model else None
+        self.option_model = _option_model(config)
         self._model_records = 0
         self.seed_frames = 0
         #: frames of the explorers' random walks (``config.probe_walk``): environment steps that are not SB3 steps
@@ -438,7 +438,7 @@ class HighLevel:
             raise ValueError(f"saved max_targets={config.max_targets} differs from this learner's {self.config.max_targets}")
         self.config = config
         self.fixed_targets = config.fixed_targets is not None
-        self.option_model = OptionModel(config.max_targets, config.gamma) if config.exploit_model else None
+        self.option_model = _option_model(config)
         self.graph = StateGraph.from_state_dict(state["graph"])
         self.targets.load_state_dict(state["targets"])
         targets = self.targets.targets
@@ -469,3 +469,8 @@ class HighLevel:
         learner = cls(config.replace(fixed_targets=None, fixed_graph=None))
         learner.load_state_dict(state)
         return learner
+
+
+def _option_model(config: HACLConfig) -> Optional[OptionModel]:
+    """HC-exploit's model of the options (``config.exploit_model``), else ``None``."""
+    return OptionModel(config.max_targets, config.gamma, config.exploit_optimism) if config.exploit_model else None

@@ -84,3 +84,25 @@ def test_a_dict_task_observation_is_flattened_inside_the_dict_layout():
     batch[0], batch[1] = observation, observation
     made = layout.make_batch(batch, np.zeros((2, 2)), np.zeros((2, 2)))
     assert made["observation"].shape == (2, 5)
+
+
+def test_goal_clip_gives_a_far_subgoal_in_its_direction_at_the_clip_distance():
+    from sb3_hacl.wrappers.observation import GoalEncoder
+
+    learner = corridor_learner(goal_encoding="relative", goal_scale=0.5)  # macro-states at x = 1, 3, 5, 7 (y = 1)
+    clipped = GoalEncoder("relative", 16, 2, 0.5, clip=2.0)
+    plain = GoalEncoder("relative", 16, 2, 0.5)
+    agent = np.array([1.0, 1.0])
+    far, _ = clipped.encode(learner, 3, agent, 0)  # (7, 1) - (1, 1) = (6, 0): longer than 2
+    assert far.tolist() == [1.0, 0.0]  # (2, 0) times 0.5
+    assert plain.encode(learner, 3, agent, 0)[0].tolist() == [3.0, 0.0]
+    near, _ = clipped.encode(learner, 1, np.array([2.0, 1.0]), 0)  # (3, 1) - (2, 1): within the clip, unchanged
+    assert near.tolist() == plain.encode(learner, 1, np.array([2.0, 1.0]), 0)[0].tolist() == [0.5, 0.0]
+    diagonal, _ = clipped.encode(learner, 3, np.array([4.0, 5.0]), 0)  # (3, -4): length 5, clipped to 2
+    assert diagonal.tolist() == pytest.approx([0.6, -0.8])  # (1.2, -1.6) times 0.5
+    with pytest.raises(ValueError, match=r"goal_clip=2\.0 needs goal_encoding='relative'"):
+        GoalEncoder("absolute", 16, 2, 0.5, clip=2.0)
+    with pytest.raises(ValueError, match="goal_clip=3 needs goal_encoding='relative'"):
+        HACLConfig(goal_encoding="onehot", goal_clip=3)
+    with pytest.raises(ValueError, match="goal_clip"):
+        HACLConfig(goal_encoding="relative", goal_clip=-1.0)

@@ -72,6 +72,71 @@ def test_the_models_state_round_trips_as_json_and_bad_tables_are_refused():
             OptionModel(max_targets=3, gamma=0.9).load_state_dict(broken)
 
 
+def test_with_optimism_an_under_tried_pair_is_worth_the_best_reward_over_one_minus_gamma():
+    model = OptionModel(max_targets=3, gamma=0.9, optimism=2)
+    start = model.start
+    model.record(start, 0, reached=False, extrinsic=0.5, terminal=True)  # counted once: not yet known
+    q = model.q_values(n_live=2)
+    assert model.best_reward == 0.5
+    assert q[2].tolist() == pytest.approx([5.0, 5.0])  # 0.5 / (1 - 0.9), both pairs of START under-tried
+    assert q[0].tolist() == pytest.approx([5.0, 5.0])  # a context never reached is worth V_opt too
+    model.record(start, 0, reached=False, extrinsic=0.5, terminal=True)  # counted twice: known, 0.5 and the end
+    q = model.q_values(n_live=2)
+    assert q[2, 0] == pytest.approx(0.5) and q[2, 1] == pytest.approx(5.0)
+    # training shares the greedy share between the optimistic pair and the known one; the
+    # greedy policy (the largest logit) takes the known one
+    logits = model.greedy_logits(2, 0.9)[2]
+    assert np.argmax(logits) == 0 and logits[1] == pytest.approx(logits[0], abs=1e-2)  # two slots: half each
+    plain = OptionModel(max_targets=3, gamma=0.9)
+    plain.record(start, 0, reached=False, extrinsic=0.5, terminal=True)
+    assert np.argmax(plain.greedy_logits(2, 0.9)[2]) == 0 and np.isneginf(plain.q_values(2)[2, 1])
+
+
+def test_with_optimism_and_no_reward_yet_the_least_counted_subgoal_is_tried_next():
+    model = OptionModel(max_targets=4, gamma=0.9, optimism=3)
+    start = model.start
+    for subgoal in (0, 0, 1):
+        model.record(start, subgoal, reached=True, extrinsic=0.0, terminal=False)
+
+    # every value is 0 (no reward yet); the optimistic tie goes to the pair counted least: slot 2,
+    # never tried; the known best is the lowest slot of those seen (0)
+    def boosted(logits):
+        return set(np.flatnonzero(logits > 0).tolist())
+
+    logits = model.greedy_logits(3, 0.9)[3]
+    assert boosted(logits) == {0, 2} and np.argmax(logits) == 0
+    model.record(start, 2, reached=True, extrinsic=0.0, terminal=False)
+    model.record(start, 2, reached=True, extrinsic=0.0, terminal=False)
+    assert boosted(model.greedy_logits(3, 0.9)[3]) == {0, 1}  # now slot 1 (once) is counted least
+    probs = np.exp(logits) / np.exp(logits).sum()
+    assert probs[0] == pytest.approx(0.45, abs=1e-3) and probs[2] == pytest.approx(0.45, abs=1e-3)  # half the share each
+
+
+def test_the_optimistic_models_best_reward_round_trips_and_is_checked():
+    model = OptionModel(max_targets=3, gamma=0.9, optimism=2)
+    model.record(model.start, 0, reached=True, extrinsic=3.0, terminal=False)
+    state = json.loads(json.dumps(model.state_dict(n_live=2)))
+    copy = OptionModel(max_targets=3, gamma=0.9, optimism=2)
+    copy.load_state_dict(state)
+    assert copy.best_reward == 3.0 and np.array_equal(copy.q_values(2), model.q_values(2))
+    old = {k: v for k, v in state.items() if k != "best_reward"}  # a file of the first model: no best reward
+    OptionModel(max_targets=3, gamma=0.9).load_state_dict(old)
+    for bad in (-1.0, float("inf"), "3", True):
+        with pytest.raises(ValueError, match="best_reward must be a finite number >= 0"):
+            OptionModel(max_targets=3, gamma=0.9).load_state_dict({**state, "best_reward": bad})
+
+
+def test_exploit_optimism_needs_the_model_and_a_whole_number():
+    from sb3_hacl.config import HACLConfig
+
+    with pytest.raises(ValueError, match="exploit_optimism=2 needs exploit_model=True"):
+        HACLConfig(exploit_optimism=2)
+    with pytest.raises((TypeError, ValueError), match="exploit_optimism"):
+        HACLConfig(exploit_model=True, exploit_optimism=-1)
+    learner = corridor_learner(n_explore=1, exploit_model=True, exploit_optimism=2)
+    assert learner.option_model is not None and learner.option_model.optimism == 2
+
+
 def _option(role, previous, subgoal, reached, extrinsic=0.0, terminated=False):
     return OptionReport(
         role=role, target=0, target_macro=3 if role == EXPLORE else -1, previous=previous, action=subgoal, n_live=4,

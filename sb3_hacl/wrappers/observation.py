@@ -6,6 +6,7 @@ the option wrapper and the saved agent.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Optional
 
 import numpy as np
@@ -143,15 +144,20 @@ class GoalEncoder:
     :param max_macros: one-hot size
     :param position_dim: dimension of agent positions
     :param scale: position scale of the relative encoding
+    :param clip: the relative encoding's longest offset, in position units before ``scale``: a
+        subgoal farther away is given in its direction at this distance (0: no clip)
     """
 
-    def __init__(self, encoding: str, max_macros: int, position_dim: int, scale: float) -> None:
+    def __init__(self, encoding: str, max_macros: int, position_dim: int, scale: float, clip: float = 0.0) -> None:
         if encoding not in ("onehot", "relative", "absolute"):
             raise ValueError(f"goal_encoding must be 'onehot', 'relative' or 'absolute', got {encoding!r}")
+        if clip and encoding != "relative":
+            raise ValueError(f"goal_clip={clip} needs goal_encoding='relative', got {encoding!r}")
         self.encoding = encoding
         self.max_macros = max_macros
         self.position_dim = position_dim
         self.scale = scale
+        self.clip = float(clip)
         self._goal_graph: Optional[StateGraph] = None
         self._goal_macro = -1
         self._goal_generation = -1
@@ -217,7 +223,12 @@ class GoalEncoder:
         if self.encoding == "absolute":
             desired[:] = [g * scale for g in goal]
             return
-        desired[:] = [(g - p) * scale for g, p in zip(goal, position.tolist(), strict=True)]
+        offset = [g - p for g, p in zip(goal, position.tolist(), strict=True)]
+        if self.clip:
+            length = math.sqrt(sum(d * d for d in offset))
+            if length > self.clip:
+                offset = [d * (self.clip / length) for d in offset]
+        desired[:] = [d * scale for d in offset]
 
     def _goal_position(self, learner: HighLevel, macro: int) -> list[float]:
         # The subgoal changes once per option, the agent every step: remember the last goal's

@@ -91,7 +91,9 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
             or self.learner.config.max_macros != self.config.max_macros
         ):
             raise ValueError("the learner's goal_encoding and max_macros must match the wrapper's config")
-        self.encoder = GoalEncoder(self.config.goal_encoding, self.config.max_macros, position_dim, self.config.goal_scale)
+        self.encoder = GoalEncoder(
+            self.config.goal_encoding, self.config.max_macros, position_dim, self.config.goal_scale, self.config.goal_clip
+        )
         self.layout = ExecutorObservation(self.config.observation_layout, env.observation_space, self.encoder.spaces())
         self.observation_space = self.layout.space
         self._rng = np.random.default_rng(seed)
