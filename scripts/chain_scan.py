@@ -56,6 +56,8 @@ def scan(path: str, n_states: int) -> dict[str, Any]:
     deviation = None
     if check.deviation is not None:
         state, visited, policy_state, action = check.deviation
+        if policy_state is None:  # the episode's first step: no option yet
+            policy_state = (start, -1, -1, 0)
         previous, subgoal = int(policy_state[0]), int(policy_state[1])
         deviation = {
             "state": int(state),

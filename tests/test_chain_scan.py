@@ -1,0 +1,52 @@
+"""``scripts/chain_scan.py``, run as a user runs it: on a saved chain agent, its check agrees with the
+exact check, and its executor scan agrees with the agent's own greedy actions."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from conftest import tiny_ppo
+
+from sb3_hacl import HACL
+from sb3_hacl.agent import HierarchicalAgent
+from sb3_hacl.envs.chain import RIGHT
+from sb3_hacl.evaluation import is_solved
+from sb3_hacl.presets import get_preset
+
+SCRIPT = Path(__file__).resolve().parent.parent / "scripts" / "chain_scan.py"
+
+
+def test_chain_scan_reports_the_check_and_the_executors_wrong_pairs(tmp_path):
+    config = get_preset("chain").replace(n_explore=1, seed_episodes=2, goal_scale=0.5)
+    chain = {"n_states": 6}
+    agent = HACL("HACL/StochasticChain-v0", config=config, n_envs=2, seed=0, env_kwargs=chain, algo_kwargs=tiny_ppo(2))
+    agent.learn(agent.seed_graph() + 600)
+    path = tmp_path / "agent.zip"
+    agent.save(str(path))
+    agent.close()
+    out = tmp_path / "scan.json"
+    command = [sys.executable, str(SCRIPT), str(path), "--n-states", "6", "--out", str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert "optimal:" in done.stdout and "HC-exploit's greedy subgoal" in done.stdout
+    scan = json.loads(out.read_text())
+    policy = HierarchicalAgent.load(path)
+    assert scan["optimal"] == is_solved(policy, gym.make("HACL/StochasticChain-v0", n_states=6)).optimal
+    assert (scan["deviation"] is None) == scan["optimal"]
+    # every listed pair is one where the greedy executor acts away from its subgoal, and only those
+    learner = policy.learner
+    targets = learner.targets.targets
+    step = policy.step_fn(lambda s: {"observation": s, "agent_position": np.array([float(s)])})
+    wrong = []
+    for slot, macro in enumerate(targets):
+        goal = round(float(learner.graph.position_of(macro)[0]))
+        for state in range(1, 6):
+            if goal != state:
+                action, _ = step(state, (learner.config.max_targets, slot, macro, 1))
+                if (int(action) == RIGHT) != (goal > state):
+                    wrong.append([state, goal])
+    assert sorted(scan["executor_wrong"]) == sorted(wrong)
+    assert set(scan["exploit_plan"]) == {f"s{s}" for s in scan["graph_states"]} | {"START"}
