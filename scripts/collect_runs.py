@@ -8,7 +8,9 @@ Usage::
         --note "..." --run "auto=/tmp/stall/m20-auto-s106" --run "auto + stall_draw=100=/tmp/..."
 
 A ``--run`` is ``LABEL=FOLDER[@LAYOUT]`` (the last ``=`` splits them). A run on a layout of its
-own (``--env-kwargs``) names it after ``@``; otherwise the layout is the env id's name.
+own (``--env-kwargs``) names it after ``@``; otherwise the layout is the env id's name. A run
+stopped by a signal has no ``summary.json``: its frames and first optimal check are read from
+its ``metrics.csv``, and it is marked ``stopped_unfinished``.
 """
 
 from __future__ import annotations
@@ -44,9 +46,24 @@ def _stalled_from(metrics: Path) -> int | None:
     return None
 
 
+def _summary(folder: Path) -> dict[str, Any]:
+    """The run's ``summary.json``; for a run stopped by a signal (no summary), what its metrics say."""
+    path = folder / "summary.json"
+    if path.is_file():
+        return json.loads(path.read_text())  # type: ignore[no-any-return]
+    frames, first_optimal = 0, None
+    with (folder / "metrics.csv").open(newline="") as f:
+        for row in csv.DictReader(f):
+            if row.get("hacl/frames"):
+                frames = int(float(row["hacl/frames"]))
+            if first_optimal is None and row.get("hacl/optimal") and float(row["hacl/optimal"]) > 0:
+                first_optimal = frames
+    return {"frames": frames, "solved_at_frames": None, "first_optimal_frames": first_optimal}
+
+
 def collect(label: str, folder: Path, layout: str | None) -> dict[str, Any]:
     args = json.loads((folder / "train_args.json").read_text())
-    summary = json.loads((folder / "summary.json").read_text())
+    summary = _summary(folder)
     sets = list(args.get("set") or [])
     command = f"sb3-hacl train --env {args['env']}"
     if args.get("env_kwargs"):
@@ -86,8 +103,8 @@ def main() -> None:
     for spec in ns.run:
         label, _, rest = spec.rpartition("=")
         folder, _, layout = rest.partition("@")
-        if not label or not Path(folder, "summary.json").is_file():
-            parser.error(f"--run {spec!r}: want LABEL=FOLDER with a summary.json in FOLDER")
+        if not label or not Path(folder, "train_args.json").is_file() or not Path(folder, "metrics.csv").is_file():
+            parser.error(f"--run {spec!r}: want LABEL=FOLDER with train_args.json and metrics.csv in FOLDER")
         runs.append(collect(label, Path(folder), layout or None))
     machine = f"{platform.machine()}, {len(os.sched_getaffinity(0))} cores, Python {platform.python_version()}"
     ns.out.write_text(json.dumps({"machine": machine, "date": ns.date, "note": ns.note, "runs": runs}, indent=1) + "\n")
