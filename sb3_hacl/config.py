@@ -50,6 +50,11 @@ class HACLConfig:
         *terminates* before its subgoal is reached is a failure (``-c2``) like an exceeded one.
         Without it, ending the episode (falling into the chain's ``s0``, dying in Montezuma) is the
         executor's cheapest way out of a hard option; the paper presets keep Eq. 6 as printed
+    :param terminal_step_cost: our extension, for ``penalize_termination``: a terminated option
+        also pays the step cost ``c3`` of every step it had left (``option_steps`` minus the steps
+        taken), so ending the episode is never cheaper than running out of steps. Without it, an
+        executor near a terminal state (the chain's ``s0``) saves the step costs of a long failure
+        by ending the episode at once
     :param goal_encoding: ``"onehot"`` (the paper), ``"relative"`` (subgoal position minus
         agent position, times ``goal_scale``) or ``"absolute"`` (the subgoal's and the agent's
         positions, times ``goal_scale``: HER's relabelling applies, as with one-hot)
@@ -169,6 +174,7 @@ class HACLConfig:
     normalize_advantage: bool = True
     option_steps: int = 40
     penalize_termination: bool = True
+    terminal_step_cost: bool = False
     goal_encoding: str = "relative"
     goal_scale: float = 0.1
     goal_clip: float = 0.0
@@ -246,6 +252,7 @@ class HACLConfig:
         check_int("sync_interval", self.sync_interval, minimum=1)
         for flag in (
             "planning",
+            "terminal_step_cost",
             "aim_at_target",
             "exploit_imitation",
             "exploit_model",
@@ -273,6 +280,8 @@ class HACLConfig:
         check_float("goal_clip", self.goal_clip, minimum=0.0)
         if self.goal_clip and self.goal_encoding != "relative":
             raise ValueError(f"goal_clip={self.goal_clip} needs goal_encoding='relative', got {self.goal_encoding!r}")
+        if self.terminal_step_cost and not self.penalize_termination:
+            raise ValueError("terminal_step_cost=True needs penalize_termination=True (it adds to that penalty)")
         check_int("exploit_optimism", self.exploit_optimism, minimum=0)
         if self.exploit_optimism and not self.exploit_model:
             raise ValueError(f"exploit_optimism={self.exploit_optimism} needs exploit_model=True (the model's exploration)")

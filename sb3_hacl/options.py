@@ -209,6 +209,12 @@ def subgoal_point(learner: HighLevel, subgoal: int, probe: Optional[np.ndarray])
     return None
 
 
+def steps_left(learner: HighLevel, state: OptionState) -> int:
+    """The steps the current option had left before its step limit (0 at or past it)."""
+    limit = _point_subgoal(learner, state)[2] if state.subgoal_macro < -1 else learner.config.option_steps
+    return max(int(limit) - state.steps, 0)
+
+
 def advance(
     learner: HighLevel, state: OptionState, nearest: int, extrinsic: float, position: Optional[np.ndarray] = None
 ) -> tuple[bool, bool]:

@@ -156,6 +156,26 @@ def test_a_termination_before_the_subgoal_is_a_failure_only_with_penalize_termin
     assert reward == pytest.approx(expected)
 
 
+@pytest.mark.parametrize("option_steps", [40, 10])
+def test_terminal_step_cost_charges_the_steps_a_terminated_option_had_left(option_steps):
+    learner = corridor_learner(terminal_step_cost=True, option_steps=option_steps)
+    force_choice(learner, EXPLOIT, learner.config.max_targets, 0)  # subgoal: back at x = 1
+    env, _, _ = corridor_env(learner)
+    env.reset(seed=0)
+    env.unwrapped._cell = np.array([1, 7])
+    _, reward, terminated, _, _ = env.step(DOWN)  # terminated after 1 of option_steps steps
+    left = option_steps - 1
+    assert terminated
+    assert reward == pytest.approx(0.5 * (-5 - 0.1 - 0.1 * left) + 0.5 * 1.0)
+
+
+def test_terminal_step_cost_needs_penalize_termination():
+    with pytest.raises(ValueError, match="terminal_step_cost=True needs penalize_termination=True"):
+        HACLConfig(terminal_step_cost=True, penalize_termination=False)
+    with pytest.raises(TypeError, match="terminal_step_cost must be True or False"):
+        HACLConfig(terminal_step_cost=1)
+
+
 def test_the_wrappers_record_their_arguments_in_the_spec():
     env = make_hacl_env(gym.make("HACL/Maze15-v0"), get_preset("maze15").replace(seed_episodes=1), seed=3)
     wrappers = {spec.name: spec.kwargs for spec in env.spec.additional_wrappers}

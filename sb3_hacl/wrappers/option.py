@@ -15,7 +15,7 @@ from stable_baselines3.common.monitor import Monitor
 from sb3_hacl.config import HACLConfig
 from sb3_hacl.envs.adapter import adapter_for
 from sb3_hacl.high_level import EXPLOIT, EXPLORE, HighLevel
-from sb3_hacl.options import OptionState, advance, decide, end_option, new_episode, subgoal_point
+from sb3_hacl.options import OptionState, advance, decide, end_option, new_episode, steps_left, subgoal_point
 from sb3_hacl.presets import resolve_config
 from sb3_hacl.random_walk import RandomWalks, collect_random_walks
 from sb3_hacl.rewards import executor_reward, executor_step_reward
@@ -162,6 +162,8 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         config = self.config
         failed = exceeded or (config.penalize_termination and terminated and not reached)
         reward = executor_step_reward(reached, failed, extrinsic, config.alpha, config.c2, config.c3)
+        if config.terminal_step_cost and terminated and not reached:
+            reward -= config.alpha * config.c3 * steps_left(self.learner, self._state)
         episode_end = terminated or truncated
         option_terminated = bool(reached or terminated)
         option_truncated = not option_terminated and bool(exceeded or truncated)
