@@ -296,6 +296,19 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
             "far subgoals given at 5 states in their direction, within a fair walk's reach in an option "
             "(sqrt(40) = 6.3): unclipped, the executor pressed LEFT towards subgoals 9 or more states right",
         )
+        choose(
+            "terminal_step_cost",
+            True,
+            "a terminated option pays the step costs it had left: without it the executor near s0 ended the "
+            "episode rather than try a far subgoal",
+        )
+        choose(
+            "aim_at_target",
+            True,
+            "HC-explore's subgoal is its target: the whole line is found in thousands of frames, not hundreds of "
+            "thousands; with terminal_step_cost it solved the chains' 4 tuning runs (auto without both: 3; "
+            "docs/long-horizon.md)",
+        )
     else:
         choose("planning", True, "positions in 2 or more dimensions: the graph planner (our extension)")
         reach = math.ceil(STEPS_PER_DELTA * max(delta, m.position_step) / max(m.speed, 1e-9))

@@ -139,8 +139,10 @@ def test_a_line_of_states_gets_exact_states_and_the_conductors():
     # HC-exploit's model with R-max's optimism, and clipped relative subgoals (the chain's fixes)
     assert choice.config.exploit_model and choice.config.exploit_optimism == 3 and choice.config.goal_clip == 5.0
     assert "R-max" in choice.reasons["exploit_optimism"] and "LEFT" in choice.reasons["goal_clip"]
+    assert choice.config.terminal_step_cost and choice.config.aim_at_target
     grid = choose_config(measure_env(courtyard(cell=1.0)())[0]).config
     assert not grid.exploit_model and grid.exploit_optimism == 0 and grid.goal_clip == 0.0  # lines only
+    assert not grid.terminal_step_cost and not grid.aim_at_target
 
 
 def test_continuous_positions_get_the_finest_delta_that_keeps_the_walks_graph_small():
