@@ -54,7 +54,7 @@ class HACLConfig:
         also pays the step cost ``c3`` of every step it had left (``option_steps`` minus the steps
         taken), so ending the episode is never cheaper than running out of steps. Without it, an
         executor near a terminal state (the chain's ``s0``) saves the step costs of a long failure
-        by ending the episode at once
+        by ending the episode at once. ``auto`` takes it on a line of states
     :param goal_encoding: ``"onehot"`` (the paper), ``"relative"`` (subgoal position minus
         agent position, times ``goal_scale``) or ``"absolute"`` (the subgoal's and the agent's
         positions, times ``goal_scale``: HER's relabelling applies, as with one-hot)
@@ -88,7 +88,8 @@ class HACLConfig:
     :param aim_at_target: our extension, for ``planning`` off: an HC-explore option's subgoal is
         the explorer's target itself (where the graph knows a way there), not its conductor's
         choice; HC-exploit keeps its conductor, whose memory of the previous subgoal represents a
-        reward that depends on the way (the chain's). An explorer on its target asks its conductor
+        reward that depends on the way (the chain's). An explorer on its target asks its conductor.
+        ``auto`` takes it on a line of states, with ``terminal_step_cost``
     :param exploit_imitation: our extension: HC-exploit's conductor also learns from the
         explorers' real episodes, by self-imitation (Oh et al., 2018): each explorer decision whose
         discounted extrinsic return beat HC-exploit's value in its context pulls HC-exploit's
