@@ -50,3 +50,15 @@ def test_chain_scan_reports_the_check_and_the_executors_wrong_pairs(tmp_path):
                     wrong.append([state, goal])
     assert sorted(scan["executor_wrong"]) == sorted(wrong)
     assert set(scan["exploit_plan"]) == {f"s{s}" for s in scan["graph_states"]} | {"START"}
+
+
+def _walk_reach(state: int, steps: int) -> str:
+    script = SCRIPT.parent / "chain_walk_reach.py"
+    args = [sys.executable, str(script), "--state", str(state), "--steps", str(steps)]
+    return subprocess.run(args, capture_output=True, text=True, check=True).stdout
+
+
+def test_chain_walk_reach_runs_as_documented_and_matches_the_walk_without_a_limit():
+    assert _walk_reach(59, 500).startswith("state 59 within 500 steps: 0.0022")
+    assert _walk_reach(10, 20_000).startswith("state 10 within 20000 steps: 0.1000")  # gambler's ruin: 1/k
+    assert _walk_reach(3, 2).startswith("state 3 within 2 steps: 0.2500")  # RIGHT, RIGHT
