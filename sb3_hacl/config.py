@@ -55,6 +55,15 @@ class HACLConfig:
         taken), so ending the episode is never cheaper than running out of steps. Without it, an
         executor near a terminal state (the chain's ``s0``) saves the step costs of a long failure
         by ending the episode at once. ``auto`` takes it on a line of states
+    :param progress_reward: our extension (shaping of Eq. 6): each executor step also earns
+        ``alpha * progress_reward * (d - d')``, where ``d`` and ``d'`` are the agent's distances to
+        the option's subgoal (in position units) before and after the step. A step towards a far
+        subgoal then pays at once, however far it is, where Eq. 6 pays only its arrival: the
+        chain's executor, whose options never reached subgoals 5 or more states away, pressed LEFT
+        for them. Over an option the terms sum to the distance covered, so no loop pays. Not in
+        :meth:`~sb3_hacl.wrappers.HACLOptionWrapper.compute_reward` (HER's relabelling cannot
+        recompute it): refused with a HER executor. 0 (the default) is off; ``auto`` takes ``c3``
+        per position step on a line of states (a step towards the subgoal is free of its cost)
     :param goal_encoding: ``"onehot"`` (the paper), ``"relative"`` (subgoal position minus
         agent position, times ``goal_scale``) or ``"absolute"`` (the subgoal's and the agent's
         positions, times ``goal_scale``: HER's relabelling applies, as with one-hot)
@@ -176,6 +185,7 @@ class HACLConfig:
     option_steps: int = 40
     penalize_termination: bool = True
     terminal_step_cost: bool = False
+    progress_reward: float = 0.0
     goal_encoding: str = "relative"
     goal_scale: float = 0.1
     goal_clip: float = 0.0
@@ -279,6 +289,12 @@ class HACLConfig:
     def _check_pairings(self) -> None:
         """The fields that only make sense with another one."""
         check_float("goal_clip", self.goal_clip, minimum=0.0)
+        check_float("progress_reward", self.progress_reward, minimum=0.0)
+        if self.progress_reward and self.goal_encoding == "onehot":
+            raise ValueError(
+                f"progress_reward={self.progress_reward} needs a subgoal position: "
+                "goal_encoding 'relative' or 'absolute', not 'onehot'"
+            )
         if self.goal_clip and self.goal_encoding != "relative":
             raise ValueError(f"goal_clip={self.goal_clip} needs goal_encoding='relative', got {self.goal_encoding!r}")
         if self.terminal_step_cost and not self.penalize_termination:

@@ -687,4 +687,9 @@ def _layout_for_replay_buffer(config: HACLConfig, algo_kwargs: dict[str, Any]) -
         return config
     if config.observation_layout == "flat":
         raise ValueError("HerReplayBuffer needs Dict observations: set observation_layout='dict' or 'auto', not 'flat'")
+    if config.progress_reward:
+        raise ValueError(
+            f"config.progress_reward={config.progress_reward}: HerReplayBuffer's relabelling cannot recompute it "
+            "(it depends on each step's start); set progress_reward=0 or use another replay buffer"
+        )
     return config.replace(observation_layout="dict")

@@ -239,3 +239,40 @@ def test_with_exploit_on_arrival_an_explorer_hands_the_rest_of_its_episode_to_hc
         assert report.role == EXPLOIT and report.target == 0 and report.target_macro == -1 and not report.target_reached
     else:  # HC-explore drew its next target (slot 3 again) and decided towards slot 2
         assert report.role == EXPLORE and report.target == 3
+
+
+def test_progress_reward_pays_each_step_by_the_distance_it_covers_to_the_subgoal():
+    learner = corridor_learner(goal_encoding="relative", progress_reward=0.1)
+    force_choice(learner, EXPLOIT, learner.config.max_targets, 3)  # from START: subgoal at x = 7
+    env, _, _ = corridor_env(learner)
+    env.reset(seed=0)
+    assert env.unwrapped.agent_position().tolist() == [1.0, 1.0]
+    _, reward, *_ = env.step(RIGHT)  # x = 2: one nearer, the step cost refunded
+    assert reward == pytest.approx(0.5 * (-0.1 + 0.1 * 1.0))
+    _, reward, *_ = env.step(LEFT)  # back at x = 1: one farther, the step cost twice
+    assert reward == pytest.approx(0.5 * (-0.1 - 0.1 * 1.0))
+    _, reward, *_ = env.step(UP)  # into the wall: no nearer, the step cost alone
+    assert reward == pytest.approx(0.5 * -0.1)
+
+
+def test_progress_reward_is_off_by_default_and_checked():
+    learner = corridor_learner(goal_encoding="relative")
+    force_choice(learner, EXPLOIT, learner.config.max_targets, 3)
+    env, _, _ = corridor_env(learner)
+    env.reset(seed=0)
+    _, reward, *_ = env.step(RIGHT)
+    assert reward == pytest.approx(0.5 * -0.1)
+    with pytest.raises(ValueError, match=r"progress_reward=0\.1 needs a subgoal position"):
+        HACLConfig(progress_reward=0.1, goal_encoding="onehot")
+    with pytest.raises(ValueError, match=r"0\.0 <= progress_reward"):
+        HACLConfig(progress_reward=-0.1)
+
+
+def test_progress_reward_is_refused_with_her():
+    from stable_baselines3 import HerReplayBuffer
+
+    from sb3_hacl import HACL
+
+    config = get_preset("maze15").replace(progress_reward=0.1, seed_episodes=1)
+    with pytest.raises(ValueError, match=r"progress_reward=0\.1: HerReplayBuffer's relabelling cannot recompute it"):
+        HACL("HACL/Maze15-v0", algo="dqn", config=config, n_envs=2, algo_kwargs={"replay_buffer_class": HerReplayBuffer})

@@ -142,6 +142,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
     def step(self, action: Any) -> tuple[dict[str, Any], float, bool, bool, dict[str, Any]]:
         if self._needs_reset:
             raise RuntimeError("the option ended with the real episode: call reset() before step()")
+        before = self._position
         self._obs, extrinsic, terminated, truncated, info = self.env.step(action)
         # internal plumbing: SB3's DummyVecEnv deep-copies every info, so the position stops here
         self._position = np.asarray(info.pop(POSITION_KEY), dtype=float)
@@ -164,6 +165,8 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         reward = executor_step_reward(reached, failed, extrinsic, config.alpha, config.c2, config.c3)
         if config.terminal_step_cost and terminated and not reached:
             reward -= config.alpha * config.c3 * steps_left(self.learner, self._state)
+        if config.progress_reward:
+            reward += config.alpha * config.progress_reward * self._progress(before, self._position)
         episode_end = terminated or truncated
         option_terminated = bool(reached or terminated)
         option_truncated = not option_terminated and bool(exceeded or truncated)
@@ -193,6 +196,13 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
     # --- internals ---------------------------------------------------------------------------------------
     def _nearest_macro(self, position: np.ndarray) -> int:
         return self.learner.graph.nearest_index(position)
+
+    def _progress(self, before: np.ndarray, after: np.ndarray) -> float:
+        """How much nearer the step brought the agent to its subgoal (``config.progress_reward``; 0 without one)."""
+        point = subgoal_point(self.learner, self._state.subgoal_macro, self._state.probe) if self.learner.ready else None
+        if point is None:
+            return 0.0
+        return float(np.linalg.norm(before - point) - np.linalg.norm(after - point))
 
     def _walks_now(self) -> bool:
         """
