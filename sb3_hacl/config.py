@@ -55,6 +55,13 @@ class HACLConfig:
         taken), so ending the episode is never cheaper than running out of steps. Without it, an
         executor near a terminal state (the chain's ``s0``) saves the step costs of a long failure
         by ending the episode at once. ``auto`` takes it on a line of states
+    :param terminal_timeout: our extension: an option that runs out of its ``option_steps`` ends the
+        executor's episode as *terminated*, not truncated, so SB3 bootstraps no value past it
+        (on a truncation it adds ``gamma * V(last observation)``, the value of failing on towards
+        the same subgoal). Without it, for a subgoal the executor cannot reach, a timeout costs
+        ``c2`` plus the failures it bootstraps, and ending the episode (the chain's ``s0``) costs
+        ``c2`` alone: the executor learns to end the episode. The real episode's own truncation
+        stays a truncation
     :param progress_reward: our extension (shaping of Eq. 6): each executor step also earns
         ``alpha * progress_reward * (d - d')``, where ``d`` and ``d'`` are the agent's distances to
         the option's subgoal (in position units) before and after the step. A step towards a far
@@ -185,6 +192,7 @@ class HACLConfig:
     option_steps: int = 40
     penalize_termination: bool = True
     terminal_step_cost: bool = False
+    terminal_timeout: bool = False
     progress_reward: float = 0.0
     goal_encoding: str = "relative"
     goal_scale: float = 0.1
@@ -264,6 +272,7 @@ class HACLConfig:
         for flag in (
             "planning",
             "terminal_step_cost",
+            "terminal_timeout",
             "aim_at_target",
             "exploit_imitation",
             "exploit_model",

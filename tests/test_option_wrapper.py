@@ -276,3 +276,20 @@ def test_progress_reward_is_refused_with_her():
     config = get_preset("maze15").replace(progress_reward=0.1, seed_episodes=1)
     with pytest.raises(ValueError, match=r"progress_reward=0\.1: HerReplayBuffer's relabelling cannot recompute it"):
         HACL("HACL/Maze15-v0", algo="dqn", config=config, n_envs=2, algo_kwargs={"replay_buffer_class": HerReplayBuffer})
+
+
+@pytest.mark.parametrize("terminal_timeout", [False, True])
+def test_terminal_timeout_makes_an_exceeded_option_terminated_not_truncated(terminal_timeout):
+    learner = corridor_learner(option_steps=3, terminal_timeout=terminal_timeout)
+    start = learner.config.max_targets
+    force_choice(learner, EXPLOIT, start, 3)
+    env, _, _ = corridor_env(learner)
+    env.reset(seed=0)
+    results = [env.step(LEFT) for _ in range(3)]  # bump into the wall 3 times
+    flags = [(r[2], r[3]) for r in results]
+    assert flags[:2] == [(False, False)] * 2
+    assert flags[2] == ((True, False) if terminal_timeout else (False, True))
+    assert results[-1][1] == pytest.approx(-2.55)  # the same penalty: only SB3's bootstrap changes
+    assert results[-1][4]["hacl"].next_previous == start and not results[-1][4]["is_success"]
+    with pytest.raises(TypeError, match="terminal_timeout must be True or False"):
+        HACLConfig(terminal_timeout=1)

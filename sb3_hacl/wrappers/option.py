@@ -168,7 +168,8 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
         if config.progress_reward:
             reward += config.alpha * config.progress_reward * self._progress(before, self._position)
         episode_end = terminated or truncated
-        option_terminated = bool(reached or terminated)
+        # with config.terminal_timeout an exceeded option is terminal for the executor: SB3 bootstraps no value past it
+        option_terminated = bool(reached or terminated or (exceeded and config.terminal_timeout))
         option_truncated = not option_terminated and bool(exceeded or truncated)
         if reached or exceeded or episode_end:
             if config.probe_walk and not episode_end and not self.evaluation_mode and self._walks_now():
