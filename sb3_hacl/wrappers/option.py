@@ -200,7 +200,7 @@ class HACLOptionWrapper(gym.Wrapper[Any, Any, Any, Any], gym.utils.RecordConstru
 
     def _progress(self, before: np.ndarray, after: np.ndarray) -> float:
         """How much nearer the step brought the agent to its subgoal (``config.progress_reward``; 0 without one)."""
-        point = subgoal_point(self.learner, self._state.subgoal_macro, self._state.probe) if self.learner.ready else None
+        point = subgoal_point(self.learner, self._state.subgoal_macro, self._state.probe)
         if point is None:
             return 0.0
         return float(np.linalg.norm(before - point) - np.linalg.norm(after - point))
