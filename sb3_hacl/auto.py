@@ -292,9 +292,22 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
         choose("exploit_optimism", 3, "R-max's exploration of the model: each context's subgoals tried 3 times")
         choose(
             "goal_clip",
-            5.0,
-            "far subgoals given at 5 states in their direction, within a fair walk's reach in an option "
-            "(sqrt(40) = 6.3): unclipped, the executor pressed LEFT towards subgoals 9 or more states right",
+            round(m.position_step, 9),
+            "far subgoals given one state away in their direction: the executor sees the way, not the "
+            "distance (unclipped it pressed LEFT towards subgoals 9 or more states right; with the two "
+            "flags below it solved 7 of the chains' 8 tuning runs at a median 180k, against 396k at a clip of 5: "
+            "docs/long-horizon.md)",
+        )
+        choose(
+            "terminal_timeout",
+            True,
+            "a timed-out option ends the executor's episode: SB3 bootstraps no failure past it, so a hopeless "
+            "timeout is no dearer than ending the episode (the chain's s0)",
+        )
+        choose(
+            "progress_reward",
+            round(HACLConfig().c3 / m.position_step, 9),
+            "each state walked towards the subgoal earns the step cost c3 back: a far subgoal pays on the way",
         )
         choose(
             "terminal_step_cost",

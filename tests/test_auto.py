@@ -46,14 +46,15 @@ class Courtyard(gym.Env):
 class Line(gym.Env):
     """States 0..n-1 on a line, the goal at the right end."""
 
-    def __init__(self, n: int = 12) -> None:
+    def __init__(self, n: int = 12, spacing: float = 1.0) -> None:
         self.n = n
+        self.spacing = spacing
         self.observation_space = spaces.Discrete(n)
         self.action_space = spaces.Discrete(2)
         self.state = 0
 
     def agent_position(self) -> np.ndarray:
-        return np.array([float(self.state)])
+        return np.array([self.spacing * self.state])
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -137,12 +138,21 @@ def test_a_line_of_states_gets_exact_states_and_the_conductors():
     assert choice.config.initial_targets == get_preset("chain").initial_targets
     assert "line" in choice.reasons["planning"]
     # HC-exploit's model with R-max's optimism, and clipped relative subgoals (the chain's fixes)
-    assert choice.config.exploit_model and choice.config.exploit_optimism == 3 and choice.config.goal_clip == 5.0
+    assert choice.config.exploit_model and choice.config.exploit_optimism == 3 and choice.config.goal_clip == 1.0
     assert "R-max" in choice.reasons["exploit_optimism"] and "LEFT" in choice.reasons["goal_clip"]
     assert choice.config.terminal_step_cost and choice.config.aim_at_target
+    # no bootstrapped failure past a timed-out option, and c3 paid back per state walked towards the subgoal
+    assert choice.config.terminal_timeout and choice.config.progress_reward == pytest.approx(0.1)
     grid = choose_config(measure_env(courtyard(cell=1.0)())[0]).config
     assert not grid.exploit_model and grid.exploit_optimism == 0 and grid.goal_clip == 0.0  # lines only
     assert not grid.terminal_step_cost and not grid.aim_at_target
+    assert not grid.terminal_timeout and grid.progress_reward == 0.0
+
+
+def test_a_line_with_wider_states_scales_the_clip_and_the_progress_reward():
+    wide = choose_config(measure_env(gym.wrappers.TimeLimit(Line(spacing=2.0), 100))[0]).config
+    assert wide.goal_clip == pytest.approx(2.0)  # one state, in position units
+    assert wide.progress_reward == pytest.approx(0.05)  # c3 per state walked
 
 
 def test_continuous_positions_get_the_finest_delta_that_keeps_the_walks_graph_small():
