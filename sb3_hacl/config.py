@@ -61,7 +61,8 @@ class HACLConfig:
         the same subgoal). Without it, for a subgoal the executor cannot reach, a timeout costs
         ``c2`` plus the failures it bootstraps, and ending the episode (the chain's ``s0``) costs
         ``c2`` alone: the executor learns to end the episode. The real episode's own truncation
-        stays a truncation. Off; in no preset and not in ``auto`` (tried on the chains: docs/long-horizon.md)
+        stays a truncation. Off; in no preset; ``auto`` takes it on a line of states (with
+        ``progress_reward`` and a one-state ``goal_clip``: docs/long-horizon.md)
     :param progress_reward: our extension (shaping of Eq. 6): each executor step also earns
         ``alpha * progress_reward * (d - d')``, where ``d`` and ``d'`` are the agent's distances to
         the option's subgoal (in position units) before and after the step. A step towards a far
@@ -69,8 +70,8 @@ class HACLConfig:
         chain's executor, whose options never reached subgoals 5 or more states away, pressed LEFT
         for them. Over an option the terms sum to the distance covered, so no loop pays. Not in
         :meth:`~sb3_hacl.wrappers.HACLOptionWrapper.compute_reward` (HER's relabelling cannot
-        recompute it): refused with a HER executor. 0 (the default) is off; in no preset and not
-        in ``auto`` (``c3`` per state, tried on the chains: docs/long-horizon.md)
+        recompute it): refused with a HER executor. 0 (the default) is off; in no preset; ``auto``
+        takes ``c3`` per state on a line of states (docs/long-horizon.md)
     :param goal_encoding: ``"onehot"`` (the paper), ``"relative"`` (subgoal position minus
         agent position, times ``goal_scale``) or ``"absolute"`` (the subgoal's and the agent's
         positions, times ``goal_scale``: HER's relabelling applies, as with one-hot)
