@@ -2,8 +2,11 @@
 The best any policy does on the chain within a step limit: the chance that a fair walk from
 ``s1`` (always RIGHT on :class:`~sb3_hacl.envs.chain.StochasticChainEnv`) reaches state ``k``
 within ``T`` steps before ``s0`` ends the episode, computed exactly over the walk's distribution.
+With ``--home``, the chance that it also walks back to ``s0`` (``k`` LEFT steps, deterministic)
+within the same ``T``: the most often any policy earns the chain's high reward.
 
     .venv/bin/python scripts/chain_walk_reach.py --state 59 --steps 500
+    .venv/bin/python scripts/chain_walk_reach.py --state 59 --steps 500 --home
 """
 
 from __future__ import annotations
@@ -34,7 +37,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--state", type=int, required=True, help="the state k to reach")
     parser.add_argument("--steps", type=int, required=True, help="the step limit T")
+    parser.add_argument("--home", action="store_true", help="and back to s0 within the same limit")
     args = parser.parse_args()
+    if args.home:
+        # the way home is k LEFT steps, so the end must be hit by step T - k
+        p = reach_probability(args.state, args.steps - args.state) if args.steps > args.state else 0.0
+        print(f"state {args.state} and back to s0 within {args.steps} steps: {p:.5f}")
+        return
     p = reach_probability(args.state, args.steps)
     print(f"state {args.state} within {args.steps} steps: {p:.4f} (no limit: 1/{args.state} = {1 / args.state:.4f})")
 

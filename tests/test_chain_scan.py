@@ -52,9 +52,9 @@ def test_chain_scan_reports_the_check_and_the_executors_wrong_pairs(tmp_path):
     assert set(scan["exploit_plan"]) == {f"s{s}" for s in scan["graph_states"]} | {"START"}
 
 
-def _walk_reach(state: int, steps: int) -> str:
+def _walk_reach(state: int, steps: int, *extra: str) -> str:
     script = SCRIPT.parent / "chain_walk_reach.py"
-    args = [sys.executable, str(script), "--state", str(state), "--steps", str(steps)]
+    args = [sys.executable, str(script), "--state", str(state), "--steps", str(steps), *extra]
     return subprocess.run(args, capture_output=True, text=True, check=True).stdout
 
 
@@ -62,3 +62,10 @@ def test_chain_walk_reach_runs_as_documented_and_matches_the_walk_without_a_limi
     assert _walk_reach(59, 500).startswith("state 59 within 500 steps: 0.0022")
     assert _walk_reach(10, 20_000).startswith("state 10 within 20000 steps: 0.1000")  # gambler's ruin: 1/k
     assert _walk_reach(3, 2).startswith("state 3 within 2 steps: 0.2500")  # RIGHT, RIGHT
+
+
+def test_chain_walk_reach_home_leaves_the_way_back_its_steps():
+    assert _walk_reach(3, 5, "--home").startswith("state 3 and back to s0 within 5 steps: 0.25000")  # R, R, L, L, L
+    assert _walk_reach(3, 4, "--home").startswith("state 3 and back to s0 within 4 steps: 0.00000")  # no time home
+    assert _walk_reach(3, 3, "--home").startswith("state 3 and back to s0 within 3 steps: 0.00000")
+    assert _walk_reach(59, 500, "--home").startswith("state 59 and back to s0 within 500 steps: 0.00146")
