@@ -40,8 +40,8 @@ def main() -> None:
     parser.add_argument("--home", action="store_true", help="and back to s0 within the same limit")
     args = parser.parse_args()
     if args.home:
-        # the way home is k LEFT steps, so the end must be hit by step T - k
-        p = reach_probability(args.state, args.steps - args.state) if args.steps > args.state else 0.0
+        # the way home is k LEFT steps, so the end must be hit by step T - k (none left: 0)
+        p = reach_probability(args.state, args.steps - args.state)
         print(f"state {args.state} and back to s0 within {args.steps} steps: {p:.5f}")
         return
     p = reach_probability(args.state, args.steps)
