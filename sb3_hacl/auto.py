@@ -304,10 +304,13 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
             "a timed-out option ends the executor's episode: SB3 bootstraps no failure past it, so a hopeless "
             "timeout is no dearer than ending the episode (the chain's s0)",
         )
+        # the step cost the run pays: the user's c3 if they set it, else the line's base (the chain preset's)
+        # (replace checks the user's value and names it if it is bad)
+        c3 = _line_base().replace(**{k: v for k, v in overrides.items() if k == "c3"}).c3
         choose(
             "progress_reward",
-            round(HACLConfig().c3 / m.position_step, 9),
-            "each state walked towards the subgoal earns the step cost c3 back: a far subgoal pays on the way",
+            round(c3 / m.position_step, 9),
+            f"each state walked towards the subgoal earns the step cost c3 = {c3:g} back: a far subgoal pays on the way",
         )
         choose(
             "terminal_step_cost",

@@ -155,6 +155,16 @@ def test_a_line_with_wider_states_scales_the_clip_and_the_progress_reward():
     assert wide.progress_reward == pytest.approx(0.05)  # c3 per state walked
 
 
+def test_a_line_pays_back_the_step_cost_the_user_set():
+    measured = measure_env(gym.wrappers.TimeLimit(Line(spacing=2.0), 100))[0]
+    choice = choose_config(measured, {"c3": 0.3})
+    assert choice.config.c3 == pytest.approx(0.3)
+    assert choice.config.progress_reward == pytest.approx(0.15)  # the user's c3 per state, not the default's
+    assert "0.3" in choice.reasons["progress_reward"]
+    with pytest.raises(TypeError, match="c3"):
+        choose_config(measured, {"c3": "cheap"})
+
+
 def test_continuous_positions_get_the_finest_delta_that_keeps_the_walks_graph_small():
     measurements, _ = measure_env(gym.wrappers.TimeLimit(Drift(), 300))
     assert not measurements.lattice
