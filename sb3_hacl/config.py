@@ -149,6 +149,10 @@ class HACLConfig:
         HC-explore has reached its targets this many times without a new macro-state, HC-explore
         draws any live target as ``target_sampling="count"`` does, until the graph grows again
         (the newest ``n`` may all lie on a branch that leads nowhere). 0: off
+    :param stall_fill: our extension, with ``stall_draw``: while the curriculum is frozen, each
+        expansion that Algorithm 2 leaves short adds the newest macro-states that are not targets
+        yet (covered ones: a neighbour of a target never becomes one otherwise), so HC-explore
+        aims at the frontier, where the graph last grew, and walks from there (``probe_walk``)
     :param walk_after_reward: with ``probe_walk``, keep walking once an extrinsic reward has been
         found (``False``: the walks stop then, and the frames go to the executor's training)
     :param wanderer_attempts: with ``planning``, count the target arrivals of HC-exploit envs that
@@ -216,6 +220,7 @@ class HACLConfig:
     probe_widening: int = 0
     probe_walk: int = 0
     stall_draw: int = 0
+    stall_fill: bool = False
     walk_after_reward: bool = True
     target_sampling: str = "window"
     wanderer_attempts: bool = False
@@ -280,6 +285,7 @@ class HACLConfig:
             "exploit_on_arrival",
             "wanderer_attempts",
             "walk_after_reward",
+            "stall_fill",
         ):
             if not isinstance(getattr(self, flag), bool):
                 raise TypeError(f"{flag} must be True or False, got {getattr(self, flag)!r}")
@@ -310,6 +316,8 @@ class HACLConfig:
         if self.terminal_step_cost and not self.penalize_termination:
             raise ValueError("terminal_step_cost=True needs penalize_termination=True (it adds to that penalty)")
         check_int("exploit_optimism", self.exploit_optimism, minimum=0)
+        if self.stall_fill and not self.stall_draw:
+            raise ValueError("stall_fill=True needs stall_draw > 0 (it acts while stall_draw's stall lasts)")
         if self.exploit_optimism and not self.exploit_model:
             raise ValueError(f"exploit_optimism={self.exploit_optimism} needs exploit_model=True (the model's exploration)")
 

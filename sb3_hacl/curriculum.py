@@ -239,20 +239,25 @@ class TargetSet:
             return "budget"
         return None
 
-    def maybe_expand(self, graph: StateGraph, frames: Optional[int] = None) -> tuple[int, ...]:
+    def maybe_expand(self, graph: StateGraph, frames: Optional[int] = None, fill_newest: bool = False) -> tuple[int, ...]:
         """
         Apply the rule: if it holds, ExpandT(K). When nothing can be added (every macro-state is
         covered), the stage and its counters stay, so the set grows as soon as the graph does.
 
+        :param fill_newest: when Algorithm 2 adds fewer than ``K``, add the newest macro-states
+            that are not targets yet (the highest indices: where the graph last grew), as a frozen
+            curriculum's ``stall_fill`` asks
         :return: the added macro-states (empty if none)
         """
         reason = self.expansion_reason()
         if reason is None:
             return ()
         expanded = expand_targets(graph, self.targets, self.expand_count)
-        if self.fill_covered and len(expanded) - len(self.targets) < self.expand_count:
+        if (self.fill_covered or fill_newest) and len(expanded) - len(self.targets) < self.expand_count:
             chosen = set(expanded)
             spare = [i for i in range(graph.n_macros) if i not in chosen]
+            if fill_newest and not self.fill_covered:
+                spare.reverse()
             expanded += spare[: self.expand_count - (len(expanded) - len(self.targets))]
         added = tuple(expanded[len(self.targets) :])
         self.saturated = not added

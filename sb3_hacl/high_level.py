@@ -307,7 +307,9 @@ class HighLevel:
                 )
                 self._capacity_warned = True
             return ()
-        return self.targets.maybe_expand(self.graph, frames=frames)
+        # a frozen curriculum (stall_draw's stall) with stall_fill: the newest covered macro-states become targets
+        fill = self.config.stall_fill and self.stalled
+        return self.targets.maybe_expand(self.graph, frames=frames, fill_newest=fill)
 
     # --- statistics -------------------------------------------------------------------------------------
     def option_statistics(self) -> tuple[float, float]:

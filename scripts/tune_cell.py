@@ -16,6 +16,7 @@ import os
 
 from sb3_hacl.hacl import EXECUTOR_DEFAULTS
 from sb3_hacl.presets import PRESETS
+from sb3_hacl_bench import cells
 from sb3_hacl_bench.cells import Cell, run_cell
 
 
@@ -25,7 +26,11 @@ def main() -> None:
     parser.add_argument("--method", default="hacl-sac")
     parser.add_argument("--task", default="pointmaze15")
     parser.add_argument("--override", action="append", default=[], help="preset field=JSON value")
-    parser.add_argument("--preset", default="pointmaze", help="the preset the overrides change (the one the method uses)")
+    parser.add_argument(
+        "--preset",
+        default="pointmaze",
+        help="the preset the overrides change (the method's; hacl-auto: none)",
+    )
     parser.add_argument(
         "--executor",
         action="append",
@@ -43,7 +48,12 @@ def main() -> None:
     for item in args.override:
         name, _, value = item.partition("=")
         overrides[name] = json.loads(value)
-    if overrides:
+    if overrides and args.method == "hacl-auto":  # auto chooses the rest around the overrides
+        choose = cells._hacl_config
+        cells._hacl_config = lambda cell, out: (
+            {"preset": "auto", **overrides} if cell.method == "hacl-auto" else choose(cell, out)
+        )
+    elif overrides:
         PRESETS[args.preset] = PRESETS[args.preset].replace(**overrides)
     executor: dict[str, dict[str, object]] = {}
     for item in args.executor:

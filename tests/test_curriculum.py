@@ -258,6 +258,21 @@ def test_fill_covered_adds_covered_macro_states_once_nothing_is_uncovered():
     assert filled.maybe_expand(graph) == ()
 
 
+def test_fill_newest_adds_the_newest_non_targets_once_nothing_is_uncovered():
+    graph = path_graph(6)  # 0-1-2-3-4-5: Algorithm 2 stops at [0, 2, 4]
+    targets = make_targets(initial_size=3, expand_count=2, decision_budget=1)
+    targets.initialize(graph)
+    targets.record_decisions(1)
+    assert targets.maybe_expand(graph) == () and targets.saturated  # without it: nothing
+    targets.record_decisions(1)
+    assert targets.maybe_expand(graph, fill_newest=True) == (5, 3)  # where the graph last grew first
+    assert not targets.saturated
+    targets.record_decisions(1)
+    assert targets.maybe_expand(graph, fill_newest=True) == (1,)
+    targets.record_decisions(1)
+    assert targets.maybe_expand(graph, fill_newest=True) == () and targets.saturated
+
+
 def test_on_the_17_chain_the_rewarding_end_is_a_target_only_with_fill_covered():
     # discovery order from the start s1: s1 -> index 0, s0 -> 1, s_k -> k for k >= 2
     index = {1: 0, 0: 1, **{k: k for k in range(2, 17)}}

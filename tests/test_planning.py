@@ -490,6 +490,36 @@ def test_stall_draw_sends_hc_explore_to_any_target_once_the_curriculum_is_frozen
         restored.load_state_dict({**learner.state_dict(), "statistics": {**learner.state_dict()["statistics"], "stalled": 1}})
 
 
+def test_stall_fill_makes_the_frontier_a_target_only_while_the_curriculum_is_frozen():
+    def learner_with(**overrides):
+        config = HACLConfig(
+            delta=1.0, max_macros=32, max_targets=8, initial_targets=2, expand_count=1, sample_window=1,
+            success_window=4, seed_episodes=0, planning=True, stall_draw=10, **overrides,
+        )  # fmt: skip
+        learner = HighLevel(config, chain_graph(6))
+        learner.targets.initialize(learner.graph)
+        return learner
+
+    learner = learner_with(stall_fill=True)
+    for _ in range(9):
+        _arrive(learner)
+    # Algorithm 2's targets and their neighbours cover 0..5; not stalled until 10 arrivals, so nothing is filled
+    assert learner.targets.targets == [0, 2, 4] and learner.targets.saturated and not learner.stalled
+    assert _arrive(learner) == () and learner.stalled
+    assert _arrive(learner) == (5,)  # frozen: the newest macro-state, the chain's far end, becomes a target
+    assert not learner.targets.saturated and not learner.stalled  # HC-explore's window holds the new target
+    added = [_arrive(learner) for _ in range(10)]
+    assert learner.targets.targets == [0, 2, 4, 5, 3, 1] and (3,) in added  # each frozen stage takes the next newest
+    plain = learner_with()
+    for _ in range(21):
+        _arrive(plain)
+    assert plain.targets.targets == [0, 2, 4] and plain.stalled  # stall_draw alone: the frontier stays a neighbour
+    with pytest.raises(ValueError, match="stall_fill=True needs stall_draw"):
+        HACLConfig(stall_fill=True)
+    with pytest.raises(TypeError, match="stall_fill"):
+        HACLConfig(stall_draw=10, stall_fill="yes")
+
+
 def test_aim_at_target_sends_hc_explore_to_its_target_and_leaves_hc_exploit_to_its_conductor():
     learner = planning_learner(chain_graph(6), [0, 2, 4, 5], planning=False, aim_at_target=True)
     rng = np.random.default_rng(0)
