@@ -73,7 +73,7 @@ def main() -> None:
         "method": args.method,
         "task": args.task,
         "seed": args.seed,
-        "preset": args.preset,
+        "preset": "auto" if args.method == "hacl-auto" else args.preset,
         "overrides": overrides,
         **({"executor": executor} if executor else {}),
         "budget": args.budget,

@@ -103,6 +103,7 @@ def test_a_factory_with_no_config_is_configured_from_its_env():
         assert config.planning and config.probe_steps == config.option_steps // 2
         assert config.probe_walk == config.option_steps and "probe_walk" in auto.reasons
         assert config.stall_draw == STALL_ARRIVALS and "stall_draw" in auto.reasons
+        assert config.stall_fill and "door" in auto.reasons["stall_fill"]
         assert config.n_explore == 1  # one of the two envs stays HC-exploit
         # the measuring walks are the graph seeding: counted once, in frames, before training
         assert agent.learner.seed_frames == auto.measurements.frames == agent.frames > 0
@@ -134,7 +135,7 @@ def test_a_line_of_states_gets_exact_states_and_the_conductors():
     choice = choose_config(measure_env(gym.wrappers.TimeLimit(Line(), 100))[0])
     assert choice.config.delta == 0.0 and not choice.config.planning
     assert choice.config.probe_walk == 0  # a line's walks fall back to its start: not measured there
-    assert choice.config.stall_draw == 0  # tried on grids only
+    assert choice.config.stall_draw == 0 and not choice.config.stall_fill  # tried on grids only
     assert choice.config.initial_targets == get_preset("chain").initial_targets
     assert "line" in choice.reasons["planning"]
     # HC-exploit's model with R-max's optimism, and clipped relative subgoals (the chain's fixes)
