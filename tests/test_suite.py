@@ -144,3 +144,16 @@ def test_the_minigrid_tuning_twins_are_apart_from_the_suite():
         assert spec.env_id in suite_ids and 100 <= spec.env_kwargs["layout_seed"] <= 103, name
     seeds = {TASKS[name].env_kwargs["layout_seed"] for name in SUITE_TASKS if TASKS[name].suite == "minigrid"}
     assert seeds.isdisjoint(TASKS[name].env_kwargs["layout_seed"] for name in SUITE_TUNING_TASKS)
+
+
+def test_the_report_names_the_auto_cells_run_before_stall_fill():
+    old, new = {"stall_draw": 100, "stall_fill": False}, {"stall_draw": 100, "stall_fill": True}
+    line = {"stall_draw": 0, "stall_fill": False}  # a line takes neither: current, not stale
+    cells = {
+        ("gen-maze15-s3000", "hacl-auto"): [{**r, "config": old} for r in _cells("", "", [60_000] * 3)],
+        ("gen-maze20-s4000", "hacl-auto"): [{**r, "config": new} for r in _cells("", "", [80_000] * 3)],
+        ("gen-chain17", "hacl-auto"): [{**r, "config": line} for r in _cells("", "", [70_000] * 3)],
+    }
+    text = "\n".join(suite_section(cells)[0])
+    stale = next(entry for entry in text.splitlines() if "before it took `stall_fill`" in entry)
+    assert "gen-maze15-s3000" in stale and "gen-maze20-s4000" not in stale and "gen-chain17" not in stale

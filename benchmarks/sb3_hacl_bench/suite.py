@@ -164,6 +164,16 @@ def incomplete(instances: list[dict[str, Any]]) -> list[str]:
     ]
 
 
+def before_stall_fill(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[str]:
+    """The suite instances whose ``auto`` runs drew targets once frozen (``stall_draw``) without ``stall_fill``."""
+
+    def stale(result: dict[str, Any]) -> bool:
+        config = result.get("config", {})
+        return bool(config.get("stall_draw")) and not config.get("stall_fill")
+
+    return [task for task in SUITE_TASKS if any(stale(r) for r in cells.get((task, AUTO), []))]
+
+
 def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[list[str], list[dict[str, Any]]]:
     """The report's lines for the suite and its summary rows (none if no suite cell has run)."""
 
@@ -223,6 +233,12 @@ def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[l
         )
     if missing:
         lines.append(f"- Not run yet: {', '.join(missing)}.")
+    stale = before_stall_fill(cells)
+    if stale:
+        lines.append(
+            f"- Run with `auto` before it took `stall_fill` (their `config` has `stall_draw` without it; "
+            f"[minigrid.md](minigrid.md)), not rerun yet: {', '.join(stale)}."
+        )
     short = incomplete(instances)
     if short:
         lines.append(
