@@ -353,11 +353,15 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
             "HC-explore draws any target until the graph grows: it broke the frozen curricula of the Maze20 "
             "tuning seeds and cost at most 1.03x on the tuning runs where none froze (docs/long-horizon.md)",
         )
+        # it acts while stall_draw's stall lasts: off with it where the user turns stall_draw off
+        drawing = bool(overrides.get("stall_draw", STALL_ARRIVALS))
         choose(
             "stall_fill",
-            True,
+            drawing,
             "while the curriculum is frozen, the newest macro-states that are not targets become targets: behind "
-            "a door the frontier is only a target's neighbour (the MultiRoom tuning twins froze there; docs/minigrid.md)",
+            "a door the frontier is only a target's neighbour (the MultiRoom tuning twins froze there; docs/minigrid.md)"
+            if drawing
+            else "off, as stall_draw is: it acts while stall_draw's stall lasts",
         )
     targets = min(max_targets_within(TABLE_BUDGET), 812)
     choose("max_targets", targets, f"the most targets whose HC-explore tables fit in {TABLE_BUDGET // 2**20} MiB")

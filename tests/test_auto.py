@@ -156,6 +156,14 @@ def test_a_line_with_wider_states_scales_the_clip_and_the_progress_reward():
     assert wide.progress_reward == pytest.approx(0.05)  # c3 per state walked
 
 
+def test_turning_stall_draw_off_turns_stall_fill_off_with_it():
+    measured = measure_env(courtyard(cell=1.0)())[0]
+    assert choose_config(measured).config.stall_fill  # on a grid, with stall_draw
+    choice = choose_config(measured, {"stall_draw": 0})
+    assert choice.config.stall_draw == 0 and not choice.config.stall_fill  # a valid config, not an error
+    assert "stall_draw" in choice.reasons["stall_fill"]
+
+
 def test_a_line_pays_back_the_step_cost_the_user_set():
     measured = measure_env(gym.wrappers.TimeLimit(Line(spacing=2.0), 100))[0]
     choice = choose_config(measured, {"c3": 0.3})
