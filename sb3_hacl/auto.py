@@ -358,8 +358,9 @@ def choose_config(m: EnvMeasurements, overrides: Optional[Mapping[str, Any]] = N
         choose(
             "stall_fill",
             drawing,
-            "while the curriculum is frozen, the newest macro-states that are not targets become targets: behind "
-            "a door the frontier is only a target's neighbour (the MultiRoom tuning twins froze there; docs/minigrid.md)"
+            "while the curriculum is frozen, the newest macro-states that are not targets become targets: on a "
+            "MultiRoom tuning twin the room behind the first door neighboured both targets and was never one "
+            "(docs/minigrid.md)"
             if drawing
             else "off, as stall_draw is: it acts while stall_draw's stall lasts",
         )

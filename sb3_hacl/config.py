@@ -151,8 +151,8 @@ class HACLConfig:
         (the newest ``n`` may all lie on a branch that leads nowhere). 0: off
     :param stall_fill: our extension, with ``stall_draw``: while the curriculum is frozen, each
         expansion that Algorithm 2 leaves short adds the newest macro-states that are not targets
-        yet (covered ones: a neighbour of a target never becomes one otherwise), so HC-explore
-        aims at the frontier, where the graph last grew, and walks from there (``probe_walk``)
+        yet, the newest first (covered ones: a neighbour of targets never becomes one otherwise,
+        though it may be the stepping stone to a target the explorers never reach)
     :param walk_after_reward: with ``probe_walk``, keep walking once an extrinsic reward has been
         found (``False``: the walks stop then, and the frames go to the executor's training)
     :param wanderer_attempts: with ``planning``, count the target arrivals of HC-exploit envs that
