@@ -15,6 +15,7 @@ from sb3_hacl.envs.minigrid import (
     minigrid_position,
     minigrid_shortest_path,
 )
+from sb3_hacl.envs.minigrid_view import FastGenObs, install_fast_view
 
 minigrid = pytest.importorskip("minigrid")
 gym.register_envs(minigrid)
@@ -176,3 +177,69 @@ def test_the_old_multiroom_id_is_a_deprecated_alias_of_the_same_six_room_env():
     assert layout(new)[0] == 6
     four = gym.make("HACL/MiniGrid-MultiRoom-N4-S5-v1")
     assert layout(four)[0] == 4
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    [
+        "HACL/MiniGrid-FourRooms-v0",
+        "HACL/MiniGrid-MultiRoom-N4-S5-v1",
+        "HACL/MiniGrid-DoorKey-8x8-v0",
+        "HACL/MiniGrid-KeyCorridorS3R3-v0",
+    ],
+)
+def test_the_fast_view_is_minigrids_view_bit_for_bit(env_id):
+    from minigrid.minigrid_env import MiniGridEnv
+
+    from sb3_hacl.envs.minigrid import _useful_actions
+
+    env = gym.make(env_id)
+    unwrapped = env.unwrapped
+    assert isinstance(unwrapped.gen_obs, FastGenObs)
+    rng = np.random.default_rng(0)
+    carried = doors_open = edges = 0
+    for episode in range(4):
+        env.reset(seed=episode)
+        for _ in range(250):  # pick-ups, drops and toggles wherever they act: keys carried, doors opened
+            _, _, terminated, truncated, _ = env.step(int(rng.choice(_useful_actions(unwrapped))))
+            ours, theirs = unwrapped.gen_obs(), MiniGridEnv.gen_obs(unwrapped)
+            assert ours["image"].dtype == theirs["image"].dtype == np.uint8
+            np.testing.assert_array_equal(ours["image"], theirs["image"])
+            assert (ours["direction"], ours["mission"]) == (theirs["direction"], theirs["mission"])
+            top_x, top_y, bottom_x, bottom_y = unwrapped.get_view_exts()
+            edges += min(top_x, top_y) < 0 or bottom_x > unwrapped.width or bottom_y > unwrapped.height
+            carried += unwrapped.carrying is not None
+            doors_open += any(getattr(cell, "is_open", False) for cell in unwrapped.grid.grid)
+            if terminated or truncated:
+                break
+    assert edges > 0  # the view crossed the grid's edge
+    if "FourRooms" not in env_id:  # doors opened (FourRooms has none)
+        assert doors_open > 0
+    if "Key" in env_id:
+        assert carried > 0
+
+
+def test_the_fast_view_survives_copies_and_pickles():
+    import copy
+    import pickle
+
+    env = gym.make("HACL/MiniGrid-DoorKey-8x8-v0")
+    env.reset()
+    for twin in (copy.deepcopy(env.unwrapped), pickle.loads(pickle.dumps(env.unwrapped))):
+        assert twin.gen_obs.env is twin  # the copy's view is its own
+        twin.agent_dir = (env.unwrapped.agent_dir + 1) % 4
+        assert not np.array_equal(twin.gen_obs()["image"], env.unwrapped.gen_obs()["image"])
+
+
+def test_the_fast_view_is_not_installed_where_minigrids_view_is_not_the_classs():
+    from minigrid.envs import DoorKeyEnv, EmptyEnv
+
+    class OwnView(DoorKeyEnv):
+        def gen_obs(self):
+            return super().gen_obs()
+
+    assert not install_fast_view(OwnView())
+    assert not install_fast_view(EmptyEnv())  # Empty sees through walls: MiniGrid's view has no occlusion
+    assert install_fast_view(DoorKeyEnv())
+    assert not NavigationObservation(FixedLayout(gym.make("MiniGrid-Empty-5x5-v0"), 0)).fast_view
+    assert NavigationObservation(FixedLayout(gym.make("MiniGrid-DoorKey-5x5-v0"), 0)).fast_view

@@ -31,6 +31,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_hacl.envs.adapter import StepFnFactory, TaskAdapter, register_adapter
+from sb3_hacl.envs.minigrid_view import install_fast_view
 from sb3_hacl.envs.optimality import OptimalityResult
 from sb3_hacl.type_aliases import PolicyStep
 
@@ -96,6 +97,11 @@ class NavigationObservation(gym.ObservationWrapper[np.ndarray, Any, Any], gym.ut
     and, with ``view=True``, its 7x7 egocentric view (type, colour and state of each cell, scaled
     to [0, 1]). The mission string is left out: on a fixed layout it never changes.
 
+    MiniGrid's own ``gen_obs`` builds and turns temporary grids at every step; where the env's
+    class computes its view as MiniGrid does, the wrapper gives the env instance a ``gen_obs`` with
+    the same output that does not (:func:`~sb3_hacl.envs.minigrid_view.install_fast_view`;
+    ``fast_view`` says whether it did).
+
     :param env: a MiniGrid env
     :param view: include the egocentric view (doors, keys and walls ahead)
     """
@@ -111,6 +117,8 @@ class NavigationObservation(gym.ObservationWrapper[np.ndarray, Any, Any], gym.ut
 
         self.view = view
         self._object_index = dict(OBJECT_TO_IDX)
+        # the same view, computed without MiniGrid's temporary grids (half of a step's time)
+        self.fast_view = install_fast_view(env.unwrapped)
         size = 4 + 11
         if view:
             image = env.observation_space["image"]  # type: ignore[index]
