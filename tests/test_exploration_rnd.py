@@ -157,3 +157,12 @@ def test_the_predictor_computes_only_its_update_proportion_of_each_minibatch(pro
     expected = proportion * size * 4  # 4 epochs
     assert all(n <= 64 for n in seen)
     assert abs(sum(seen) - expected) <= 0.1 * expected  # about 4000 of 16000 (binomial sd 55), or all
+
+
+def test_discrete_features_are_one_hot_rows_for_any_batch_shape():
+    features = ObservationFeatures(spaces.Discrete(5, start=2))
+    obs = np.array([[2, 6], [4, 3]])
+    one_hot = features(obs, batch_dims=2)
+    assert one_hot.shape == (2, 2, 5) and one_hot.dtype == np.float32
+    np.testing.assert_array_equal(one_hot, np.eye(5, dtype=np.float32)[obs - 2])
+    np.testing.assert_array_equal(features(np.array([6]))[0], [0, 0, 0, 0, 1])

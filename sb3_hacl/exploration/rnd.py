@@ -132,7 +132,9 @@ class ObservationFeatures:
         lead = obs.shape[:batch_dims]
         if isinstance(self.space, spaces.Discrete):
             index = obs.reshape(*lead).astype(np.int64) - int(self.space.start)
-            return np.eye(self.shape[0], dtype=np.float32)[index]
+            one_hot = np.zeros((*lead, self.shape[0]), dtype=np.float32)  # not np.eye(n)[index]: n x n per call
+            np.put_along_axis(one_hot, index[..., None], 1.0, axis=-1)
+            return one_hot
         if len(self.shape) == 3:
             frame = obs[(..., slice(-1, None), slice(None), slice(None))] if self.channels_first else obs[..., -1:]
             if not self.channels_first:
