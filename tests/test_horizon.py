@@ -99,3 +99,19 @@ def test_the_long_horizon_verdict_can_fail_and_says_by_how_much(tmp_path):
     grouped[("long-maze30-s8001", "ppo-rnd")] = cells([600_000, 700_000, 800_000])
     _, rows = long_section(grouped, str(tmp_path), "img")
     assert rows[-1]["mazes"]["maze30"]["factor_met"] is False
+
+
+def test_the_long_horizon_section_names_the_auto_cells_run_before_stall_fill(tmp_path):
+    from sb3_hacl_bench.horizon_cell import long_section
+
+    def cells(config):
+        return [{"seed": s, "frames_to_solve": 300_000, "budget": 2_000_000, "config": config} for s in range(3)]
+
+    grouped = {
+        ("long-maze30-s8000", "hacl-auto"): cells({"stall_draw": 100, "stall_fill": False}),
+        ("long-maze30-s8001", "hacl-auto"): cells({"stall_draw": 100, "stall_fill": True}),
+        ("long-chain60", "hacl-auto"): cells({"stall_draw": 0, "stall_fill": False}),  # a line takes neither
+    }
+    text = "\n".join(long_section(grouped, str(tmp_path), "img")[0])
+    stale = next(line for line in text.splitlines() if "before it took `stall_fill`" in line)
+    assert "long-maze30-s8000" in stale and "long-maze30-s8001" not in stale and "long-chain60" not in stale

@@ -13,6 +13,7 @@ from typing import Any, Optional
 import numpy as np
 
 from sb3_hacl_bench.stats import METHOD_LABELS, censored_frames, frames_text, save_path_plot
+from sb3_hacl_bench.suite import before_stall_fill
 from sb3_hacl_bench.tasks import (
     LONG_MAZE_SEEDS,
     LONG_TASKS,
@@ -195,6 +196,12 @@ def long_section(
     for task, result in judged["each"].items():
         word = "met" if result["met"] else "**not met**"
         lines.append(f"- {task}: HACL solved {result['solved']} of {result['runs']} seeds (target {LEAST_SOLVED}): {word}.")
+    stale = before_stall_fill(cells, LONG_TASKS)
+    if stale:
+        lines.append(
+            f"- HACL run with `auto` before it took `stall_fill` (their `config` has `stall_draw` without it), not rerun "
+            f"yet: {', '.join(stale)}."
+        )
     missing = [task for task in LONG_TASKS if task not in ran]
     if missing:
         lines.append(f"- Not run yet: {', '.join(missing)}.")

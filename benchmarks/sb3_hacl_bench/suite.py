@@ -7,6 +7,7 @@ against the targets HACL's ``auto`` has to meet.
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -164,14 +165,14 @@ def incomplete(instances: list[dict[str, Any]]) -> list[str]:
     ]
 
 
-def before_stall_fill(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> list[str]:
-    """The suite instances whose ``auto`` runs drew targets once frozen (``stall_draw``) without ``stall_fill``."""
+def before_stall_fill(cells: dict[tuple[str, str], list[dict[str, Any]]], tasks: Sequence[str] = SUITE_TASKS) -> list[str]:
+    """The instances of ``tasks`` whose ``auto`` runs drew targets once frozen (``stall_draw``) without ``stall_fill``."""
 
     def stale(result: dict[str, Any]) -> bool:
         config = result.get("config", {})
         return bool(config.get("stall_draw")) and not config.get("stall_fill")
 
-    return [task for task in SUITE_TASKS if any(stale(r) for r in cells.get((task, AUTO), []))]
+    return [task for task in tasks if any(stale(r) for r in cells.get((task, AUTO), []))]
 
 
 def suite_section(cells: dict[tuple[str, str], list[dict[str, Any]]]) -> tuple[list[str], list[dict[str, Any]]]:
