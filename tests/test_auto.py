@@ -309,3 +309,33 @@ def test_an_unknown_env_id_is_one_line_that_names_the_module_id_form(tmp_path):
     lines = done.stderr.strip().splitlines()
     assert done.returncode != 0 and len(lines) == 1, done.stderr
     assert lines[0].startswith("sb3-hacl: Environment `NoSuchEnv` doesn't exist") and "module:id form" in lines[0]
+
+
+def _printed_block(doc: str) -> list[str]:
+    """The lines of the first ``HACL auto:`` output block of a docs page, without its ``...``."""
+    path = os.path.join(os.path.dirname(__file__), "..", "docs", doc)
+    with open(path) as stream:
+        text = stream.read()
+    block = text[text.index("HACL auto: measured") :].split("```")[0]
+    return [line for line in block.splitlines() if line.strip() and line.strip() != "..."]
+
+
+def test_the_auto_page_prints_what_auto_says_on_maze15():
+    from sb3_hacl.auto import auto_configure
+
+    said = auto_configure(lambda: gym.make("HACL/Maze15-v0"), seed=0, n_envs=6).describe().splitlines()
+    printed = _printed_block("auto.md")
+    assert len(printed) >= 4 and all(line in said for line in printed), [line for line in printed if line not in said]
+
+
+def test_the_custom_env_page_prints_what_auto_says_on_the_warehouse():
+    from sb3_hacl.auto import auto_configure
+
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "examples", "warehouse"))
+    try:
+        from run_example import make_warehouse
+    finally:
+        sys.path.pop(0)
+    said = auto_configure(make_warehouse, seed=0, n_envs=6).describe().splitlines()
+    printed = _printed_block("custom-env.md")
+    assert len(printed) >= 4 and all(line in said for line in printed), [line for line in printed if line not in said]
