@@ -5,7 +5,7 @@ MiniGrid's ``gen_obs`` slices the grid into a new ``Grid``, rotates it ``agent_d
 (a new ``Grid`` each time), masks it and encodes it. On this project's tasks that is half of every
 env step of a training run. :func:`install_fast_view` gives one env instance a ``gen_obs`` that
 reads the same cells straight from ``grid.grid`` through index tables fixed per direction, and
-returns the same dict, bit for bit (``tests/test_minigrid.py`` compares the two on every task
+returns the same dict, bit for bit (``tests/test_minigrid.py`` compares the two on four tasks
 along random episodes). It installs only where the env's class keeps MiniGrid's own ``gen_obs``,
 ``gen_obs_grid`` and ``get_view_exts``, with occlusion on (``see_through_walls=False``).
 """
